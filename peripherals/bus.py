@@ -1,0 +1,119 @@
+"""How devices meet the MCU: the four kinds of interface, on integer time.
+
+This file is the contract between peripherals/ (the devices) and firmware/ (the STR730 blocks
+that drive them). Every `t` is an int count of MCLK cycles (quadhil/timebase.py). The MCU side
+calls these methods in non-decreasing `t`; a device may catch up lazily to `t` on each call and
+must never look at the wall clock. Randomness (sensor noise) comes from a numpy Generator the
+device is given at construction, so the same seed gives the same bytes.
+
+Extending this file is fine; changing a signature breaks both sides, so don't.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleTruth:
+    """The plant's true state at one instant, as the devices sample it.
+
+    Earth frame x forward, y left, z up (thesis ch. 3); Z-Y-X Euler angles (eq. A.3-A.6).
+    """
+
+    t: int                      # MCLK cycles
+    x_m: float
+    y_m: float
+    z_m: float                  # height of the body origin above flat ground at z = 0
+    roll_rad: float             # phi
+    pitch_rad: float            # theta
+    yaw_rad: float              # psi, unwrapped (the IMU wraps it)
+    p_rad_s: float              # body rates
+    q_rad_s: float
+    r_rad_s: float
+    omega_rad_s: tuple[float, float, float, float]   # propeller speeds, motors 1..4
+
+
+@runtime_checkable
+class TruthSource(Protocol):
+    """Gives the plant's true state at time t (the integration layer advances the plant)."""
+
+    def at(self, t: int) -> VehicleTruth: ...
+
+
+@runtime_checkable
+class UartDevice(Protocol):
+    """A device on a UART line (e.g. the MTi-G).
+
+    Byte times are the instant the byte is complete on the line (end of its stop bit), which is
+    when the MCU's receiver would raise RX-not-empty. The device paces its own bytes at its own
+    baud rate (10 bit times per byte at 8N1) and its own output schedule.
+    """
+
+    def next_tx_time(self) -> int | None:
+        """Time the device's next byte completes, or None if it has nothing scheduled."""
+        ...
+
+    def pop_tx(self, t: int) -> int:
+        """The byte completing at t (t == next_tx_time()); advances the device's output."""
+        ...
+
+    def rx(self, t: int, byte: int) -> None:
+        """A byte from the MCU's TX pin, complete at t."""
+        ...
+
+
+@runtime_checkable
+class I2cDevice(Protocol):
+    """A slave on the I2C bus (e.g. the SRF08). The MCU's I2C master does the bit timing and
+    calls these at the instant each piece completes on the bus."""
+
+    address: int  # 8-bit write form (SRF08 default 0xE0)
+
+    def i2c_start(self, t: int) -> None: ...
+
+    def i2c_address(self, t: int, addr8: int) -> bool:
+        """The address byte (R/W in bit 0). True = the device ACKs."""
+        ...
+
+    def i2c_write(self, t: int, byte: int) -> bool:
+        """A data byte written by the master. True = ACK."""
+        ...
+
+    def i2c_read(self, t: int, ack: bool) -> int:
+        """The device's next byte; `ack` is what the master answers after it."""
+        ...
+
+    def i2c_stop(self, t: int) -> None: ...
+
+
+@runtime_checkable
+class AnalogDevice(Protocol):
+    """A voltage on an ADC pin (e.g. the Sharp IR, a current-sense channel)."""
+
+    def voltage(self, t: int) -> float:
+        """Volts on the pin at t (the ADC samples it at the start of a conversion)."""
+        ...
+
+
+@runtime_checkable
+class PinSource(Protocol):
+    """A digital input pin driven by a device (e.g. one RC receiver channel)."""
+
+    def next_edge(self, after: int) -> tuple[int, int] | None:
+        """(time, new level 0/1) of the first edge strictly after `after`, or None."""
+        ...
+
+    def level(self, t: int) -> int:
+        """The pin level at t."""
+        ...
+
+
+@runtime_checkable
+class PwmSink(Protocol):
+    """A device fed by a PWM output (e.g. a motor power board)."""
+
+    def set_duty(self, t: int, code: int) -> None:
+        """From t on, the PWM compare value is `code` of 255 (thesis eq. 6.56)."""
+        ...

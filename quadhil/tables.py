@@ -1,0 +1,173 @@
+"""The measured-data tables (docs/flight-csv.md): one reader, one writer, exact errors.
+
+A table is UTF-8 CSV with a header row; columns are found by name in any order; unknown
+columns are kept. Every error names the file, the line (counted as a text editor does: the
+header is line 1) and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from quadhil.errors import InputError
+
+FLIGHT_REQUIRED = (
+    "t_s", "roll_deg", "pitch_deg", "yaw_deg", "height_sonar_m", "height_ir_m",
+    "code_1", "code_2", "code_3", "code_4", "vdd_v",
+)
+FLIGHT_MAY_BE_EMPTY = ("height_sonar_m", "height_ir_m")
+FLIGHT_OPTIONAL = (
+    "ref_roll_deg", "ref_pitch_deg", "ref_yaw_rate_dps", "ref_height_m",
+    "x_m", "y_m", "z_m", "roll_true_deg", "pitch_true_deg", "yaw_true_deg",
+    "omega_1_rad_s", "omega_2_rad_s", "omega_3_rad_s", "omega_4_rad_s",
+)
+CODE_COLUMNS = ("code_1", "code_2", "code_3", "code_4", "code")
+
+
+class Table(dict):
+    """Column name -> float64 array (NaN where a cell was empty), plus where it came from."""
+
+    path: str
+    n: int
+    lines: np.ndarray
+
+    def has(self, name: str) -> bool:
+        return name in self
+
+
+def read_table(
+    path: str | Path,
+    required: Sequence[str] = (),
+    *,
+    may_be_empty: Iterable[str] = (),
+    one_of: Sequence[Sequence[str]] = (),
+    time_column: str | None = "t_s",
+    min_rows: int = 1,
+) -> Table:
+    """Read a numeric CSV table.
+
+    required      columns that must be present (and non-empty unless in may_be_empty)
+    one_of        groups of which at least one column must be present, e.g. (("code", "duty"),)
+    time_column   if present in the table, it must strictly increase
+    Codes (code, code_1..code_4) must lie in 0..255. Unknown columns are read if numeric,
+    otherwise kept as text is not needed and they are skipped.
+    """
+    path = Path(path)
+    may_be_empty = set(may_be_empty)
+    try:
+        fh = path.open(newline="", encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"cannot open: {exc.strerror}", where=str(path)) from None
+    with fh:
+        try:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header is None:
+                raise InputError("empty file, expected a CSV header row", where=str(path))
+            header = [h.strip() for h in header]
+            for name in required:
+                if name not in header:
+                    raise InputError(f"missing required column {name!r}", where=str(path))
+            for group in one_of:
+                if not any(g in header for g in group):
+                    raise InputError(
+                        "missing column: one of " + ", ".join(repr(g) for g in group) + " is required",
+                        where=str(path),
+                    )
+            seen = {}
+            for i, h in enumerate(header):
+                if h in seen:
+                    raise InputError(f"column {h!r} appears twice (header fields {seen[h] + 1} and {i + 1})", where=str(path))
+                seen[h] = i
+            must = set(required) | {g for grp in one_of for g in grp}
+            data: dict[str, list[float]] = {h: [] for h in header}
+            skip: set[str] = set()
+            lines: list[int] = []
+            for line, row in enumerate(reader, start=2):
+                if not row or all(not c.strip() for c in row):
+                    continue
+                lines.append(line)
+                if len(row) != len(header):
+                    raise InputError(
+                        f"has {len(row)} fields, the header has {len(header)}", where=f"{path} line {line}"
+                    )
+                for h, cell in zip(header, row):
+                    if h in skip:
+                        continue
+                    cell = cell.strip()
+                    if cell == "":
+                        if h in must and h not in may_be_empty:
+                            raise InputError("empty cell", where=f"{path} line {line} column {h}")
+                        data[h].append(math.nan)
+                        continue
+                    try:
+                        v = float(cell)
+                    except ValueError:
+                        if h in must or h in FLIGHT_OPTIONAL:
+                            raise InputError(f"not a number: {cell!r}", where=f"{path} line {line} column {h}") from None
+                        skip.add(h)  # an unknown text column: kept out of the numeric table
+                        continue
+                    if not math.isfinite(v) and h in must:
+                        raise InputError(f"not a finite number: {cell!r}", where=f"{path} line {line} column {h}")
+                    data[h].append(v)
+        except UnicodeDecodeError as exc:
+            raise InputError(f"not UTF-8 text (byte offset {exc.start})", where=str(path)) from None
+        except csv.Error as exc:
+            raise InputError(f"malformed CSV: {exc}", where=str(path)) from None
+    table = Table({h: np.asarray(v, dtype=np.float64) for h, v in data.items() if h not in skip})
+    table.path = str(path)
+    table.lines = np.asarray(lines, dtype=np.int64)  # the file line of each data row
+    table.n = len(next(iter(table.values()))) if table else 0
+    if table.n < min_rows:
+        raise InputError(f"has {table.n} data rows, at least {min_rows} needed", where=str(path))
+    _validate(table, path, time_column)
+    return table
+
+
+def _line_of(table: Table, index: int) -> int:
+    return int(table.lines[index])
+
+
+def _validate(table: Table, path: Path, time_column: str | None) -> None:
+    if time_column and time_column in table:
+        t = table[time_column]
+        bad = np.flatnonzero(~(np.diff(t) > 0))
+        if bad.size:
+            i = int(bad[0]) + 1
+            raise InputError(
+                f"time does not increase ({t[i - 1]:g} then {t[i]:g})",
+                where=f"{path} line {_line_of(table, i)} column {time_column}",
+            )
+    for name in CODE_COLUMNS:
+        if name in table:
+            c = table[name]
+            bad = np.flatnonzero(~((c >= 0) & (c <= 255)))
+            if bad.size:
+                i = int(bad[0])
+                raise InputError(
+                    f"code {c[i]:g} outside 0..255", where=f"{path} line {_line_of(table, i)} column {name}"
+                )
+
+
+def read_flight_csv(path: str | Path, *, min_rows: int = 1) -> Table:
+    """A flight CSV (docs/flight-csv.md): one row per 10 ms control cycle."""
+    return read_table(path, FLIGHT_REQUIRED, may_be_empty=FLIGHT_MAY_BE_EMPTY, min_rows=min_rows)
+
+
+def write_table(path: str | Path, columns: dict[str, Sequence[float]], *, fmt: str = "%.9g") -> None:
+    """Write columns (name -> equal-length sequence) as CSV; NaN is written as an empty cell."""
+    names = list(columns)
+    arrays = [np.asarray(columns[n], dtype=np.float64) for n in names]
+    n = len(arrays[0]) if arrays else 0
+    for name, a in zip(names, arrays):
+        if len(a) != n:
+            raise ValueError(f"column {name} has {len(a)} values, expected {n}")
+    with Path(path).open("w", newline="", encoding="utf-8") as fh:
+        fh.write(",".join(names) + "\n")
+        for i in range(n):
+            fh.write(",".join("" if math.isnan(a[i]) else fmt % a[i] for a in arrays) + "\n")
