@@ -1,0 +1,565 @@
+"""Captures: timestamped serial bytes, append-only and crash-safe (docs/capture-format.md).
+
+A capture is what a logic analyser on each UART would have seen: one record per chunk of bytes,
+stamped with the stream (a named UART, e.g. "imu" or "pc"), the direction seen from the board
+(into it or out of it) and the time. The emulator stamps with MCLK cycles (quadhil/timebase.py,
+so a replay is exact); a capture of real links stamps with the host's monotonic clock in ns.
+
+Layout (all little-endian):
+
+    file    = MAGIC record*
+    MAGIC   = 89 'Q' 'C' 'A' 'P' 0D 0A 1A       (PNG-style: catches text-mode mangling)
+    record  = SYNC(2) kind(u8) flags(u8) length(u32) payload[length] crc32(u32)
+
+The CRC32 (zlib) covers kind, flags, length and payload. A reader that meets a bad CRC or a bad
+length skips forward to the next SYNC and reports the skipped bytes; a torn last record (the
+writer killed mid-write) is reported as a truncated tail, never raised. So after kill -9 a
+capture reads back up to its last complete record.
+
+Kinds: 1 header (JSON), 2 stream declaration (JSON), 3 data, 4 event (link lost/restored...).
+Data payload: t(i64) stream_id(u8) direction(u8) [offsets u32 x n if flags & 1] bytes[n];
+t is the time the first byte completed; offsets give each byte's time after t (flag bit 0),
+otherwise all bytes are stamped t (a host read: the instant read() returned them).
+
+A file that does not start with MAGIC is a raw dump (`cat /dev/ttyUSB0 > f.bin`): read as one
+"imu" stream whose timing is rebuilt from the MTi-G's 100 Hz output (one MTData frame per 10 ms).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+from quadhil.errors import InputError
+
+MAGIC = b"\x89QCAP\r\n\x1a"
+SYNC = b"\xa5\x5a"
+FORMAT_VERSION = 1
+
+KIND_HEADER = 1
+KIND_STREAM = 2
+KIND_DATA = 3
+KIND_EVENT = 4
+KINDS = {KIND_HEADER: "header", KIND_STREAM: "stream", KIND_DATA: "data", KIND_EVENT: "event"}
+
+FLAG_BYTE_TIMES = 0x01
+
+# direction as seen from the board (the MCU): bytes a device sends it / bytes it sends
+TO_BOARD = 0
+FROM_BOARD = 1
+DIRECTIONS = {TO_BOARD: "to_board", FROM_BOARD: "from_board"}
+DIRECTION_CODES = {v: k for k, v in DIRECTIONS.items()}
+
+CLOCK_MCLK = "mclk"                      # t in MCLK cycles (emulator), header carries mclk_hz
+CLOCK_HOST_NS = "host_monotonic_ns"      # t in ns of time.monotonic_ns() (real links)
+CLOCK_REBUILT = "rebuilt_100hz_ns"       # raw dump: t in ns rebuilt from the IMU's 10 ms cadence
+
+_PRE = struct.Struct("<2sBBI")           # sync, kind, flags, length
+_CRC = struct.Struct("<I")
+_DATA = struct.Struct("<qBB")            # t, stream id, direction
+_EVENT = struct.Struct("<qB")            # t, stream id (255 = the whole capture)
+MAX_PAYLOAD = 1 << 24                    # a length above 16 MiB is corruption, not data
+NO_STREAM = 255
+
+# Default stream names and where their bytes go (a capture of a real link reads only one side).
+KNOWN_STREAMS = {"imu": TO_BOARD, "rc": TO_BOARD, "pc": FROM_BOARD, "pc_cmd": TO_BOARD}
+
+
+def _frame(kind: int, flags: int, payload: bytes) -> bytes:
+    pre = _PRE.pack(SYNC, kind, flags, len(payload))
+    crc = zlib.crc32(payload, zlib.crc32(pre[2:]))
+    return pre + payload + _CRC.pack(crc)
+
+
+class CaptureWriter:
+    """Append records to a capture file.
+
+    clock       CLOCK_MCLK (emulator; give mclk_hz) or CLOCK_HOST_NS (real links)
+    durable     True: every record goes to the OS at once (os.write, no user-space buffer), so a
+                kill -9 loses nothing already written; use it for real links. False: buffered,
+                flushed every `flush_bytes` and at close (the emulator, where speed matters).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        clock: str = CLOCK_MCLK,
+        *,
+        mclk_hz: int | None = None,
+        durable: bool | None = None,
+        flush_bytes: int = 1 << 16,
+        meta: dict | None = None,
+    ):
+        if clock not in (CLOCK_MCLK, CLOCK_HOST_NS, CLOCK_REBUILT):
+            raise ValueError(f"unknown capture clock {clock!r}")
+        if clock == CLOCK_MCLK and not mclk_hz:
+            from quadhil.timebase import DEFAULT_MCLK_HZ
+
+            mclk_hz = DEFAULT_MCLK_HZ
+        self.path = Path(path)
+        self.clock = clock
+        self.durable = (clock == CLOCK_HOST_NS) if durable is None else durable
+        self._flush_bytes = flush_bytes
+        self._buf = bytearray()
+        self._ids: dict[str, int] = {}
+        self._streams: dict[str, dict] = {}
+        try:
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        except OSError as exc:
+            raise InputError(f"cannot create capture: {exc.strerror}", where=str(path)) from None
+        header = {"format": "quadhil-capture", "version": FORMAT_VERSION, "clock": clock}
+        if clock == CLOCK_MCLK:
+            header["mclk_hz"] = int(mclk_hz)
+        if meta:
+            header["meta"] = meta
+        self._emit(MAGIC + _frame(KIND_HEADER, 0, json.dumps(header, sort_keys=True).encode()))
+        self._sync_out()
+
+    # -- streams ------------------------------------------------------------------------------
+    def declare_stream(self, name: str, *, baud: int | None = None, **info) -> int:
+        """Name a stream (its id is assigned here); baud and free-form info go into the record."""
+        if name in self._ids:
+            return self._ids[name]
+        if len(self._ids) >= NO_STREAM:
+            raise ValueError("a capture holds at most 255 streams")
+        sid = len(self._ids)
+        rec = {"id": sid, "name": name}
+        if baud:
+            rec["baud"] = int(baud)
+        rec.update(info)
+        self._ids[name] = sid
+        self._streams[name] = rec
+        self._emit(_frame(KIND_STREAM, 0, json.dumps(rec, sort_keys=True).encode()))
+        return sid
+
+    # -- records ------------------------------------------------------------------------------
+    def write(
+        self,
+        t: int,
+        stream: str,
+        direction: int | str,
+        data: bytes | bytearray | memoryview,
+        times: Sequence[int] | None = None,
+    ) -> None:
+        """One chunk of bytes of `stream` going `direction` (TO_BOARD/FROM_BOARD or its name).
+
+        t       time the first byte completed (clock units); without `times`, every byte's time
+        times   optional absolute time of each byte (non-decreasing, >= t, len == len(data))
+        """
+        if not data:
+            return
+        sid = self._ids.get(stream)
+        if sid is None:
+            sid = self.declare_stream(stream)
+        d = DIRECTION_CODES[direction] if isinstance(direction, str) else int(direction)
+        data = bytes(data)
+        if times is not None:
+            if len(times) != len(data):
+                raise ValueError(f"{len(times)} byte times for {len(data)} bytes")
+            t = int(times[0])
+            offs = [int(x) - t for x in times]
+            if min(offs) < 0 or max(offs) > 0xFFFFFFFF:
+                raise ValueError("byte times must be >= the first and within 2^32 clock units of it")
+            payload = _DATA.pack(t, sid, d) + struct.pack(f"<{len(offs)}I", *offs) + data
+            self._emit(_frame(KIND_DATA, FLAG_BYTE_TIMES, payload))
+        else:
+            self._emit(_frame(KIND_DATA, 0, _DATA.pack(int(t), sid, d) + data))
+        self._sync_out()
+
+    def event(self, t: int, event: str, stream: str | None = None, **detail) -> None:
+        """A link event (e.g. "link_lost", "link_restored", "overrun") at time t."""
+        sid = NO_STREAM if stream is None else self._ids.get(stream)
+        if sid is None:
+            sid = self.declare_stream(stream)  # type: ignore[arg-type]
+        body = {"event": event}
+        body.update(detail)
+        self._emit(_frame(KIND_EVENT, 0, _EVENT.pack(int(t), sid) + json.dumps(body, sort_keys=True).encode()))
+        self._sync_out()
+
+    # -- output -------------------------------------------------------------------------------
+    def _emit(self, blob: bytes) -> None:
+        self._buf += blob
+
+    def _sync_out(self) -> None:
+        if self.durable or len(self._buf) >= self._flush_bytes:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand everything written so far to the OS (survives a kill -9 of this process)."""
+        data = bytes(self._buf)
+        self._buf.clear()
+        while data:
+            n = os.write(self._fd, data)
+            data = data[n:]
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            self.flush()
+            os.close(self._fd)
+            self._fd = -1
+
+    def __enter__(self) -> "CaptureWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+
+
+@dataclass(frozen=True, slots=True)
+class Record:
+    t: int                                   # time of the first byte (clock units of the header)
+    stream: str
+    direction: str                           # "to_board" or "from_board"
+    data: bytes
+    offset: int                              # byte offset of the record in the file
+    times: tuple[int, ...] | None = None     # per-byte times when the writer gave them
+
+    def byte_times(self) -> list[int]:
+        return list(self.times) if self.times is not None else [self.t] * len(self.data)
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    t: int
+    stream: str | None
+    event: str
+    detail: dict
+    offset: int
+
+
+@dataclass
+class Damage:
+    """What the reader could not read: skipped regions (offset, length, reason) and a torn tail."""
+
+    skipped: list[tuple[int, int, str]] = field(default_factory=list)
+    truncated_tail: tuple[int, int] | None = None      # (offset, length) of an incomplete record
+    bad_records: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.skipped and self.truncated_tail is None
+
+    @property
+    def bytes_lost(self) -> int:
+        return sum(n for _, n, _ in self.skipped) + (self.truncated_tail[1] if self.truncated_tail else 0)
+
+    def summary(self) -> dict:
+        return {
+            "ok": self.ok,
+            "bad_records": self.bad_records,
+            "bytes_lost": self.bytes_lost,
+            "skipped": [{"offset": o, "length": n, "reason": r} for o, n, r in self.skipped],
+            "truncated_tail": None if self.truncated_tail is None
+            else {"offset": self.truncated_tail[0], "length": self.truncated_tail[1]},
+        }
+
+    def describe(self) -> str:
+        if self.ok:
+            return "capture intact"
+        parts = []
+        if self.skipped:
+            o, n, r = self.skipped[0]
+            parts.append(f"{len(self.skipped)} damaged region(s), {sum(x[1] for x in self.skipped)} bytes "
+                         f"skipped (first at byte offset {o}: {r})")
+        if self.truncated_tail:
+            parts.append(f"truncated tail: {self.truncated_tail[1]} bytes at byte offset {self.truncated_tail[0]} "
+                         "(an incomplete last record)")
+        return "; ".join(parts)
+
+
+@dataclass
+class Capture:
+    path: str
+    header: dict
+    streams: dict[str, dict]                 # name -> stream record (id, name, baud, ...)
+    records: list[Record]
+    events: list[Event]
+    damage: Damage
+    raw: bool = False                        # True for a raw dump with rebuilt timing
+
+    @property
+    def clock(self) -> str:
+        return self.header.get("clock", "")
+
+    def seconds(self, t: int) -> float:
+        """Clock units -> seconds."""
+        if self.clock == CLOCK_MCLK:
+            return t / self.header["mclk_hz"]
+        return t / 1e9
+
+    def stream_records(self, stream: str, direction: str | None = None) -> list[Record]:
+        return [r for r in self.records if r.stream == stream and (direction is None or r.direction == direction)]
+
+    def stream_bytes(self, stream: str, direction: str | None = None) -> tuple[bytes, list[int]]:
+        """All bytes of one stream (and direction) in file order, and the time of each byte."""
+        data = bytearray()
+        times: list[int] = []
+        for r in self.stream_records(stream, direction):
+            data += r.data
+            times += r.byte_times()
+        return bytes(data), times
+
+
+def read_capture(path: str | Path) -> Capture:
+    """Read a capture (or a raw dump). Never raises on damage: see Capture.damage.
+
+    Raises InputError only when the file cannot be opened.
+    """
+    p = Path(path)
+    try:
+        blob = p.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot open capture: {exc.strerror}", where=str(path)) from None
+    if not blob.startswith(MAGIC):
+        if MAGIC.startswith(blob) and blob:
+            # a file killed before its header was written out completely
+            dmg = Damage(truncated_tail=(0, len(blob)))
+            return Capture(str(p), {"clock": CLOCK_HOST_NS}, {}, [], [], dmg)
+        return _read_raw(str(p), blob)
+    return parse_capture(blob, str(p))
+
+
+def parse_capture(blob: bytes, path: str = "<bytes>") -> Capture:
+    """Parse the bytes of a capture file (starting with MAGIC)."""
+    damage = Damage()
+    header: dict = {}
+    by_id: dict[int, dict] = {}
+    records: list[Record] = []
+    events: list[Event] = []
+    pos = len(MAGIC)
+    end = len(blob)
+    pre_size, crc_size = _PRE.size, _CRC.size
+    skip_from: int | None = None
+    skip_reason = ""
+
+    def resync(at: int, reason: str) -> int:
+        nonlocal skip_from, skip_reason
+        if skip_from is None:
+            skip_from, skip_reason = at, reason
+        damage.bad_records += 1
+        nxt = blob.find(SYNC, at + 1)
+        return end if nxt < 0 else nxt
+
+    while pos < end:
+        if end - pos < pre_size:
+            if blob[pos:pos + 2] == SYNC[: end - pos] or blob[pos:pos + 2] == SYNC:
+                damage.truncated_tail = (pos, end - pos)
+                break
+            pos = resync(pos, "no record sync")
+            continue
+        sync, kind, flags, length = _PRE.unpack_from(blob, pos)
+        if sync != SYNC:
+            pos = resync(pos, "no record sync")
+            continue
+        if kind not in KINDS or length > MAX_PAYLOAD:
+            pos = resync(pos, f"bad record kind {kind} or length {length}")
+            continue
+        stop = pos + pre_size + length + crc_size
+        if stop > end:
+            # a record that runs past the end: torn by a crash if nothing valid follows it
+            nxt = blob.find(SYNC, pos + 1)
+            if nxt < 0 or not _any_valid_record(blob, nxt):
+                damage.truncated_tail = (pos, end - pos)
+                break
+            pos = resync(pos, "record runs past a later valid record")
+            continue
+        payload = blob[pos + pre_size: pos + pre_size + length]
+        (crc,) = _CRC.unpack_from(blob, stop - crc_size)
+        if zlib.crc32(payload, zlib.crc32(blob[pos + 2: pos + pre_size])) != crc:
+            pos = resync(pos, "CRC mismatch")
+            continue
+        if skip_from is not None:
+            damage.skipped.append((skip_from, pos - skip_from, skip_reason))
+            skip_from = None
+        try:
+            if kind == KIND_DATA:
+                t, sid, d = _DATA.unpack_from(payload)
+                body = payload[_DATA.size:]
+                times = None
+                if flags & FLAG_BYTE_TIMES:
+                    n = len(body) // 5
+                    offs = struct.unpack_from(f"<{n}I", body)
+                    body = body[4 * n:]
+                    times = tuple(t + o for o in offs)
+                name = by_id.get(sid, {}).get("name", f"stream{sid}")
+                records.append(Record(t, name, DIRECTIONS.get(d, str(d)), bytes(body), pos, times))
+            elif kind == KIND_STREAM:
+                rec = json.loads(payload)
+                by_id[int(rec["id"])] = rec
+            elif kind == KIND_HEADER:
+                header = json.loads(payload)
+            elif kind == KIND_EVENT:
+                t, sid = _EVENT.unpack_from(payload)
+                body = json.loads(payload[_EVENT.size:])
+                name = None if sid == NO_STREAM else by_id.get(sid, {}).get("name", f"stream{sid}")
+                events.append(Event(t, name, str(body.pop("event", "?")), body, pos))
+        except (ValueError, KeyError, struct.error):
+            # CRC good but content not understood: a writer bug or a newer version; skip it
+            damage.skipped.append((pos, stop - pos, f"unreadable {KINDS[kind]} record"))
+            damage.bad_records += 1
+        pos = stop
+    if skip_from is not None:
+        damage.skipped.append((skip_from, (damage.truncated_tail[0] if damage.truncated_tail else end) - skip_from,
+                               skip_reason))
+    streams = {rec["name"]: rec for rec in by_id.values()}
+    if not header:
+        header = {"clock": CLOCK_HOST_NS, "missing_header": True}
+    return Capture(path, header, streams, records, events, damage)
+
+
+def _any_valid_record(blob: bytes, pos: int) -> bool:
+    """True if a record with a good CRC starts at pos."""
+    if len(blob) - pos < _PRE.size + _CRC.size:
+        return False
+    sync, kind, flags, length = _PRE.unpack_from(blob, pos)
+    if sync != SYNC or kind not in KINDS or length > MAX_PAYLOAD:
+        return False
+    stop = pos + _PRE.size + length + _CRC.size
+    if stop > len(blob):
+        return False
+    (crc,) = _CRC.unpack_from(blob, stop - _CRC.size)
+    return zlib.crc32(blob[pos + _PRE.size: stop - _CRC.size], zlib.crc32(blob[pos + 2: pos + _PRE.size])) == crc
+
+
+# ---------------------------------------------------------------------------------------------
+# raw dumps: no timestamps, timing rebuilt from the MTi-G's 100 Hz MTData cadence
+
+IMU_PERIOD_NS = 10_000_000                 # 100 Hz output (facts.md, "Xsens MTi-G")
+_MT_LEN = 17                               # FA FF 32 0C data[12] checksum
+
+
+def mtdata_frame_starts(blob: bytes) -> list[int]:
+    """Byte offsets of the valid MTData frames (MID 0x32, LEN 12, checksum) in a raw stream.
+
+    A false 0xFA inside a frame never costs the frame: the scan advances one byte past a
+    preamble that does not start a valid frame (facts.md).
+    """
+    starts = []
+    i = blob.find(b"\xfa\xff\x32\x0c")
+    n = len(blob)
+    while 0 <= i and i + _MT_LEN <= n:
+        if sum(blob[i + 1: i + _MT_LEN]) & 0xFF == 0:
+            starts.append(i)
+            i = blob.find(b"\xfa\xff\x32\x0c", i + _MT_LEN)
+        else:
+            i = blob.find(b"\xfa\xff\x32\x0c", i + 1)
+    return starts
+
+
+def _read_raw(path: str, blob: bytes) -> Capture:
+    """A raw dump: one record per MTData frame (and one per run of junk), frame k at k x 10 ms.
+
+    Junk bytes before a frame are stamped with the time of the frame they precede; bytes after
+    the last frame, with the next slot. The time of frame k is k x 10 ms from the first frame,
+    the IMU's own cadence (the host's read timing is gone).
+    """
+    starts = mtdata_frame_starts(blob)
+    recs: list[Record] = []
+    pos = 0
+    for k, s in enumerate(starts):
+        t = k * IMU_PERIOD_NS
+        if s > pos:
+            recs.append(Record(t, "imu", "to_board", blob[pos:s], pos))
+        recs.append(Record(t, "imu", "to_board", blob[s:s + _MT_LEN], s))
+        pos = s + _MT_LEN
+    if pos < len(blob):
+        recs.append(Record(len(starts) * IMU_PERIOD_NS, "imu", "to_board", blob[pos:], pos))
+    header = {"format": "raw", "clock": CLOCK_REBUILT, "frames": len(starts),
+              "note": "raw dump without timestamps; time rebuilt as one MTData frame per 10 ms"}
+    streams = {"imu": {"id": 0, "name": "imu", "baud": 115200}}
+    return Capture(path, header, streams, recs, [], Damage(), raw=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# `quadhil capture LINK... --out FILE`
+
+
+def capture_main(argv: list[str]) -> int:
+    """Record timestamped bytes from real links until --duration passes or Ctrl-C."""
+    import argparse
+
+    ap = argparse.ArgumentParser(
+        prog="quadhil capture",
+        description="Record timestamped bytes (host monotonic ns, one record per chunk) from serial "
+        "links into a crash-safe capture file (docs/capture-format.md). A LINK is NAME=SPEC, e.g. "
+        "imu=/dev/ttyUSB0:115200, pc=tcp:127.0.0.1:5760, imu=pty. Known names: imu, rc (bytes "
+        "into the board), pc (bytes out of it); add :to_board or :from_board after NAME otherwise.",
+    )
+    ap.add_argument("links", nargs="+", metavar="NAME=SPEC")
+    ap.add_argument("--out", required=True, help="capture file to write")
+    ap.add_argument("--duration", type=float, default=0.0, help="seconds to record (0: until Ctrl-C)")
+    ap.add_argument("--reconnect", type=float, default=0.2,
+                    help="seconds between reconnect attempts when a port disappears (default 0.2)")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    from hil.links import open_link, parse_named_link
+
+    named = [parse_named_link(s) for s in args.links]
+    writer = CaptureWriter(args.out, CLOCK_HOST_NS, meta={"command": "quadhil capture",
+                                                           "links": [n.spec for n in named]})
+    links = []
+    try:
+        for n in named:
+            link = open_link(n.spec, reconnect=True)
+            if n.spec == "pty" or n.spec.startswith("pty"):
+                print(f"{n.name}: pty {link.path}", flush=True)
+            writer.declare_stream(n.name, baud=link.baud, link=n.spec)
+            links.append((n, link))
+        counts = run_capture(writer, links, args.duration, quiet=args.quiet)
+    finally:
+        for _, link in links:
+            link.close()
+        writer.close()
+    if not args.quiet:
+        total = sum(counts.values())
+        print(f"captured {total} bytes ({', '.join(f'{k} {v}' for k, v in counts.items())}) to {args.out}")
+    return 0
+
+
+def run_capture(writer: CaptureWriter, links: Iterable, duration_s: float, *, quiet: bool = False,
+                stop_file: str | None = None) -> dict[str, int]:
+    """Poll the links, write one record per chunk read, report link loss and restoration."""
+    import select
+
+    links = list(links)
+    counts = {n.name: 0 for n, _ in links}
+    t_end = time.monotonic() + duration_s if duration_s > 0 else None
+    state = {}
+    for n, link in links:
+        state[n.name] = link.connected
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            any_data = False
+            for n, link in links:
+                was = state[n.name]
+                chunk = link.read(0)
+                now = time.monotonic_ns()
+                if link.connected != was or link.lost_events:
+                    for ev in link.take_events():
+                        writer.event(ev[0], ev[1], n.name, detail=ev[2])
+                        if not quiet:
+                            print(f"{n.name}: {ev[1]}: {ev[2]}", flush=True)
+                    state[n.name] = link.connected
+                if chunk:
+                    writer.write(now, n.name, n.direction, chunk)
+                    counts[n.name] += len(chunk)
+                    any_data = True
+            if not any_data:
+                link_fds = [link.fileno() for _, link in links if link.connected and link.fileno() is not None]
+                if link_fds:
+                    select.select(link_fds, [], [], 0.005)
+                else:
+                    time.sleep(0.005)
+    except KeyboardInterrupt:
+        pass
+    return counts
