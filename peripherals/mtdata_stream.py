@@ -1,0 +1,353 @@
+"""MTData stream decoders: a streaming one (arbitrary chunks) and a vectorised one (whole buffers).
+
+Both give the same frames and the same byte accounting for the same bytes, however the stream
+is chunked (tests/peripherals/test_mtdata_stream_*.py). The rules, one byte position `i` at a
+time (docs/wire-formats.md "Xsens MT messages"):
+
+* not 0xFA, or 0xFA not followed by BID 0xFF: the byte is discarded (reason `junk`, or the reason
+  of the blame region it lies in, see below); advance one byte.
+* 0xFA 0xFF 0x32 0x0C and the checksum of the 17 bytes is good: an MTData frame; advance 17.
+* a well-formed other message (known MID, checksum good) is skipped whole, its bytes counted as
+  `other_message` (acks, errors, DeviceID...), unless a valid MTData frame starts inside it, in
+  which case its preamble is taken as false (one junk byte): so a false 0xFA never costs a frame.
+* anything else is a bad candidate: MTData with a bad checksum (`bad_checksum`), MID 0x32 with a
+  LEN other than 12 (`bad_length`), an unknown MID (`unknown_mid`), a known MID with a bad
+  checksum (`bad_checksum`), or, at the end of the stream, a candidate whose bytes are not all
+  there (`truncated`). A bad candidate consumes ONE byte (advance one byte past a false preamble
+  and rescan: facts.md) and opens a blame region over the bytes it claimed; the discarded bytes
+  inside that region are counted under its reason rather than as junk. A region is not replaced
+  by a later bad candidate inside it, and an accepted frame closes it.
+
+Every byte is accounted for: 17 * frames + sum(discarded.values()) == bytes (after finish()).
+`first_error_offset` is the absolute offset of the first discarded byte of any reason except
+`other_message` (None if there is none).
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+from peripherals.xsens_protocol import (
+    BID_MASTER,
+    EXT_LEN,
+    KNOWN_MIDS,
+    MID_MTDATA,
+    MTDATA_FRAME_LEN,
+    MTDATA_LEN,
+    PREAMBLE,
+    SCALE_1220,
+)
+
+REASONS = ("junk", "bad_checksum", "bad_length", "unknown_mid", "truncated", "other_message")
+_EULER = struct.Struct(">iii")
+_F = MTDATA_FRAME_LEN
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One valid MTData frame: offset = absolute byte offset of its preamble in the stream."""
+
+    offset: int
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+
+
+class _Scanner:
+    """The byte-by-byte rules of the module docstring, shared by both decoders."""
+
+    def __init__(self) -> None:
+        self.discarded = {r: 0 for r in REASONS}
+        self.first_error_offset: int | None = None
+        self.blame_reason = "junk"
+        self.blame_end = 0          # absolute offset: bytes before it are blamed on blame_reason
+        self.other_messages: dict[int, int] = {}
+
+    def _first_error(self, a: int) -> None:
+        if self.first_error_offset is None:
+            self.first_error_offset = a
+
+    def bad(self, at: int, reason: str, span: int) -> None:
+        """A bad candidate at absolute offset `at`: open a region unless inside one; drop 1 byte."""
+        if at >= self.blame_end:
+            self.blame_reason = reason
+            self.blame_end = at + span
+        self._first_error(at)
+        self.discarded[self.blame_reason] += 1
+
+    def junk(self, a: int, b: int) -> None:
+        if b <= a:
+            return
+        self._first_error(a)
+        if a < self.blame_end:
+            k = min(b, self.blame_end) - a
+            self.discarded[self.blame_reason] += k
+            a += k
+        if b > a:
+            self.discarded["junk"] += b - a
+
+    def scan(self, buf, base: int, pos: int, stop: int, final: bool, out: list, valid_at) -> int:
+        """Apply the rules from buf index `pos` while pos < stop; return the new pos.
+
+        buf[j] is absolute byte base + j; len(buf) bytes are known (more may follow unless
+        final). `out` receives (index, roll, pitch, yaw codes) of accepted MTData frames;
+        valid_at(j) says whether a valid MTData frame starts at index j (j + 17 <= len(buf)).
+        Stops early (returning pos) when a decision needs bytes not yet fed.
+        """
+        n = len(buf)
+        while pos < stop:
+            if buf[pos] != PREAMBLE:
+                j = buf.find(PREAMBLE, pos, stop)
+                if j < 0:
+                    j = stop
+                self.junk(base + pos, base + j)
+                pos = j
+                continue
+            if pos + 2 > n:
+                if not final:
+                    return pos
+                self.bad(base + pos, "truncated", n - pos)
+                pos += 1
+                continue
+            if buf[pos + 1] != BID_MASTER:
+                self.junk(base + pos, base + pos + 1)
+                pos += 1
+                continue
+            hdr = 4
+            if pos + 4 > n:
+                if not final:
+                    return pos
+                self.bad(base + pos, "truncated", n - pos)
+                pos += 1
+                continue
+            mid = buf[pos + 2]
+            ln = buf[pos + 3]
+            if ln == EXT_LEN:
+                hdr = 6
+                if pos + 6 > n:
+                    if not final:
+                        return pos
+                    self.bad(base + pos, "truncated", n - pos)
+                    pos += 1
+                    continue
+                dlen = (buf[pos + 4] << 8) | buf[pos + 5]
+            else:
+                dlen = ln
+            total = hdr + dlen + 1
+            if mid == MID_MTDATA and ln == MTDATA_LEN:
+                if pos + _F > n:
+                    if not final:
+                        return pos
+                    self.bad(base + pos, "truncated", n - pos)
+                    pos += 1
+                    continue
+                if valid_at(pos):
+                    r, p, y = _EULER.unpack_from(buf, pos + 4)
+                    out.append((base + pos, r, p, y))
+                    self.blame_end = 0
+                    pos += _F
+                    continue
+                self.bad(base + pos, "bad_checksum", _F)
+                pos += 1
+                continue
+            if mid == MID_MTDATA:
+                self.bad(base + pos, "bad_length", total)
+                pos += 1
+                continue
+            if mid not in KNOWN_MIDS:
+                self.bad(base + pos, "unknown_mid", total)
+                pos += 1
+                continue
+            if pos + total > n:
+                if not final:
+                    return pos
+                self.bad(base + pos, "truncated", n - pos)
+                pos += 1
+                continue
+            if sum(buf[pos + 1:pos + total]) & 0xFF:
+                self.bad(base + pos, "bad_checksum", total)
+                pos += 1
+                continue
+            # a well-formed other message: skip it whole unless it hides a valid MTData start
+            if pos + total + _F - 1 > n and not final:
+                return pos
+            hidden = any(valid_at(j) for j in range(pos + 1, min(pos + total, n - _F + 1)))
+            if hidden:
+                self.junk(base + pos, base + pos + 1)
+                pos += 1
+                continue
+            self.discarded["other_message"] += total
+            self.other_messages[mid] = self.other_messages.get(mid, 0) + 1
+            self.blame_end = 0
+            pos += total
+        return pos
+
+
+def _valid_scalar(buf):
+    def valid_at(j: int) -> bool:
+        return (
+            j + _F <= len(buf)
+            and buf[j] == PREAMBLE
+            and buf[j + 1] == BID_MASTER
+            and buf[j + 2] == MID_MTDATA
+            and buf[j + 3] == MTDATA_LEN
+            and (sum(buf[j + 1:j + _F]) & 0xFF) == 0
+        )
+
+    return valid_at
+
+
+def _stats(sc: _Scanner, frames: int, nbytes: int, pending: int = 0) -> dict:
+    return {
+        "frames": frames,
+        "bytes": nbytes,
+        "discarded": dict(sc.discarded),
+        "first_error_offset": sc.first_error_offset,
+        "other_messages": {f"0x{m:02X}": c for m, c in sorted(sc.other_messages.items())},
+        "pending": pending,
+    }
+
+
+class MTDataStreamDecoder:
+    """Streaming MTData decoder: feed(chunk) -> frames completed so far; finish() at the end.
+
+    Frames are Frame(offset, roll_deg, pitch_deg, yaw_deg); `stats` is a dict with frames,
+    bytes (fed so far), discarded {reason: count}, first_error_offset, other_messages and
+    pending (bytes held back waiting for more; 0 after finish()).
+    """
+
+    name = "mtdata"
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._base = 0            # absolute offset of _buf[0]
+        self._sc = _Scanner()
+        self._frames = 0
+        self._bytes = 0
+        self._done = False
+
+    def feed(self, chunk: bytes) -> list[Frame]:
+        if self._done:
+            raise RuntimeError("MTDataStreamDecoder.feed after finish()")
+        self._buf += chunk
+        self._bytes += len(chunk)
+        return self._run(final=False)
+
+    def finish(self) -> list[Frame]:
+        if self._done:
+            return []
+        frames = self._run(final=True)
+        self._done = True
+        return frames
+
+    def _run(self, final: bool) -> list[Frame]:
+        buf = self._buf
+        out: list = []
+        pos = self._sc.scan(buf, self._base, 0, len(buf), final, out, _valid_scalar(buf))
+        del buf[:pos]
+        self._base += pos
+        self._frames += len(out)
+        s = SCALE_1220
+        return [Frame(o, r / s, p / s, y / s) for o, r, p, y in out]
+
+    @property
+    def stats(self) -> dict:
+        return _stats(self._sc, self._frames, self._bytes, len(self._buf))
+
+
+@dataclass
+class DecodedBuffer:
+    """Result of decode_buffer: offsets[n] int64, codes[n, 3] int32 (roll, pitch, yaw 12.20)."""
+
+    offsets: np.ndarray
+    codes: np.ndarray
+    stats: dict
+
+    @property
+    def degrees(self) -> np.ndarray:
+        return self.codes.astype(np.float64) / SCALE_1220
+
+    def frames(self) -> list[Frame]:
+        d = self.degrees
+        return [Frame(int(o), float(r), float(p), float(y)) for o, (r, p, y) in zip(self.offsets, d)]
+
+
+def _valid_positions(a: np.ndarray) -> np.ndarray:
+    """Indices where a valid MTData frame starts (header bytes and checksum), sorted."""
+    n = a.size
+    if n < _F:
+        return np.empty(0, dtype=np.int64)
+    idx = np.flatnonzero(a[: n - _F + 1] == PREAMBLE)
+    if idx.size == 0:
+        return idx.astype(np.int64)
+    idx = idx[(a[idx + 1] == BID_MASTER) & (a[idx + 2] == MID_MTDATA) & (a[idx + 3] == MTDATA_LEN)]
+    if idx.size == 0:
+        return idx.astype(np.int64)
+    # sum of bytes 1..16 of each candidate; BID+MID+LEN = 0xFF+0x32+0x0C is constant
+    body = a[idx[:, None] + np.arange(4, _F)].astype(np.uint32).sum(axis=1)
+    ok = ((body + (BID_MASTER + MID_MTDATA + MTDATA_LEN)) & 0xFF) == 0
+    return idx[ok].astype(np.int64)
+
+
+def _greedy(v: np.ndarray) -> np.ndarray:
+    """Accept valid starts left to right, skipping any inside an accepted frame."""
+    if v.size < 2:
+        return v
+    d = np.diff(v)
+    if (d >= _F).all():
+        return v
+    keep = np.ones(v.size, dtype=bool)
+    close = np.flatnonzero(d < _F)           # v[k+1] overlaps v[k]
+    # walk only the clusters of overlapping starts; isolated starts are always accepted
+    k = 0
+    while k < close.size:
+        i = int(close[k])
+        last = i                              # accepted start of the cluster so far
+        j = i + 1
+        while j < v.size and v[j] - v[j - 1] < _F:
+            if v[j] - v[last] < _F:
+                keep[j] = False
+            else:
+                last = j
+            j += 1
+        while k < close.size and close[k] < j:
+            k += 1
+    return v[keep]
+
+
+def decode_buffer(data: bytes | bytearray | memoryview) -> DecodedBuffer:
+    """Vectorised decoder for a whole buffer: the same frames and counts as the streaming one."""
+    raw = bytes(data)
+    a = np.frombuffer(raw, dtype=np.uint8)
+    n = a.size
+    acc = _greedy(_valid_positions(a))
+    sc = _Scanner()
+    # bytes between accepted frames go through the scalar rules (no valid MTData start there)
+    starts = acc
+    ends = acc + _F
+    gap_a = np.concatenate(([0], ends))
+    gap_b = np.concatenate((starts, [n]))
+    gaps = np.flatnonzero(gap_b > gap_a)
+    extra: list = []
+    if gaps.size:
+        vset = set(_valid_positions(a).tolist())
+
+        def valid_at(j: int) -> bool:
+            return j in vset
+
+        for g in gaps:
+            ga, gb = int(gap_a[g]), int(gap_b[g])
+            sc.blame_end = 0                 # an accepted frame (or the start) precedes the gap
+            pos = sc.scan(raw, 0, ga, gb, True, extra, valid_at)
+            assert pos == gb, (pos, gb)
+        if extra:                            # cannot happen (see _Scanner notes), kept honest
+            raise AssertionError(f"scalar pass accepted frames the vector pass did not: {extra[:3]}")
+    if acc.size:
+        cols = acc[:, None] + np.arange(4, 16)
+        codes = a[cols].copy().view(">i4").reshape(-1, 3).astype(np.int32)
+    else:
+        codes = np.empty((0, 3), dtype=np.int32)
+    return DecodedBuffer(acc, codes, _stats(sc, int(acc.size), n))
