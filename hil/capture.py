@@ -511,8 +511,10 @@ def capture_main(argv: list[str]) -> int:
     try:
         for n in named:
             link = open_link(n.spec, reconnect=True)
-            if n.spec == "pty" or n.spec.startswith("pty"):
-                print(f"{n.name}: pty {link.path}", flush=True)
+            if not args.quiet:
+                where = f" on {link.path}" if link.kind == "pty" else ""
+                state = "" if link.connected else " (not connected yet: retrying)"
+                print(f"{n.name}: recording from {n.spec}{where}{state}", flush=True)
             writer.declare_stream(n.name, baud=link.baud, link=n.spec)
             links.append((n, link))
         counts = run_capture(writer, links, args.duration, quiet=args.quiet)

@@ -1,0 +1,568 @@
+"""The one link factory: every UART endpoint behind the same read / write / close.
+
+`open_link(spec)` understands (docs/hil.md, "Links"):
+
+    sim                      the simulated device (the board keeps its own model of it)
+    /dev/ttyUSB0:115200      a serial port by path, baud after the last colon (default 115200)
+    loop:// socket://h:p rfc2217://h:p spy://...   a pyserial URL (serial_for_url)
+    pty                      a pseudo-terminal made on demand; its slave path is `link.path`
+    tcp:HOST:PORT            a TCP client
+    tcpin:PORT, tcpin:HOST:PORT   a TCP server, loopback unless HOST says otherwise, one peer
+    capture:FILE[#STREAM[:DIRECTION]]   the bytes a capture recorded (default imu, to_board)
+
+Reads come in chunks (everything waiting, `read(in_waiting)`), never byte by byte (facts.md,
+"Serial links": ~118 MB/s against ~0.09 MB/s). A link that loses its peer (a USB adapter
+unplugged, the far end of a pty or socket closed) reports `link_lost`, and with reconnect=True
+tries again every `retry_s` and reports `link_restored`; nothing read before is affected.
+
+A pty and loop:// do not pace bytes at the baud rate: whoever writes imposes line timing
+(hil/pacing.py). `line_time_s(n)` gives the 8N1 time of n bytes at the link's baud.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import select
+import socket
+import time
+import tty
+from dataclasses import dataclass
+from pathlib import Path
+
+from quadhil.errors import InputError
+
+DEFAULT_BAUD = 115200
+BITS_PER_BYTE_8N1 = 10          # start + 8 data + stop
+
+
+def line_time_s(nbytes: int, baud: int = DEFAULT_BAUD) -> float:
+    """Seconds n bytes take on an 8N1 line (86.8 us a byte at 115200)."""
+    return nbytes * BITS_PER_BYTE_8N1 / baud
+
+
+class Link:
+    """Common behaviour: chunked reads, loss/restore events, reconnect."""
+
+    spec: str = ""
+    path: str | None = None
+    baud: int | None = DEFAULT_BAUD
+    kind: str = "link"
+
+    def __init__(self, *, reconnect: bool = False, retry_s: float = 0.2):
+        self.reconnect = reconnect
+        self.retry_s = retry_s
+        self.connected = False
+        self.lost_count = 0
+        self.lost_events: list[tuple[int, str, str]] = []   # (host monotonic ns, event, detail)
+        self._next_try = 0.0
+        self.bytes_in = 0
+        self.bytes_out = 0
+
+    # subclasses: _open() -> None (raise OSError on failure), _read_ready() -> bytes,
+    # _write(data) -> int, _fileno() -> int | None, _close() -> None
+
+    def _lost(self, why: str) -> None:
+        if self.connected:
+            self.connected = False
+            self.lost_count += 1
+            self.lost_events.append((time.monotonic_ns(), "link_lost", why))
+        try:
+            self._close()
+        except OSError:
+            pass
+        if not self.reconnect:
+            raise LinkLost(f"{self.spec}: {why}")
+        self._next_try = time.monotonic() + self.retry_s
+
+    def _try_reconnect(self) -> None:
+        if time.monotonic() < self._next_try:
+            return
+        try:
+            self._open()
+        except (OSError, LinkLost) as exc:
+            self._next_try = time.monotonic() + self.retry_s
+            _ = exc
+            return
+        self.connected = True
+        self.lost_events.append((time.monotonic_ns(), "link_restored", self.describe()))
+
+    def take_events(self) -> list[tuple[int, str, str]]:
+        ev, self.lost_events = self.lost_events, []
+        return ev
+
+    def read(self, timeout: float = 0.0) -> bytes:
+        """Every byte waiting now; wait up to `timeout` s for the first. b"" if none."""
+        if not self.connected:
+            self._try_reconnect()
+            if not self.connected:
+                if timeout:
+                    time.sleep(min(timeout, self.retry_s))
+                return b""
+        fd = self._fileno()
+        if timeout and fd is not None and not self._pending():
+            try:
+                r, _, _ = select.select([fd], [], [], timeout)
+            except (OSError, ValueError):
+                r = [fd]
+            if not r:
+                return b""
+        try:
+            data = self._read_ready()
+        except (OSError, LinkLost) as exc:
+            self._lost(str(exc))
+            return b""
+        self.bytes_in += len(data)
+        return data
+
+    def write(self, data: bytes) -> int:
+        """Write all of data (blocking until the OS took it). Returns len(data), or 0 while down."""
+        if not self.connected:
+            self._try_reconnect()
+            if not self.connected:
+                return 0
+        try:
+            n = self._write(bytes(data))
+        except (OSError, LinkLost) as exc:
+            self._lost(str(exc))
+            return 0
+        self.bytes_out += n
+        return n
+
+    def fileno(self) -> int | None:
+        return self._fileno() if self.connected else None
+
+    def _pending(self) -> bool:
+        return False
+
+    def describe(self) -> str:
+        return self.spec + (f" ({self.path})" if self.path and self.path != self.spec else "")
+
+    def close(self) -> None:
+        try:
+            self._close()
+        except OSError:
+            pass
+        self.connected = False
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class LinkLost(Exception):
+    """The peer of a link went away and the link was opened without reconnect."""
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+class SerialLink(Link):
+    """A serial port by path, or a pyserial URL; the pyserial object is `.port`."""
+
+    kind = "serial"
+
+    def __init__(self, spec: str, target: str, baud: int, *, url: bool, **kw):
+        super().__init__(**kw)
+        self.spec, self.path, self.baud, self._url = spec, target, baud, url
+        self.port = None
+        self._open()
+        self.connected = True
+
+    def _open(self) -> None:
+        import serial
+
+        try:
+            if self._url:
+                self.port = serial.serial_for_url(self.path, baudrate=self.baud, timeout=0, write_timeout=2)
+            else:
+                self.port = serial.Serial(self.path, baudrate=self.baud, timeout=0, write_timeout=2)
+                _low_latency(self.port)
+        except (serial.SerialException, ValueError) as exc:
+            raise OSError(str(exc)) from None
+
+    def _pending(self) -> bool:
+        try:
+            return bool(self.port.in_waiting)
+        except Exception:
+            return False
+
+    def _read_ready(self) -> bytes:
+        import serial
+
+        try:
+            n = self.port.in_waiting
+            fd = self._fileno()
+            if not n and fd is not None:
+                # readable with nothing waiting = hang-up: reading 1 byte raises and says so
+                r, _, _ = select.select([fd], [], [], 0)
+                n = 1 if r else 0
+            return self.port.read(n) if n else b""
+        except serial.SerialException as exc:
+            raise OSError(str(exc)) from None
+
+    def _write(self, data: bytes) -> int:
+        import serial
+
+        try:
+            n = self.port.write(data)
+            return len(data) if n is None else n
+        except (serial.SerialException, serial.SerialTimeoutException) as exc:
+            raise OSError(str(exc)) from None
+
+    def _fileno(self) -> int | None:
+        try:
+            return self.port.fileno()
+        except Exception:
+            return None
+
+    def _close(self) -> None:
+        if self.port is not None:
+            self.port.close()
+            self.port = None
+
+
+def _low_latency(port) -> None:
+    """FTDI adapters hold bytes for 16 ms unless asked not to (facts.md)."""
+    try:
+        port.set_low_latency_mode(True)
+    except Exception:
+        pass  # a pty or a driver without ASYNC_LOW_LATENCY: nothing to set
+
+
+class PtyLink(Link):
+    """A pseudo-terminal made on demand: we hold the master, the peer opens `path` (the slave).
+
+    The slave end is kept open by us too, so a peer may come and go (a tool restarted) without
+    the pty vanishing; raw mode, no echo, so bytes pass unchanged.
+    """
+
+    kind = "pty"
+
+    def __init__(self, spec: str = "pty", **kw):
+        super().__init__(**kw)
+        self.spec = spec
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        tty.setraw(self.master)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        self.baud = DEFAULT_BAUD
+        self.connected = True
+
+    def _open(self) -> None:
+        raise OSError("a pty made here cannot be reopened")
+
+    def _read_ready(self) -> bytes:
+        out = bytearray()
+        while True:
+            try:
+                chunk = os.read(self.master, 65536)
+            except BlockingIOError:
+                break
+            except OSError as exc:
+                if exc.errno == errno.EIO:     # no peer has the slave open: nothing to read
+                    break
+                raise
+            if not chunk:
+                break
+            out += chunk
+        return bytes(out)
+
+    def _write(self, data: bytes) -> int:
+        view = memoryview(data)
+        deadline = time.monotonic() + 2.0
+        while view:
+            try:
+                n = os.write(self.master, view)
+                view = view[n:]
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise OSError("pty write blocked for 2 s: nobody reads the other end")
+                select.select([], [self.master], [], 0.01)
+        return len(data)
+
+    def _fileno(self) -> int | None:
+        return self.master
+
+    def _close(self) -> None:
+        for fd in (self.master, self.slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self.master = self.slave = -1
+
+
+class TcpLink(Link):
+    """A TCP client (tcp:HOST:PORT) or a one-peer server (tcpin:[HOST:]PORT, loopback default)."""
+
+    kind = "tcp"
+
+    def __init__(self, spec: str, host: str, port: int, *, listen: bool, **kw):
+        super().__init__(**kw)
+        self.spec, self.host, self.tcp_port, self.listen = spec, host, port, listen
+        self.baud = None
+        self.sock: socket.socket | None = None
+        self.server: socket.socket | None = None
+        if listen:
+            self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                self.server.bind((host, port))
+            except OSError as exc:
+                raise InputError(f"cannot listen on {host}:{port}: {exc.strerror}", where=spec) from None
+            self.server.listen(1)
+            self.server.setblocking(False)
+            self.tcp_port = self.server.getsockname()[1]
+            self.path = f"{host}:{self.tcp_port}"
+            self.reconnect = True       # a server waits for its peer: not connected until then
+            self.retry_s = min(self.retry_s, 0.05)
+            self.connected = False
+        else:
+            self.path = f"{host}:{port}"
+            self._open()
+            self.connected = True
+
+    def _open(self) -> None:
+        if self.listen:
+            try:
+                conn, _ = self.server.accept()
+            except BlockingIOError:
+                raise OSError("no peer yet") from None
+            self.sock = conn
+        else:
+            self.sock = socket.create_connection((self.host, self.tcp_port), timeout=2)
+        self.sock.setblocking(False)
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+    def wait_peer(self, timeout: float) -> bool:
+        """Block until a peer connected (server) or timeout."""
+        t_end = time.monotonic() + timeout
+        while not self.connected and time.monotonic() < t_end:
+            select.select([self.server], [], [], 0.05)
+            self._next_try = 0
+            self._try_reconnect()
+        return self.connected
+
+    def _read_ready(self) -> bytes:
+        out = bytearray()
+        while True:
+            try:
+                chunk = self.sock.recv(65536)
+            except BlockingIOError:
+                break
+            if not chunk:
+                if out:
+                    break
+                raise OSError("peer closed the connection")
+            out += chunk
+        return bytes(out)
+
+    def _write(self, data: bytes) -> int:
+        self.sock.setblocking(True)
+        self.sock.settimeout(2)
+        try:
+            self.sock.sendall(data)
+        finally:
+            self.sock.setblocking(False)
+        return len(data)
+
+    def _fileno(self) -> int | None:
+        return self.sock.fileno() if self.sock else None
+
+    def _close(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+    def close(self) -> None:
+        super().close()
+        if self.server is not None:
+            self.server.close()
+            self.server = None
+
+
+class CaptureLink(Link):
+    """The bytes one stream of a capture recorded, handed out as reads.
+
+    With speed > 0 a byte becomes readable when its recorded time (relative to the first byte)
+    has passed on the wall clock divided by speed; with speed 0 everything is readable at once.
+    Writes are accepted and dropped (a recording does not listen). `records` keeps the timed
+    records for code on virtual time (replay).
+    """
+
+    kind = "capture"
+
+    def __init__(self, spec: str, path: str, stream: str, direction: str, *, speed: float = 0.0, **kw):
+        super().__init__(**kw)
+        from hil.capture import read_capture
+
+        self.spec, self.path, self.speed = spec, path, speed
+        self.capture = read_capture(path)
+        self.records = self.capture.stream_records(stream, direction)
+        b = self.capture.streams.get(stream, {}).get("baud")
+        self.baud = int(b) if b else None
+        self._i = 0
+        self._t0 = time.monotonic()
+        self.connected = True
+
+    def _open(self) -> None:
+        raise OSError("a capture does not reconnect")
+
+    def _pending(self) -> bool:
+        return self._i < len(self.records)
+
+    @property
+    def exhausted(self) -> bool:
+        return self._i >= len(self.records)
+
+    def _read_ready(self) -> bytes:
+        recs = self.records
+        if self._i >= len(recs):
+            return b""
+        out = bytearray()
+        if self.speed <= 0:
+            limit = None
+        else:
+            limit = self.capture.seconds(recs[0].t) + (time.monotonic() - self._t0) * self.speed
+        while self._i < len(recs):
+            r = recs[self._i]
+            if limit is not None and self.capture.seconds(r.t) > limit:
+                break
+            out += r.data
+            self._i += 1
+        return bytes(out)
+
+    def _write(self, data: bytes) -> int:
+        return len(data)
+
+    def _fileno(self) -> int | None:
+        return None
+
+    def _close(self) -> None:
+        pass
+
+
+class SimLink(Link):
+    """`sim`: the endpoint stays the simulated device inside the emulator (nothing external)."""
+
+    kind = "sim"
+
+    def __init__(self, spec: str = "sim", **kw):
+        super().__init__(**kw)
+        self.spec = spec
+        self.connected = True
+
+    def _read_ready(self) -> bytes:
+        return b""
+
+    def _write(self, data: bytes) -> int:
+        return len(data)
+
+    def _fileno(self) -> int | None:
+        return None
+
+    def _close(self) -> None:
+        pass
+
+    def _open(self) -> None:
+        pass
+
+
+# ---------------------------------------------------------------------------------------------
+
+PYSERIAL_URL_SCHEMES = ("loop://", "socket://", "rfc2217://", "spy://", "alt://", "hwgrep://", "cp2110://")
+
+
+def open_link(spec: str, *, reconnect: bool = False, retry_s: float = 0.2, baud: int | None = None,
+              speed: float = 0.0) -> Link:
+    """Open one UART endpoint (see the module docstring for the forms of spec)."""
+    spec = spec.strip()
+    kw = {"reconnect": reconnect, "retry_s": retry_s}
+    if not spec:
+        raise InputError("empty link spec", where="link")
+    if spec == "sim":
+        return SimLink(spec, **kw)
+    if spec == "pty":
+        return PtyLink(spec, **kw)
+    if spec.startswith(PYSERIAL_URL_SCHEMES):
+        target, b = spec, baud or DEFAULT_BAUD
+        try:
+            return SerialLink(spec, target, b, url=True, **kw)
+        except OSError as exc:
+            raise InputError(f"cannot open: {exc}", where=spec) from None
+    if spec.startswith("tcpin:"):
+        rest = spec[len("tcpin:"):]
+        host, _, port = rest.rpartition(":")
+        return TcpLink(spec, host or "127.0.0.1", _port(port, spec), listen=True, **kw)
+    if spec.startswith("tcp:"):
+        host, _, port = spec[len("tcp:"):].rpartition(":")
+        if not host:
+            raise InputError("expected tcp:HOST:PORT", where=spec)
+        try:
+            return TcpLink(spec, host, _port(port, spec), listen=False, **kw)
+        except OSError as exc:
+            raise InputError(f"cannot connect: {exc.strerror or exc}", where=spec) from None
+    if spec.startswith("capture:"):
+        rest = spec[len("capture:"):]
+        path, _, sel = rest.partition("#")
+        stream, _, direction = sel.partition(":")
+        return CaptureLink(spec, path, stream or "imu", direction or "to_board", speed=speed, **kw)
+    # a serial port by path, baud after the last colon
+    path, b = spec, baud or DEFAULT_BAUD
+    head, sep, tail = spec.rpartition(":")
+    if sep and tail.isdigit():
+        path, b = head, int(tail)
+    elif "," in spec:                        # the pymavlink spelling /dev/ttyUSB0,115200
+        head, _, tail = spec.rpartition(",")
+        if tail.isdigit():
+            path, b = head, int(tail)
+    if not (path.startswith("/") or path.startswith(".") or path.upper().startswith("COM") or Path(path).exists()):
+        raise InputError("not a link: expected sim, pty, a device path[:baud], a pyserial URL, "
+                         "tcp:HOST:PORT, tcpin:[HOST:]PORT or capture:FILE[#stream]", where=spec)
+    try:
+        return SerialLink(spec, path, b, url=False, **kw)
+    except OSError as exc:
+        if reconnect:
+            # a USB adapter not plugged in yet: come up disconnected and keep trying
+            link = SerialLink.__new__(SerialLink)
+            Link.__init__(link, **kw)
+            link.spec, link.path, link.baud, link._url, link.port = spec, path, b, False, None
+            link.lost_events.append((time.monotonic_ns(), "link_lost", str(exc)))
+            link._next_try = time.monotonic() + retry_s
+            return link
+        raise InputError(f"cannot open: {exc}", where=spec) from None
+
+
+def _port(text: str, spec: str) -> int:
+    if not text.isdigit() or not 0 <= int(text) < 65536:
+        raise InputError(f"bad TCP port {text!r}", where=spec)
+    return int(text)
+
+
+@dataclass(frozen=True)
+class NamedLink:
+    name: str
+    direction: str
+    spec: str
+
+
+def parse_named_link(text: str) -> NamedLink:
+    """NAME[:DIRECTION]=SPEC, e.g. imu=/dev/ttyUSB0:115200 or mag:to_board=pty."""
+    from hil.capture import KNOWN_STREAMS, DIRECTIONS
+
+    name, sep, spec = text.partition("=")
+    if not sep or not name or not spec:
+        raise InputError("expected NAME=SPEC, e.g. imu=/dev/ttyUSB0:115200", where=text)
+    name, _, direction = name.partition(":")
+    if direction:
+        if direction not in DIRECTIONS.values():
+            raise InputError(f"direction must be to_board or from_board, not {direction!r}", where=text)
+    elif name in KNOWN_STREAMS:
+        direction = DIRECTIONS[KNOWN_STREAMS[name]]
+    else:
+        raise InputError(f"unknown stream {name!r}: say NAME:to_board=... or NAME:from_board=...", where=text)
+    return NamedLink(name, direction, spec)
