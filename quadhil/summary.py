@@ -1,0 +1,241 @@
+"""The thesis's error figures for one flight: per axis, per segment, static and tracking.
+
+Definitions (docs/run-output.md, the contract for summary.json):
+- error = task - sensor, as the thesis defines e (eq. 4.6) and plots it (figs. 10.6-10.9):
+  roll, pitch: the reference minus the IMU's reported angle; yaw: the yaw task (the integral of
+  the yaw-rate reference the firmware keeps, ch. 4.2) minus the IMU yaw, wrapped to +-180 deg;
+  height: the height reference minus the firmware's height estimate from SONAR and IR (the
+  "height sensors" of fig. 10.9). The same figures against the simulator's truth are reported
+  beside them ("truth"), since a user of an emulator can see what the thesis could not.
+- the windows come from the scenario (quadhil.scenario.windows): static = the task held,
+  tracking = the task moving, both starting settle_s after a reference step.
+- a window's figure is max |error| over its samples ("always lower than one degree", ch. 10),
+  with mean, RMS and the 95th percentile of |error| beside it.
+The thesis limits: roll and pitch static < 1 deg, yaw static < 2 deg, yaw tracking < 4 deg,
+height static holding <= 0.2 m: about 2 cm ("lower than two centimeters", ch. 10).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from quadhil.scenario import Scenario, Window, windows
+
+AXES = ("roll", "pitch", "yaw", "height")
+UNITS = {"roll": "deg", "pitch": "deg", "yaw": "deg", "height": "m"}
+LOW_HOVER_MAX_M = 0.20  # thesis ch. 10: "in most of the tests the height was kept lower than 20 cm"
+
+# (figure name, axis, kind, limit, how the thesis words it)
+THESIS_FIGURES = (
+    ("roll_static_deg", "roll", "static", 1.0, "roll error in static hover always lower than 1 deg (fig. 10.6)"),
+    ("pitch_static_deg", "pitch", "static", 1.0, "pitch error in static hover always lower than 1 deg (fig. 10.7)"),
+    ("yaw_static_deg", "yaw", "static", 2.0, "yaw error in static conditions always lower than 2 deg (fig. 10.8)"),
+    ("yaw_tracking_deg", "yaw", "tracking", 4.0, "yaw error in dynamic tracking kept under 4 deg (fig. 10.8)"),
+    ("height_low_static_m", "height", "static", 0.02,
+     "height error in static conditions lower than 2 cm, holding about 10 cm (fig. 10.9)"),
+)
+
+
+def wrap_deg(a: np.ndarray) -> np.ndarray:
+    """Wrap to [-180, 180): the FOLDER of thesis ch. 4.2."""
+    return (np.asarray(a, dtype=np.float64) + 180.0) % 360.0 - 180.0
+
+
+def yaw_task_deg(flight: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The yaw task: the firmware's own (column ref_yaw_deg) when the flight has it, else the
+    yaw-rate reference integrated as the firmware does (psi_d += rate * dt each cycle, ch. 4.2),
+    starting from the first IMU yaw."""
+    if "ref_yaw_deg" in flight and np.all(np.isfinite(flight["ref_yaw_deg"])):
+        return np.asarray(flight["ref_yaw_deg"], dtype=np.float64)
+    t = np.asarray(flight["t_s"], dtype=np.float64)
+    rate = np.asarray(flight["ref_yaw_rate_dps"], dtype=np.float64)
+    dt = np.diff(t, prepend=t[0])
+    return wrap_deg(flight["yaw_deg"][0] + np.cumsum(rate * dt))
+
+
+def sensor_height_m(flight: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The height the firmware flew on: its estimate (height_est_m) when recorded, else the
+    SONAR and IR samples made vertical (x cos(phi) cos(theta), facts.md), averaged where both
+    sampled and held between samples."""
+    if "height_est_m" in flight and np.any(np.isfinite(flight["height_est_m"])):
+        return np.asarray(flight["height_est_m"], dtype=np.float64)
+    tilt = np.cos(np.radians(flight["roll_deg"])) * np.cos(np.radians(flight["pitch_deg"]))
+    samples = np.vstack([flight["height_sonar_m"], flight["height_ir_m"]]) * tilt
+    with np.errstate(invalid="ignore"):
+        counts = np.sum(np.isfinite(samples), axis=0)
+        h = np.where(counts > 0, np.nansum(samples, axis=0) / np.maximum(counts, 1), np.nan)
+    return _hold_last(h)
+
+
+def _hold_last(x: np.ndarray) -> np.ndarray:
+    idx = np.where(np.isfinite(x), np.arange(len(x)), 0)
+    np.maximum.accumulate(idx, out=idx)
+    out = x[idx]
+    return out
+
+
+def errors(flight: Mapping[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
+    """Per-row error of every axis: {"sensor": {axis: e}, "truth": {axis: e}} (task - measured).
+
+    Truth errors are present only for the axes whose truth columns the flight carries."""
+    task = {
+        "roll": np.asarray(flight["ref_roll_deg"], dtype=np.float64),
+        "pitch": np.asarray(flight["ref_pitch_deg"], dtype=np.float64),
+        "yaw": yaw_task_deg(flight),
+        "height": np.asarray(flight["ref_height_m"], dtype=np.float64),
+    }
+    sensor = {
+        "roll": task["roll"] - flight["roll_deg"],
+        "pitch": task["pitch"] - flight["pitch_deg"],
+        "yaw": wrap_deg(task["yaw"] - flight["yaw_deg"]),
+        "height": task["height"] - sensor_height_m(flight),
+    }
+    truth: dict[str, np.ndarray] = {}
+    if "roll_true_deg" in flight:
+        truth["roll"] = task["roll"] - flight["roll_true_deg"]
+    if "pitch_true_deg" in flight:
+        truth["pitch"] = task["pitch"] - flight["pitch_true_deg"]
+    if "yaw_true_deg" in flight:
+        truth["yaw"] = wrap_deg(task["yaw"] - flight["yaw_true_deg"])
+    if "z_m" in flight:
+        truth["height"] = task["height"] - flight["z_m"]
+    return {"task": task, "sensor": sensor, "truth": truth}
+
+
+def stats(e: np.ndarray) -> dict[str, float | int]:
+    """mean, RMS, max |e|, 95th percentile of |e| of the finite samples."""
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        return {"n": 0, "mean": None, "rms": None, "max_abs": None, "p95_abs": None}
+    a = np.abs(e)
+    return {
+        "n": int(e.size),
+        "mean": float(np.mean(e)),
+        "rms": float(math.sqrt(float(np.mean(e * e)))),
+        "max_abs": float(np.max(a)),
+        "p95_abs": float(np.percentile(a, 95)),
+    }
+
+
+def _mask(t: np.ndarray, w: Window) -> np.ndarray:
+    return (t >= w.t0_s - 1e-9) & (t < w.t1_s - 1e-9)
+
+
+def window_figures(flight: Mapping[str, np.ndarray], wins: list[Window]) -> list[dict[str, Any]]:
+    """One entry per window: where it is, what it asked, and its sensor and truth statistics."""
+    t = np.asarray(flight["t_s"], dtype=np.float64)
+    errs = errors(flight)
+    out = []
+    for w in wins:
+        m = _mask(t, w)
+        entry: dict[str, Any] = {
+            "segment": w.segment, "label": w.label, "axis": w.axis, "kind": w.kind,
+            "t0_s": round(w.t0_s, 6), "t1_s": round(w.t1_s, 6), "unit": UNITS[w.axis],
+            ("ref_rate_dps" if w.axis == "yaw" else "ref"): w.ref,
+            "sensor": stats(errs["sensor"][w.axis][m]),
+        }
+        if w.axis in errs["truth"]:
+            entry["truth"] = stats(errs["truth"][w.axis][m])
+        out.append(entry)
+    return out
+
+
+def _worst(entries: list[dict], source: str) -> tuple[float | None, dict | None]:
+    best = None
+    best_e = None
+    for e in entries:
+        v = e.get(source, {}).get("max_abs")
+        if v is not None and (best is None or v > best):
+            best, best_e = v, e
+    return best, best_e
+
+
+def thesis_figures(entries: list[dict]) -> dict[str, Any]:
+    """The five figures of thesis ch. 10, each the worst window's max |error|, with its limit."""
+    out: dict[str, Any] = {}
+    for name, axis, kind, limit, text in THESIS_FIGURES:
+        sel = [e for e in entries if e["axis"] == axis and e["kind"] == kind]
+        if axis == "height":
+            sel = [e for e in sel if e["ref"] <= LOW_HOVER_MAX_M]
+        v, where = _worst(sel, "sensor")
+        vt, _ = _worst(sel, "truth")
+        out[name] = {
+            "value": v,
+            "limit": limit,
+            "pass": None if v is None else bool(v < limit),
+            "truth_value": vt,
+            "windows": len(sel),
+            "worst_window": None if where is None else f"{where['label']} [{where['t0_s']:g}, {where['t1_s']:g}) s",
+            "thesis": text,
+        }
+    return out
+
+
+def summarize(
+    flight: Mapping[str, np.ndarray],
+    scenario: Scenario,
+    *,
+    counters: Mapping[str, Any] | None = None,
+    timing: Mapping[str, Any] | None = None,
+    run: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The summary.json of a run (docs/run-output.md)."""
+    t = np.asarray(flight["t_s"], dtype=np.float64)
+    wins = windows(scenario, duration_s=float(t[-1]) + 0.01 if t.size else 0.0)
+    entries = window_figures(flight, wins)
+    per_axis: dict[str, Any] = {}
+    errs = errors(flight)
+    for axis in AXES:
+        per_axis[axis] = {"unit": UNITS[axis]}
+        for kind in ("static", "tracking"):
+            sel = [w for w in wins if w.axis == axis and w.kind == kind]
+            if not sel:
+                continue
+            m = np.zeros(t.shape, dtype=bool)
+            for w in sel:
+                m |= _mask(t, w)
+            per_axis[axis][kind] = {"sensor": stats(errs["sensor"][axis][m])}
+            if axis in errs["truth"]:
+                per_axis[axis][kind]["truth"] = stats(errs["truth"][axis][m])
+    dt = np.diff(t)
+    rows = {
+        "rows": int(t.size),
+        "duration_s": float(t[-1] - t[0] + (dt[-1] if dt.size else 0.0)) if t.size else 0.0,
+        "row_period_ms": stats(dt * 1e3) if dt.size else None,
+    }
+    out: dict[str, Any] = {
+        "scenario": scenario.name,
+        "thesis_figures": thesis_figures(entries),
+        "axes": per_axis,
+        "windows": entries,
+        "segments": [
+            {"index": k, "label": s.label, "t0_s": s.t0_s, "t1_s": s.t1_s,
+             "kind": "transient" if s.transient else "flight", "settle_s": s.settle_s}
+            for k, s in enumerate(scenario.segments)
+        ],
+        "flight": rows,
+    }
+    if timing is not None:
+        out["timing"] = dict(timing)
+    if counters is not None:
+        out["counters"] = dict(counters)
+    if run is not None:
+        out["run"] = dict(run)
+    return out
+
+
+def figure_lines(summary: Mapping[str, Any]) -> list[str]:
+    """The thesis figures as short lines for the terminal."""
+    lines = []
+    for name, f in summary["thesis_figures"].items():
+        unit = "m" if name.endswith("_m") else "deg"
+        if f["value"] is None:
+            lines.append(f"  {name:<22} no window in this scenario")
+            continue
+        mark = "ok  " if f["pass"] else "MISS"
+        truth = "" if f["truth_value"] is None else f"  (truth {f['truth_value']:.4g} {unit})"
+        lines.append(f"  {mark} {name:<22} {f['value']:.4g} {unit} < {f['limit']:g}{truth}")
+    return lines
