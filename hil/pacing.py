@@ -1,0 +1,109 @@
+"""Real-time pacing: virtual time locked to the wall clock, at a speed factor.
+
+Inside the model time is integer MCLK cycles and the wall clock never appears (design.md). At the
+edge, when a real link is attached, the run must not outpace the board or tool on the other end:
+`Pacer.wait_until(v_s)` holds the caller until wall time reaches `anchor + v_s / speed`.
+
+- **Drift correction.** Every target is computed from the one anchor, never from the previous
+  sleep, so sleep errors do not accumulate: the long-run rate is exact.
+- **Lateness and jitter.** For every deadline, lateness = wall time when the wait returned minus
+  the target (>= 0 when on time up to the OS wake-up; large when the caller's own work overran).
+  `stats()` reports count, mean, p50, p99, max and the standard deviation (jitter).
+- **Falling behind.** If the caller is later than `max_lag_s` (the PC was busy), the anchor is
+  moved ("slip"), so the run does not burst to catch up; slips are counted and reported.
+- `speed` 1 = real time, 0.5 = half speed, 0 = as fast as possible (no waiting at all).
+
+Sleeping: `time.sleep` to within `spin_s` of the target, then a short busy-wait, so deadlines
+are met to tens of microseconds on an idle Linux host rather than to the ~1 ms timer slack.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Pacer:
+    speed: float = 1.0
+    max_lag_s: float = 0.2            # later than this: re-anchor instead of bursting
+    spin_s: float = 0.0015            # busy-wait the last 1.5 ms before a deadline
+    clock: object = time.perf_counter  # a monotonic clock in s (perf_counter: ns resolution)
+    _anchor_wall: float | None = None
+    _anchor_v: float = 0.0
+    lateness_s: list[float] = field(default_factory=list)
+    slips: int = 0
+    slipped_s: float = 0.0
+
+    @property
+    def realtime(self) -> bool:
+        return self.speed > 0
+
+    def start(self, v_s: float = 0.0) -> None:
+        """Anchor virtual time v_s at now."""
+        self._anchor_wall = self.clock()
+        self._anchor_v = v_s
+
+    def target(self, v_s: float) -> float:
+        """Wall time (of `clock`) at which virtual time v_s is due."""
+        if self._anchor_wall is None:
+            self.start(v_s)
+        return self._anchor_wall + (v_s - self._anchor_v) / self.speed
+
+    def wait_until(self, v_s: float, *, record: bool = True) -> float:
+        """Block until virtual time v_s is due; return its lateness in s (0 if speed is 0)."""
+        if self.speed <= 0:
+            return 0.0
+        tgt = self.target(v_s)
+        now = self.clock()
+        if tgt - now > self.spin_s:
+            time.sleep(tgt - now - self.spin_s)
+        while True:
+            now = self.clock()
+            if now >= tgt:
+                break
+        late = now - tgt
+        if late > self.max_lag_s:
+            # behind by more than we may catch up in a burst: slip the anchor, count it
+            self.slips += 1
+            self.slipped_s += late
+            self._anchor_wall += late
+        if record:
+            self.lateness_s.append(late)
+        return late
+
+    def lateness_at(self, v_s: float) -> float:
+        """How late the caller is for virtual time v_s right now (no waiting)."""
+        if self.speed <= 0:
+            return 0.0
+        return self.clock() - self.target(v_s)
+
+    def stats(self) -> dict:
+        return lateness_stats(self.lateness_s) | {"speed": self.speed, "slips": self.slips,
+                                                   "slipped_s": round(self.slipped_s, 6)}
+
+
+def lateness_stats(late_s) -> dict:
+    """Summary of a list of lateness values in seconds, reported in ms."""
+    a = np.asarray(late_s, dtype=float)
+    if a.size == 0:
+        return {"deadlines": 0}
+    return {
+        "deadlines": int(a.size),
+        "lateness_mean_ms": round(float(a.mean()) * 1e3, 4),
+        "lateness_p50_ms": round(float(np.percentile(a, 50)) * 1e3, 4),
+        "lateness_p99_ms": round(float(np.percentile(a, 99)) * 1e3, 4),
+        "lateness_max_ms": round(float(a.max()) * 1e3, 4),
+        "jitter_std_ms": round(float(a.std()) * 1e3, 4),
+    }
+
+
+def add_speed_argument(parser, default: float | None = None) -> None:
+    """The --speed option every run takes (docs/hil.md)."""
+    parser.add_argument(
+        "--speed", type=float, default=default,
+        help="virtual seconds per wall second: 1 real time, 0.5 half speed, 0 as fast as possible "
+        "(default: 1 when a real link or ground station is attached, else 0)",
+    )

@@ -1,0 +1,55 @@
+"""Pacing: virtual time locked to the wall clock, without drift, at any speed."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from hil.pacing import Pacer
+
+
+@pytest.mark.parametrize("speed", [1.0, 0.5, 2.0])
+def test_virtual_time_runs_at_the_speed_factor_without_drift(speed):
+    p = Pacer(speed=speed)
+    t0 = time.perf_counter()
+    p.start(0.0)
+    for k in range(1, 41):                      # 40 IMU periods of 10 ms
+        time.sleep(0.002)                       # the caller's own work between deadlines
+        p.wait_until(k * 0.010)
+    wall = time.perf_counter() - t0
+    assert wall == pytest.approx(0.4 / speed, rel=0.03)
+    s = p.stats()
+    assert s["deadlines"] == 40 and s["slips"] == 0
+    assert s["lateness_p99_ms"] < 5.0           # measured ~0.01 ms on an idle host
+
+
+def test_sleep_errors_do_not_accumulate():
+    # deadlines every 1 ms: each sleep has ~50 us of OS error; with a fixed anchor it never adds up
+    p = Pacer(speed=1.0)
+    t0 = time.perf_counter()
+    p.start(0.0)
+    for k in range(1, 301):
+        p.wait_until(k * 0.001)
+    assert time.perf_counter() - t0 == pytest.approx(0.300, abs=0.004)
+
+
+def test_a_stall_slips_the_anchor_instead_of_bursting():
+    p = Pacer(speed=1.0, max_lag_s=0.05)
+    p.start(0.0)
+    p.wait_until(0.01)
+    time.sleep(0.15)                            # the PC was busy for 150 ms
+    late = p.wait_until(0.02)
+    assert late > 0.1 and p.slips == 1
+    # afterwards the deadlines are paced again, not all due at once
+    t = time.perf_counter()
+    p.wait_until(0.05)
+    assert time.perf_counter() - t == pytest.approx(0.03, abs=0.005)
+
+
+def test_speed_zero_never_waits():
+    p = Pacer(speed=0.0)
+    t = time.perf_counter()
+    for k in range(1000):
+        p.wait_until(k * 1.0)
+    assert time.perf_counter() - t < 0.05
