@@ -1,0 +1,79 @@
+"""quadhil view: the cross frame is placed with the thesis's axes and signs; files are written."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from quadhil.cli import main
+from quadhil.scenario import load_scenario
+from quadhil.tables import write_table
+from quadhil.view import ARM_M, rotation, rotor_centres
+from tests.quadhil.test_summary_figures import synthetic_flight
+
+
+def test_level_frame_puts_motor_1_in_front_and_4_on_the_left():
+    c = rotor_centres((1.0, 2.0, 0.5), 0.0, 0.0, 0.0)
+    assert c[0] == pytest.approx([1.0 + ARM_M, 2.0, 0.5])   # 1 front (+x)
+    assert c[1] == pytest.approx([1.0, 2.0 - ARM_M, 0.5])   # 2 right (-y)
+    assert c[2] == pytest.approx([1.0 - ARM_M, 2.0, 0.5])   # 3 rear
+    assert c[3] == pytest.approx([1.0, 2.0 + ARM_M, 0.5])   # 4 left (+y)
+
+
+def test_positive_roll_lifts_the_left_rotor_and_positive_pitch_lowers_the_front():
+    # U2 = l b (w4^2 - w2^2) > 0 rolls positive: the left rotor (4) rises (thesis eq. 3.21)
+    c = rotor_centres((0, 0, 0), math.radians(10), 0.0, 0.0)
+    assert c[3][2] > 0 > c[1][2]
+    # U3 = l b (w3^2 - w1^2) > 0 pitches positive: the rear rises, the front (1) drops
+    c = rotor_centres((0, 0, 0), 0.0, math.radians(10), 0.0)
+    assert c[0][2] < 0 < c[2][2]
+    # yaw +90 deg (about z up) turns the nose to the left (+y)
+    c = rotor_centres((0, 0, 0), 0.0, 0.0, math.radians(90))
+    assert c[0] == pytest.approx([0.0, ARM_M, 0.0], abs=1e-12)
+
+
+def test_rotation_is_zyx_and_orthonormal():
+    R = rotation(0.3, -0.2, 1.1)
+    assert R @ R.T == pytest.approx(np.eye(3), abs=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    def Rx(a): return np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    def Ry(a): return np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+    def Rz(a): return np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    assert R == pytest.approx(Rz(1.1) @ Ry(-0.2) @ Rx(0.3), abs=1e-12)
+
+
+def _flight_dir(tmp_path, seconds=2.0):
+    sc = load_scenario("takeoff-landing")
+    f = synthetic_flight(sc)
+    keep = f["t_s"] < seconds
+    f = {k: v[keep] for k, v in f.items()}
+    f["x_m"] = np.linspace(0, 0.4, keep.sum())
+    write_table(tmp_path / "flight.csv", f)
+    return tmp_path
+
+
+def test_view_writes_an_animated_gif_and_a_still(tmp_path, capsys):
+    d = _flight_dir(tmp_path)
+    assert main(["view", str(d), "--fps", "5", "--speed", "1"]) == 0
+    gif = Image.open(d / "view.gif")
+    assert gif.n_frames == 10                      # 2 s at 5 frames per second
+    still = Image.open(d / "view.png")
+    assert still.size[0] > 300
+    px = np.asarray(still.convert("RGB")).reshape(-1, 3).astype(int)
+    red = np.sum((px[:, 0] > 200) & (px[:, 1] < 60) & (px[:, 2] < 60))
+    blue = np.sum((px[:, 2] > 200) & (px[:, 0] < 60) & (px[:, 1] < 60))
+    assert red > 20 and blue > 3 * 20             # one red front circle, three blue ones
+    out = capsys.readouterr().out
+    assert "view.gif" in out and "view.png" in out
+
+
+def test_view_of_a_missing_or_bad_flight_is_a_one_line_error(tmp_path, capsys):
+    assert main(["view", str(tmp_path)]) == 2
+    assert "no flight.csv" in capsys.readouterr().err
+    (tmp_path / "flight.csv").write_text("t_s,roll_deg\n0,1\n")
+    assert main(["view", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing required column" in err[0]
