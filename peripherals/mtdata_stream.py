@@ -13,7 +13,8 @@ time (docs/wire-formats.md "Xsens MT messages"):
 * anything else is a bad candidate: MTData with a bad checksum (`bad_checksum`), MID 0x32 with a
   LEN other than 12 (`bad_length`), an unknown MID (`unknown_mid`), a known MID with a bad
   checksum (`bad_checksum`), or, at the end of the stream, a candidate whose bytes are not all
-  there (`truncated`). A bad candidate consumes ONE byte (advance one byte past a false preamble
+  there (`truncated`), or a valid frame that yields to an overlapping one
+  (`overlap`, see _rival). A bad candidate consumes ONE byte (advance one byte past a false preamble
   and rescan: facts.md) and opens a blame region over the bytes it claimed; the discarded bytes
   inside that region are counted under its reason rather than as junk. A region is not replaced
   by a later bad candidate inside it, and an accepted frame closes it.
@@ -41,7 +42,7 @@ from peripherals.xsens_protocol import (
     SCALE_1220,
 )
 
-REASONS = ("junk", "bad_checksum", "bad_length", "unknown_mid", "truncated", "other_message")
+REASONS = ("junk", "bad_checksum", "bad_length", "unknown_mid", "truncated", "overlap", "other_message")
 _EULER = struct.Struct(">iii")
 _F = MTDATA_FRAME_LEN
 
@@ -145,6 +146,15 @@ class _Scanner:
                     pos += 1
                     continue
                 if valid_at(pos):
+                    if buf.find(PREAMBLE, pos + 1, pos + _F) >= 0:
+                        # another valid frame may start inside this one: decide which is real
+                        if pos + _LOOKAHEAD > n and not final:
+                            return pos
+                        rival = _rival(pos, n, final, valid_at)
+                        if rival is not None:
+                            self.bad(base + pos, "overlap", rival - pos)
+                            pos += 1
+                            continue
                     r, p, y = _EULER.unpack_from(buf, pos + 4)
                     out.append((base + pos, r, p, y))
                     self.blame_end = 0
@@ -184,6 +194,26 @@ class _Scanner:
             self.blame_end = 0
             pos += total
         return pos
+
+
+_LOOKAHEAD = 2 * _F   # bytes from a start needed to settle an overlap (see _rival)
+
+
+def _rival(i: int, n: int, final: bool, valid_at) -> int | None:
+    """The overlap rule: a valid frame at i that is not chained yields to the first valid start j
+    inside it (i < j < i+17); chained(i) = a valid frame starts at i+17, or i+17 is the end of the
+    stream. Two real frames never overlap, so one of the pair is spurious, and the likely one is
+    the earlier: a frame that lost bytes on the line (or was cut short) whose 17 bytes happen,
+    1 time in 256, to checksum with the next frame's bytes. Without the rule that damaged frame
+    would cost the good one after it. A spurious start inside a real frame needs the bytes
+    FA FF 32 0C inside its angles plus a matching checksum, which real attitudes (and random
+    data) essentially never give. Returns that j, or None."""
+    if valid_at(i + _F) or (final and i + _F == n):
+        return None
+    for j in range(i + 1, i + _F):
+        if valid_at(j):
+            return j
+    return None
 
 
 def _valid_scalar(buf):
@@ -292,28 +322,35 @@ def _valid_positions(a: np.ndarray) -> np.ndarray:
     return idx[ok].astype(np.int64)
 
 
-def _greedy(v: np.ndarray) -> np.ndarray:
-    """Accept valid starts left to right, skipping any inside an accepted frame."""
+def _greedy(v: np.ndarray, n: int) -> np.ndarray:
+    """Accept valid starts left to right, skipping any inside an accepted frame and applying
+    the overlap rule (_rival) exactly as the scalar scanner does; n = stream length."""
     if v.size < 2:
         return v
     d = np.diff(v)
     if (d >= _F).all():
         return v
+    vset = set(v.tolist())
+
+    def valid_at(j: int) -> bool:
+        return j in vset
+
     keep = np.ones(v.size, dtype=bool)
-    close = np.flatnonzero(d < _F)           # v[k+1] overlaps v[k]
-    # walk only the clusters of overlapping starts; isolated starts are always accepted
+    close = np.flatnonzero(d < _F)           # v[k+1] overlaps v[k]: a cluster starts at k
     k = 0
     while k < close.size:
-        i = int(close[k])
-        last = i                              # accepted start of the cluster so far
-        j = i + 1
-        while j < v.size and v[j] - v[j - 1] < _F:
-            if v[j] - v[last] < _F:
-                keep[j] = False
-            else:
-                last = j
-            j += 1
-        while k < close.size and close[k] < j:
+        i0 = int(close[k])
+        i1 = i0 + 1
+        while i1 + 1 < v.size and v[i1 + 1] - v[i1] < _F:
+            i1 += 1
+        end = -1
+        for m in range(i0, i1 + 1):          # isolated starts outside clusters are all accepted
+            x = int(v[m])
+            if x < end or _rival(x, n, True, valid_at) is not None:
+                keep[m] = False
+                continue
+            end = x + _F
+        while k < close.size and close[k] <= i1:
             k += 1
     return v[keep]
 
@@ -323,7 +360,8 @@ def decode_buffer(data: bytes | bytearray | memoryview) -> DecodedBuffer:
     raw = bytes(data)
     a = np.frombuffer(raw, dtype=np.uint8)
     n = a.size
-    acc = _greedy(_valid_positions(a))
+    valid = _valid_positions(a)
+    acc = _greedy(valid, n)
     sc = _Scanner()
     # bytes between accepted frames go through the scalar rules (no valid MTData start there)
     starts = acc
@@ -333,7 +371,7 @@ def decode_buffer(data: bytes | bytearray | memoryview) -> DecodedBuffer:
     gaps = np.flatnonzero(gap_b > gap_a)
     extra: list = []
     if gaps.size:
-        vset = set(_valid_positions(a).tolist())
+        vset = set(valid.tolist())
 
         def valid_at(j: int) -> bool:
             return j in vset

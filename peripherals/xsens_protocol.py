@@ -265,6 +265,11 @@ def parse_mtdata_construct(frame: bytes) -> tuple[float, float, float] | None:
     return e.roll, e.pitch, e.yaw
 
 
-# The decoders live in their own module (one job each); re-exported here for the users of the
-# protocol. Imported last: mtdata_stream needs the constants above.
-from peripherals.mtdata_stream import Frame, MTDataStreamDecoder, decode_buffer  # noqa: E402,F401
+# The decoders live in their own module (one job each: peripherals/mtdata_stream.py); they are
+# reachable from here too, resolved lazily because mtdata_stream imports this module.
+def __getattr__(name: str):
+    if name in ("Frame", "MTDataStreamDecoder", "decode_buffer", "DecodedBuffer"):
+        from peripherals import mtdata_stream
+
+        return getattr(mtdata_stream, name)
+    raise AttributeError(name)
