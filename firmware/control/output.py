@@ -1,0 +1,37 @@
+"""The output chain of thesis ch. 4.1: U1..U4 -> Omega^2 -> volts -> PWM code (C: qc_output).
+
+1. Omega_i^2 from U1..U4 by inverting eq. 3.21 (motor 1 front, 2 right, 3 rear, 4 left):
+     Omega_1^2 = U1/(4b) - U3/(2lb) - U4/(4d)     Omega_2^2 = U1/(4b) - U2/(2lb) + U4/(4d)
+     Omega_3^2 = U1/(4b) + U3/(2lb) - U4/(4d)     Omega_4^2 = U1/(4b) + U2/(2lb) + U4/(4d)
+   each clamped to [0, W2_MAX].
+2. Omega^2 -> volts by the DC gain the thesis chose instead of the first-order motor model:
+   the tangent of the steady state of eq. 3.47 at hover, v = v_H + KDC (Omega^2 - Omega_H^2),
+   clamped to [0, VDD].
+3. volts -> code = round(v * 255 / VDD) (eq. 6.56 inverted), which saturates at 255 = VDD.
+"""
+
+from __future__ import annotations
+
+from firmware.fixed import asr, div_trunc, sat
+from firmware.control.consts import (CODE_MAX, INV_2LB_Q8, INV_4B_Q8, INV_4D_Q8, KDC_MV_Q16,
+                                     V_HOVER_MV, W2_HOVER, W2_MAX)
+
+
+def omega2(u1_q16: int, u2_q24: int, u3_q24: int, u4_q24: int) -> tuple[int, int, int, int]:
+    """Commanded Omega_i^2 (rad^2 s^-2) of the four motors."""
+    t1 = asr(u1_q16 * INV_4B_Q8, 24)
+    t2 = asr(u2_q24 * INV_2LB_Q8, 32)
+    t3 = asr(u3_q24 * INV_2LB_Q8, 32)
+    t4 = asr(u4_q24 * INV_4D_Q8, 32)
+    return (sat(t1 - t3 - t4, 0, W2_MAX), sat(t1 - t2 + t4, 0, W2_MAX),
+            sat(t1 + t3 - t4, 0, W2_MAX), sat(t1 + t2 + t4, 0, W2_MAX))
+
+
+def volts_mv(w2: int, vdd_mv: int) -> int:
+    """Motor voltage (mV) for a commanded Omega^2 by the hover DC gain, within [0, VDD]."""
+    return sat(V_HOVER_MV + asr(KDC_MV_Q16 * (w2 - W2_HOVER), 16), 0, vdd_mv)
+
+
+def code_of(v_mv: int, vdd_mv: int) -> int:
+    """PWM code 0..255 of a voltage, rounded to nearest."""
+    return sat(div_trunc(v_mv * CODE_MAX + (vdd_mv >> 1), vdd_mv), 0, CODE_MAX)

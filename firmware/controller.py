@@ -1,0 +1,364 @@
+"""The flight controller of thesis ch. 4, in fixed point, bit-exact with firmware/c/controller.c.
+
+Called once per 10 ms control cycle by the task pipeline (firmware/tasks.py) with what the
+acquisition phase gathered, in the raw units the MCU has (`ControllerInputs`); returns the four
+motor codes and the telemetry record (`ControllerOutput`). docs/controller.md is the full
+description: formats, modes, failsafes, gains and the C reference.
+
+Modes (telemetry `mode`):
+  OFF (0)      disarmed, codes 0. Arms when the mode switch (RC channel 5) is >= 1500 us, the
+               throttle is at or below ARM_THR_MAX, RC and IMU are fresh and no failsafe latch
+               is set; arming resets the integrators, the derivative filters and sets the yaw
+               reference to the measured yaw (no control bump).
+  FLY (1)      attitude + height control from the RC references.
+  DESCENT (2)  RC lost for more than RC_LOST cycles: level attitude, yaw rate 0, the height
+               reference falls at DESCENT_RATE; at or below LAND_Z the motors stop (OFF,
+               latched). RC back: FLY (or OFF if the switch is off).
+  RAMPDOWN (3) IMU silent for more than IMU_SILENT cycles: every code falls by RAMP_STEP per
+               cycle to 0, then OFF, latched. A latch clears when the switch is seen off.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+from firmware import tunables
+from firmware.control import consts as K
+from firmware.control.height import (SRC_IR, SRC_NONE, SRC_SONAR, cos_q30, ir_code_to_mm,
+                                     mixer, sonar_cm_to_mm)
+from firmware.control.output import code_of, omega2, volts_mv
+from firmware.control.pid import PidState, pid_step
+from firmware.fixed import asr, div_trunc, sat, sat32, wrapu32
+
+# modes
+OFF, FLY, DESCENT, RAMPDOWN = 0, 1, 2, 3
+MODE_NAMES = ("OFF", "FLY", "DESCENT", "RAMPDOWN")
+
+# sensor status values of the inputs
+ST_NONE, ST_NEW, ST_ERROR = 0, 1, 2
+
+# failsafe flag bits (telemetry `flags`)
+F_IMU_SILENT = 1 << 0      # more than IMU_SILENT cycles without an IMU frame
+F_SONAR_LOST = 1 << 1      # no fresh SONAR reading (not answering, no echo or stale)
+F_IR_LOST = 1 << 2         # no fresh IR reading
+F_HEIGHT_LOST = 1 << 3     # neither: height held
+F_RC_LOST = 1 << 4         # more than RC_LOST cycles without a valid RC frame
+F_OC_SHIFT = 5             # bits 5..8: motor 1..4 over-current alarm raised (its code limited to OC_CODE_MAX)
+F_LATCHED = 1 << 9         # a failsafe ended the flight; re-arm needs the switch off first
+F_FOLDBACK = 1 << 10       # the IR reads at its near limit (closer than 10 cm or folded back)
+FLAG_NAMES = ("IMU_SILENT", "SONAR_LOST", "IR_LOST", "HEIGHT_LOST", "RC_LOST",
+              "OC1", "OC2", "OC3", "OC4", "LATCHED", "IR_NEAR")
+
+RC_MIN_US, RC_MAX_US, RC_MID_US = 800, 2200, 1500   # a pulse outside this is an invalid frame
+AGE_MAX = 1000                                      # ages saturate here (cycles)
+DEG180_Q20 = 180 << 20
+DEG360_Q20 = 360 << 20
+
+
+def folder(x: int) -> int:
+    """The FOLDER block (ch. 4.2): an angle difference (deg Q20, any int64) into (-180, 180]."""
+    r = x - div_trunc(x, DEG360_Q20) * DEG360_Q20      # C %: sign of the dividend
+    if r > DEG180_Q20:
+        r -= DEG360_Q20
+    elif r <= -DEG180_Q20:
+        r += DEG360_Q20
+    return r
+
+
+@dataclass(slots=True)
+class ControllerInputs:
+    """What the acquisition phase hands the control law, in the MCU's raw units.
+
+    Status fields: 0 = nothing new this cycle, 1 = a new valid sample, 2 = the device failed
+    (bad IMU checksum, SRF08 NACK or timeout, ADC fault, RC frame with a bad pulse).
+    """
+
+    imu_status: int = 0
+    roll_q20: int = 0          # MTi-G Euler angles, degrees in signed 12.20 (int32)
+    pitch_q20: int = 0
+    yaw_q20: int = 0
+    sonar_status: int = 0
+    sonar_cm: int = 0          # SRF08 first echo, cm (uint16; 0 = no echo)
+    ir_status: int = 0
+    ir_code: int = 0           # GP2D12 on the 10-bit ADC, 0..1023
+    rc_status: int = 0         # 1 = a complete new set of the five pulses since the last cycle
+    rc1_us: int = 1500         # roll stick, pulse width in microseconds (1 timer tick = 1 us)
+    rc2_us: int = 1500         # pitch stick
+    rc3_us: int = 1000         # throttle -> height reference
+    rc4_us: int = 1500         # yaw-rate stick
+    rc5_us: int = 1000         # mode switch: < 1500 OFF, >= 1500 attitude + height
+    oc_alarm: int = 0          # bit i-1 set: motor i's TD310 over-current alarm is raised
+    vdd_mv: int = 0            # supply in mV from the board's divider; < 1000 = not measured
+
+    def as_list(self) -> list[int]:
+        return [getattr(self, f) for f in INPUT_FIELDS]
+
+
+INPUT_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(ControllerInputs))
+
+# The telemetry record, in the order of the C's qc_out array and of the vectors CSV.
+OUTPUT_FIELDS: tuple[str, ...] = (
+    "cycle",                                   # uint32 control cycles since reset
+    "mode", "flags",
+    "code1", "code2", "code3", "code4",        # PWM codes 0..255 (motor 1 front .. 4 left)
+    "ref_roll_q20", "ref_pitch_q20", "ref_yaw_q20",   # references, deg Q20
+    "ref_yawrate_q16",                         # deg/s Q16
+    "ref_z_q16",                               # m Q16
+    "p_roll", "i_roll", "d_roll", "p_pitch", "i_pitch", "d_pitch",   # deg/s^2 Q16
+    "p_yaw", "i_yaw", "d_yaw",
+    "p_z", "i_z", "d_z",                       # m/s^2 Q16
+    "u1_q16",                                  # N
+    "u2_q24", "u3_q24", "u4_q24",              # N m
+    "z_q16", "z_src",                          # height estimate, m Q16; 0 held, 1 IR, 2 SONAR
+    "ir_mm", "sonar_mm",                       # last slant readings (0 = none)
+    "cc_q30",                                  # cos(phi) cos(theta), Q30
+    "imu_age", "imu_errors", "sonar_errors", "ir_errors", "rc_errors", "rc_age",
+)
+OUT_INDEX = {name: i for i, name in enumerate(OUTPUT_FIELDS)}
+
+
+@dataclass(slots=True)
+class ControllerOutput:
+    """The codes to write to the PWM compare registers and the telemetry record."""
+
+    codes: tuple[int, int, int, int]
+    values: list[int] = field(repr=False)      # every OUTPUT_FIELDS value, in order
+
+    def __getattr__(self, name: str) -> int:   # telemetry by name: out.u1_q16, out.mode, ...
+        try:
+            return self.values[OUT_INDEX[name]]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(zip(OUTPUT_FIELDS, self.values))
+
+
+class Controller:
+    """The control law's state between cycles (the C's qc_state_t)."""
+
+    def __init__(self) -> None:
+        self.params = tunables.defaults()
+        self.reset()
+
+    def reset(self) -> None:
+        """Power-on state (parameters are kept)."""
+        self.cycle = 0
+        self.mode = OFF
+        self.latched = 0
+        self.pid = [PidState() for _ in range(4)]    # roll, pitch, yaw, height
+        self.meas = [0, 0, 0, 0]      # last roll, pitch, yaw (deg Q20) and height (m Q16)
+        self.imu_seen = 0             # an IMU frame has ever arrived
+        self.imu_age = AGE_MAX        # cycles since the last IMU frame
+        self.z_age = AGE_MAX          # cycles since the last height sample used
+        self.z_src = SRC_NONE
+        self.z_last = 0               # height at the last sample used (m Q16)
+        self.ir_mm = 0
+        self.ir_age = AGE_MAX
+        self.sonar_mm = 0
+        self.sonar_age = AGE_MAX
+        self.rc = [RC_MID_US, RC_MID_US, 1000, RC_MID_US, 1000]
+        self.rc_age = AGE_MAX
+        self.ref_yaw = 0
+        self.ref_z = 0
+        self.codes = [0, 0, 0, 0]
+        self.errors = [0, 0, 0, 0]    # imu, sonar, ir, rc (uint16 in C, saturating)
+
+    def set_param(self, id_: int, raw: int) -> str | None:
+        """Apply one tunable (raw int32). Returns why it was refused, or None when applied."""
+        why = tunables.check(id_, raw)
+        if why is None:
+            self.params[id_] = raw
+        return why
+
+    def step(self, inp: ControllerInputs) -> ControllerOutput:
+        values = self.step_list(inp.as_list())
+        return ControllerOutput(tuple(values[3:7]), values)
+
+    # The body mirrors qc_step() in firmware/c/controller.c statement by statement.
+    def step_list(self, x: list[int]) -> list[int]:
+        p = self.params
+        (imu_st, roll, pitch, yaw, son_st, son_cm, ir_st, ir_code, rc_st,
+         rc1, rc2, rc3, rc4, rc5, oc, vdd) = x
+        if vdd < 1000:
+            vdd = K.VDD_NOMINAL_MV
+        self.cycle = wrapu32(self.cycle + 1)
+
+        # --- acquisition bookkeeping: ages, error counters, hold-last ---
+        imu_new = 1 if imu_st == ST_NEW else 0
+        if imu_st == ST_ERROR:
+            self.errors[0] = min(self.errors[0] + 1, 65535)
+        prev = list(self.meas)
+        ncyc_att = self.imu_age + 1 if self.imu_age < AGE_MAX else 1
+        if imu_new:
+            self.meas[0], self.meas[1], self.meas[2] = roll, pitch, yaw
+            first_imu = not self.imu_seen
+            self.imu_seen = 1
+            self.imu_age = 0
+        else:
+            first_imu = False
+            self.imu_age = min(self.imu_age + 1, AGE_MAX)
+        imu_silent = self.imu_age > p[30]
+
+        if son_st == ST_NEW:
+            mm = sonar_cm_to_mm(son_cm)
+            if mm:
+                self.sonar_mm, self.sonar_age = mm, 0
+            else:
+                self.sonar_age = min(self.sonar_age + 1, AGE_MAX)
+        elif son_st == ST_ERROR:
+            self.errors[1] = min(self.errors[1] + 1, 65535)
+            self.sonar_age = AGE_MAX          # not answering: do not trust the last value
+        else:
+            self.sonar_age = min(self.sonar_age + 1, AGE_MAX)
+        if ir_st == ST_NEW:
+            mm = ir_code_to_mm(ir_code & 0x3FF)
+            if mm:
+                self.ir_mm, self.ir_age = mm, 0
+            else:
+                self.ir_age = min(self.ir_age + 1, AGE_MAX)
+        elif ir_st == ST_ERROR:
+            self.errors[2] = min(self.errors[2] + 1, 65535)
+            self.ir_age = AGE_MAX
+        else:
+            self.ir_age = min(self.ir_age + 1, AGE_MAX)
+        sonar_ok = self.sonar_age <= p[29]
+        ir_ok = self.ir_age <= p[28]
+
+        if rc_st == ST_NEW and all(RC_MIN_US <= v <= RC_MAX_US for v in (rc1, rc2, rc3, rc4, rc5)):
+            self.rc = [rc1, rc2, rc3, rc4, rc5]
+            self.rc_age = 0
+        else:
+            if rc_st != ST_NONE:
+                self.errors[3] = min(self.errors[3] + 1, 65535)
+            self.rc_age = min(self.rc_age + 1, AGE_MAX)
+        rc_lost = self.rc_age > p[32]
+
+        # --- tilt and the height MIXER (slant readings to the earth frame) ---
+        cc = asr(cos_q30(self.meas[0]) * cos_q30(self.meas[1]), 30)
+        src = mixer(self.ir_mm, ir_ok, self.sonar_mm, sonar_ok, p[27])
+        z_new = 0
+        if src != SRC_NONE:
+            z_new = (self.ir_age == 0) if src == SRC_IR else (self.sonar_age == 0)
+            slant = self.ir_mm if src == SRC_IR else self.sonar_mm
+            # slant mm -> height m Q16: mm * 2^16 / 1000, times cc (Q30)
+            self.meas[3] = asr(div_trunc(slant * 65536, 1000) * cc, 30)
+        # the height derivative is taken between samples of one source, over the cycles between
+        ncyc_z = self.z_age + 1 if self.z_age < AGE_MAX else 1
+        switched = src != self.z_src
+        self.z_src = src
+        d_z = sat32(self.meas[3] - self.z_last)
+        if z_new:
+            self.z_age = 0
+            self.z_last = self.meas[3]
+        else:
+            self.z_age = min(self.z_age + 1, AGE_MAX)
+
+        # --- mode transitions ---
+        switch_on = self.rc[4] >= RC_MID_US
+        mode = self.mode
+        if not rc_lost and not switch_on:
+            self.latched = 0
+        if mode == OFF:
+            if (switch_on and not rc_lost and not self.latched and self.imu_seen and not imu_silent
+                    and self.rc[2] <= p[36]):
+                mode = FLY
+                for st in self.pid:
+                    st.reset()
+                self.ref_yaw = self.meas[2]
+        elif mode in (FLY, DESCENT):
+            if imu_silent:
+                mode = RAMPDOWN
+            elif mode == FLY and rc_lost:
+                mode = DESCENT
+            elif mode == DESCENT and not rc_lost:
+                mode = FLY if switch_on else OFF
+            elif mode == FLY and not switch_on:
+                mode = OFF
+        self.mode = mode
+
+        # --- references (RC sticks, or the descent) ---
+        if mode == DESCENT:
+            ref_roll = ref_pitch = ref_yawrate = 0
+            self.ref_z = max(self.ref_z - div_trunc(p[33] * 65536, 1000 * K.DT_HZ), 0)
+        else:
+            ref_roll = sat(div_trunc((self.rc[0] - RC_MID_US) * p[23], 500), -p[23], p[23])
+            ref_pitch = sat(div_trunc((self.rc[1] - RC_MID_US) * p[23], 500), -p[23], p[23])
+            ref_yawrate = sat(div_trunc((self.rc[3] - RC_MID_US) * p[24], 500), -p[24], p[24])
+            if mode == FLY:
+                self.ref_z = sat(div_trunc((self.rc[2] - 1000) * p[25], 1000), 0, p[25])
+        if mode in (FLY, DESCENT):
+            # the yaw-rate reference integrated into the yaw reference: deg/s Q16 -> deg Q20 per cycle
+            self.ref_yaw = folder(self.ref_yaw + div_trunc(ref_yawrate * 16, K.DT_HZ))
+
+        # --- the four loops ---
+        pr, pp, py, pz = self.pid
+        active = mode in (FLY, DESCENT)
+        new_att = imu_new and not first_imu and active
+        d_roll = sat32(folder(self.meas[0] - prev[0]))
+        d_pitch = sat32(folder(self.meas[1] - prev[1]))
+        d_yaw = sat32(folder(self.meas[2] - prev[2]))              # SIGN COHERENCE
+        e_roll = sat32(ref_roll - self.meas[0])
+        e_pitch = sat32(ref_pitch - self.meas[1])
+        e_yaw = sat32(folder(self.ref_yaw - self.meas[2]))          # FOLDER
+        a_roll = pid_step(pr, e_roll, d_roll, ncyc_att, new_att, 20, p[1], p[2], p[3], p[4], p[17], p[20])
+        a_pitch = pid_step(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[5], p[6], p[7], p[8], p[17], p[20])
+        a_yaw = pid_step(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[9], p[10], p[11], p[12], p[18], p[21])
+        new_z = z_new and not switched and active
+        e_z = sat32(self.ref_z - self.meas[3])
+        a_z = pid_step(pz, e_z, d_z, ncyc_z, new_z, 16, p[13], p[14], p[15], p[16], p[19], p[22])
+
+        # --- U1..U4: thesis ch. 4.2 block diagrams (x Ixx, Iyy, Izz; m (g + a) / (c_phi c_theta)) ---
+        u2 = sat32(asr(K.IXX_Q32 * a_roll, 24))
+        u3 = sat32(asr(K.IYY_Q32 * a_pitch, 24))
+        u4 = sat32(asr(K.IZZ_Q32 * a_yaw, 24))
+        ccf = max(cc, p[26])
+        u1 = sat(div_trunc(asr(K.M_Q16 * (K.G_Q16 + a_z), 16) * (1 << 30), ccf), 0, K.U1_MAX_Q16)
+
+        # --- output chain and the code-side failsafes ---
+        flags = 0
+        if mode == RAMPDOWN:
+            codes = [max(c - p[31], 0) for c in self.codes]
+            if codes == [0, 0, 0, 0]:
+                mode = self.mode = OFF
+                self.latched = 1
+        elif mode == OFF:
+            codes = [0, 0, 0, 0]
+        else:
+            codes = [code_of(volts_mv(w2, vdd), vdd) for w2 in omega2(u1, u2, u3, u4)]
+            if mode == DESCENT and self.meas[3] <= div_trunc(p[34] * 65536, 1000) and src != SRC_NONE:
+                mode = self.mode = OFF
+                self.latched = 1
+                codes = [0, 0, 0, 0]
+        for i in range(4):
+            if oc >> i & 1:
+                flags |= 1 << (F_OC_SHIFT + i)
+                if codes[i] > p[35]:
+                    codes[i] = p[35]
+        self.codes = codes
+
+        if imu_silent:
+            flags |= F_IMU_SILENT
+        if not sonar_ok:
+            flags |= F_SONAR_LOST
+        if not ir_ok:
+            flags |= F_IR_LOST
+        if src == SRC_NONE:
+            flags |= F_HEIGHT_LOST
+        if rc_lost:
+            flags |= F_RC_LOST
+        if self.latched:
+            flags |= F_LATCHED
+        if ir_ok and self.ir_mm == K.IR_MIN_MM:
+            flags |= F_FOLDBACK
+        if not active:
+            ref_yawrate = 0
+
+        return [
+            self.cycle, mode, flags, codes[0], codes[1], codes[2], codes[3],
+            ref_roll, ref_pitch, self.ref_yaw, ref_yawrate, self.ref_z,
+            pr.p, pr.i, pr.d, pp.p, pp.i, pp.d, py.p, py.i, py.d, pz.p, pz.i, pz.d,
+            u1, u2, u3, u4, self.meas[3], src, self.ir_mm if ir_ok else 0,
+            self.sonar_mm if sonar_ok else 0, cc,
+            self.imu_age, self.errors[0], self.errors[1], self.errors[2], self.errors[3], self.rc_age,
+        ]

@@ -1,0 +1,126 @@
+"""The one table of the flight controller's tunable gains and limits.
+
+Each tunable is stored as a raw int32 in a stated Q format (raw = value * 2^q, rounded once,
+here); the controller (Python and C), the PC link's parameter command and, later, the MAVLink
+parameter protocol all use this table and these ids. The ids are part of the PC link protocol:
+never renumber, only append.
+
+Gains are the thesis's (ch. 4.2): KP [s^-2], KI [s^-3], KD [s^-1] acting on the error in degrees
+(or metres for height) and giving an angular (or vertical) acceleration, which the controller
+then multiplies by Ixx, Iyy, Izz (or m) as the thesis's block diagrams do. Their derivation is in
+docs/controller.md ("Gains").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from quadhil.errors import InputError
+
+
+@dataclass(frozen=True, slots=True)
+class Tunable:
+    id: int          # PC-link / MAVLink parameter id, 1..255
+    name: str        # also the MAVLink param_id (<= 16 characters)
+    unit: str
+    q: int           # fractional bits of the raw int32
+    min: int         # raw, inclusive
+    max: int         # raw, inclusive
+    default: int     # raw
+    doc: str
+
+    def to_value(self, raw: int) -> float:
+        return raw / (1 << self.q)
+
+    def to_raw(self, value: float) -> int:
+        return round(value * (1 << self.q))
+
+
+def _t(id_: int, name: str, unit: str, q: int, lo: float, hi: float, default: float, doc: str) -> Tunable:
+    s = 1 << q
+    return Tunable(id_, name, unit, q, round(lo * s), round(hi * s), round(default * s), doc)
+
+
+# Default gains: pole placement on a / (s (s + a)) e^{-sT} / s with a = 22.5 1/s (eq. 3.50) and
+# T = 12 ms pipeline + 5 ms zero-order hold; crossover 5 rad/s for attitude, 3 rad/s for height
+# (whose sensors add ~30 ms); see docs/controller.md. Phase margins 48 and 50 degrees.
+TUNABLES: tuple[Tunable, ...] = (
+    _t(1, "KP_ROLL", "s^-2", 16, 0, 200, 8.1, "roll proportional gain"),
+    _t(2, "KI_ROLL", "s^-3", 16, 0, 200, 4.0, "roll integral gain"),
+    _t(3, "KD_ROLL", "s^-1", 16, 0, 50, 4.9, "roll derivative gain (on the measured roll)"),
+    _t(4, "TF_ROLL", "ms", 0, 0, 1000, 20, "roll derivative filter time constant (eq. 4.8 pole at 1/Tf)"),
+    _t(5, "KP_PITCH", "s^-2", 16, 0, 200, 8.1, "pitch proportional gain"),
+    _t(6, "KI_PITCH", "s^-3", 16, 0, 200, 4.0, "pitch integral gain"),
+    _t(7, "KD_PITCH", "s^-1", 16, 0, 50, 4.9, "pitch derivative gain (on the measured pitch)"),
+    _t(8, "TF_PITCH", "ms", 0, 0, 1000, 20, "pitch derivative filter time constant"),
+    _t(9, "KP_YAW", "s^-2", 16, 0, 200, 8.1, "yaw proportional gain"),
+    _t(10, "KI_YAW", "s^-3", 16, 0, 200, 4.0, "yaw integral gain"),
+    _t(11, "KD_YAW", "s^-1", 16, 0, 50, 4.9, "yaw derivative gain (on the measured yaw, sign-coherent)"),
+    _t(12, "TF_YAW", "ms", 0, 0, 1000, 20, "yaw derivative filter time constant"),
+    _t(13, "KP_Z", "s^-2", 16, 0, 200, 2.9, "height proportional gain"),
+    _t(14, "KI_Z", "s^-3", 16, 0, 200, 0.87, "height integral gain"),
+    _t(15, "KD_Z", "s^-1", 16, 0, 50, 2.9, "height derivative gain (on the estimated height)"),
+    _t(16, "TF_Z", "ms", 0, 0, 1000, 30, "height derivative filter time constant"),
+    _t(17, "ILIM_ATT", "deg s", 20, 0, 100, 10.0, "roll/pitch integrator clamp |integral of error|"),
+    _t(18, "ILIM_YAW", "deg s", 20, 0, 100, 20.0, "yaw integrator clamp"),
+    _t(19, "ILIM_Z", "m s", 16, 0, 10, 0.5, "height integrator clamp"),
+    _t(20, "ALIM_ATT", "deg s^-2", 16, 0, 20000, 1500, "roll/pitch output clamp (angular acceleration)"),
+    _t(21, "ALIM_YAW", "deg s^-2", 16, 0, 20000, 200, "yaw output clamp (angular acceleration)"),
+    _t(22, "ALIM_Z", "m s^-2", 16, 0, 9.8, 4.0, "height output clamp (vertical acceleration beyond g)"),
+    _t(23, "REF_ATT_MAX", "deg", 20, 0, 60, 20.0, "roll/pitch reference at full stick (+/-500 us)"),
+    _t(24, "REF_YAWR_MAX", "deg s^-1", 16, 0, 720, 90.0, "yaw-rate reference at full stick"),
+    _t(25, "REF_Z_MAX", "m", 16, 0, 6, 1.0, "height reference at full throttle (2000 us)"),
+    _t(26, "TILT_CC_MIN", "-", 30, 0.1, 1.0, 0.5, "floor of cos(phi)cos(theta) in the tilt compensation"),
+    _t(27, "Z_CROSS", "mm", 0, 100, 800, 600, "MIXER: slant range above which the SONAR is trusted over the IR"),
+    _t(28, "IR_STALE", "cycles", 0, 1, 255, 10, "IR sample older than this is not used (IR period ~40 ms)"),
+    _t(29, "SONAR_STALE", "cycles", 0, 1, 255, 15, "SONAR sample older than this is not used (period ~70 ms)"),
+    _t(30, "IMU_SILENT", "cycles", 0, 1, 100, 3, "IMU failsafe: more than this many cycles without a frame"),
+    _t(31, "RAMP_STEP", "codes/cycle", 0, 1, 255, 2, "IMU failsafe: motor codes fall by this much per cycle"),
+    _t(32, "RC_LOST", "cycles", 0, 1, 255, 10, "RC failsafe: more than this many cycles without a valid frame"),
+    _t(33, "DESCENT_RATE", "mm s^-1", 0, 10, 2000, 200, "RC failsafe: descent speed of the height reference"),
+    _t(34, "LAND_Z", "mm", 0, 0, 500, 30, "RC failsafe: motors off once the height is at or below this"),
+    _t(35, "OC_CODE_MAX", "code", 0, 0, 255, 100, "over-current: a motor with its alarm raised is limited to this code"),
+    _t(36, "ARM_THR_MAX", "us", 0, 1000, 1500, 1100, "arming needs the throttle pulse at or below this"),
+)
+
+BY_ID: dict[int, Tunable] = {t.id: t for t in TUNABLES}
+BY_NAME: dict[str, Tunable] = {t.name: t for t in TUNABLES}
+N_PARAMS = max(BY_ID) + 1   # the controller's parameter array is indexed by id; index 0 unused
+
+
+def defaults() -> list[int]:
+    """The raw parameter array (index = id) with every default."""
+    p = [0] * N_PARAMS
+    for t in TUNABLES:
+        p[t.id] = t.default
+    return p
+
+
+def check(id_: int, raw: int) -> str | None:
+    """Why a (id, raw) setting would be refused, or None when it is acceptable."""
+    t = BY_ID.get(id_)
+    if t is None:
+        return "unknown id"
+    if not t.min <= raw <= t.max:
+        return "out of range"
+    return None
+
+
+def lookup(name_or_id: str) -> Tunable:
+    """A tunable by name (case-insensitive) or decimal id, for command lines."""
+    if name_or_id.isdigit() and int(name_or_id) in BY_ID:
+        return BY_ID[int(name_or_id)]
+    t = BY_NAME.get(name_or_id.upper())
+    if t is None:
+        raise InputError(f"unknown tunable {name_or_id!r} (known: {', '.join(BY_NAME)})")
+    return t
+
+
+def _self_check() -> None:
+    for t in TUNABLES:
+        assert 1 <= t.id <= 255 and len(t.name) <= 16, t
+        assert -(1 << 31) <= t.min <= t.default <= t.max < (1 << 31), t
+    assert len(BY_ID) == len(TUNABLES) and len(BY_NAME) == len(TUNABLES)
+
+
+_self_check()
