@@ -1,0 +1,107 @@
+"""The MAVLink bridge against pymavlink's own tools, in other processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from firmware import tunables
+from hil.mavlink import MavlinkBridge, Snapshot, normalise_connection
+
+REPO = Path(__file__).resolve().parents[2]
+ENV = {**os.environ, "PYTHONPATH": str(REPO)}
+
+
+def _free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _snap(t: float) -> Snapshot:
+    return Snapshot(t_s=t, roll_rad=0.1 * math.sin(t), pitch_rad=-0.05, yaw_rad=3.0 + t,
+                    codes=(190, 191, 192, 193), rc_us=(1500, 1500, 1500, 1500, 1000), sonar_m=0.52, ir_m=0.48,
+                    armed=True)
+
+
+def test_tlog_is_read_by_mavlogdump_with_the_stated_rates(tmp_path):
+    tlog = tmp_path / "run.tlog"
+    b = MavlinkBridge(f"udpout:127.0.0.1:{_free_udp_port()}", tlog=tlog)
+    for k in range(500):                       # 5 s of virtual time at 100 Hz
+        b.update(_snap(k * 0.01))
+    b.close()
+    import pymavlink
+
+    tool = Path(pymavlink.__file__).parent / "tools" / "mavlogdump.py"   # pymavlink's own reader
+    res = subprocess.run([sys.executable, str(tool), str(tlog)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    counts: dict[str, int] = {}
+    lines = [ln.split(": ", 1)[1] for ln in res.stdout.splitlines() if ": " in ln]
+    for line in lines:
+        kind = line.split(" ", 1)[0]
+        counts[kind] = counts.get(kind, 0) + 1
+    assert counts["HEARTBEAT"] == 5            # 1 Hz
+    assert counts["SYS_STATUS"] == 10          # 2 Hz
+    assert counts["ATTITUDE"] == 250           # 50 Hz
+    assert counts["RC_CHANNELS"] == 50 and counts["SERVO_OUTPUT_RAW"] == 50
+    assert counts["DISTANCE_SENSOR"] == 100    # SONAR and IR at 10 Hz each
+    att = [ln for ln in lines if ln.startswith("ATTITUDE")][10]
+    assert "yaw : " in att
+    yaw = float(att.split("yaw : ")[1].split(",")[0])
+    assert -math.pi <= yaw <= math.pi          # wrapped for the GCS
+    dist = [ln for ln in lines if ln.startswith("DISTANCE_SENSOR")]
+    assert "current_distance : 52" in dist[0] and "current_distance : 48" in dist[1]
+
+
+def test_same_run_gives_the_same_tlog_bytes(tmp_path):
+    blobs = []
+    for i in range(2):
+        p = tmp_path / f"{i}.tlog"
+        b = MavlinkBridge(f"udpout:127.0.0.1:{_free_udp_port()}", tlog=p)
+        for k in range(200):
+            b.update(_snap(k * 0.01))
+        b.close()
+        blobs.append(p.read_bytes())
+    assert blobs[0] == blobs[1] and len(blobs[0]) > 1000
+
+
+def test_listeners_bind_loopback_unless_told():
+    assert normalise_connection("udpin:14550") == "udpin:127.0.0.1:14550"
+    assert normalise_connection("tcpin:5760") == "tcpin:127.0.0.1:5760"
+    assert normalise_connection("udpin:0.0.0.0:14550") == "udpin:0.0.0.0:14550"
+
+
+def test_ground_station_process_gets_heartbeat_attitude_and_the_parameter_list():
+    port = _free_udp_port()
+    gcs = subprocess.Popen([sys.executable, str(REPO / "tests/hil/gcs_client.py"), f"udpin:127.0.0.1:{port}",
+                            "--timeout", "15"], env=ENV, stdout=subprocess.PIPE, text=True)
+    assert gcs.stdout.readline().strip() == "ready"
+    b = MavlinkBridge(f"udpout:127.0.0.1:{port}", sysid=42)
+    t0 = time.monotonic()
+    k = 0
+    try:
+        while gcs.poll() is None and time.monotonic() - t0 < 15:
+            b.update(_snap(k * 0.01))
+            k += 1
+            time.sleep(0.01)
+        out = json.loads(gcs.stdout.read().strip().splitlines()[-1])
+    finally:
+        gcs.kill()
+        b.close()
+    hb = out["heartbeat"]
+    assert hb == {"sysid": 42, "compid": 1, "autopilot": 0, "type": 2}   # GENERIC, QUADROTOR
+    assert len(out["attitude_before"]) > 10
+    assert out["param_count"] == len(tunables.TUNABLES)
+    assert set(out["params"]) == {t.name for t in tunables.TUNABLES}
+    for t in tunables.TUNABLES:
+        assert out["params"][t.name] == pytest.approx(t.to_value(t.default), rel=1e-6)
