@@ -1,0 +1,105 @@
+"""ADC: the STR73x 16-channel 10-bit analog-to-digital converter, one-shot scan with EOC interrupt.
+
+Registers (73x_map.h ADC_TypeDef, 16-bit, 4-byte stride): CLR0..CLR4 (control: channels,
+prescalers, mode, start), TRA0..3 / TRB0..3 (analog-watchdog thresholds: declared, not modelled),
+DMAR, DMAE (DMA: not modelled), PBR (pending bits: ECH 0x1, EOC 0x2, JECH 0x4, JEOC 0x8),
+IMR (interrupt mask, same bits), D0..D15 (results, 10 bits).
+
+Behaviour: a scan converts channels first..first+n-1 one after the other; each channel's pin is
+sampled at the start of its conversion (bus.AnalogDevice.voltage(t)); every conversion takes
+`conv_cycles` (default 3 us, the STR730's minimum conversion time, facts.md; configurable). At
+the end of the scan PBR.EOC is set and, if IMR.EOC, the ADC IRQ (EIC channel 62) is requested.
+Result = floor(V / VREF_V x 1024) clamped to 0..1023 (a 10-bit converter: 1 LSB = VREF/1024).
+VREF_V = 5.0 V: the STR730 runs from 5 V and its ADC reference is the analog supply (our choice
+for the board, documented in docs/mcu.md, the same constant the firmware's IR table uses).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from firmware.mcu.registers import Register, RegisterFile
+
+VREF_V = 5.0
+FULL_SCALE = 1023
+PBR_ECH, PBR_EOC = 0x1, 0x2
+
+REGISTERS: tuple[Register, ...] = (
+    Register("CLR0", 0x00, 16, 0, "rw", doc="control 0 (calibration)"),
+    Register("CLR1", 0x04, 16, 0, "rw", doc="control 1 (sampling / conversion prescalers)"),
+    Register("CLR2", 0x08, 16, 0, "rw", doc="control 2 (injected channels)"),
+    Register("CLR3", 0x0C, 16, 0, "rw", doc="control 3 (first channel, number of channels)"),
+    Register("CLR4", 0x10, 16, 0, "rw", doc="control 4 (enable, scan/one-shot, start bit 0)"),
+) + tuple(Register(f"TRA{i}", 0x14 + 4 * i, 16, 0, "rw", modelled=False, doc="analog watchdog low threshold") for i in range(4)) \
+  + tuple(Register(f"TRB{i}", 0x24 + 4 * i, 16, 0, "rw", modelled=False, doc="analog watchdog high threshold") for i in range(4)) \
+  + (
+    Register("DMAR", 0x34, 16, 0, "rw", modelled=False, doc="DMA channel enables"),
+    Register("DMAE", 0x44, 16, 0, "rw", modelled=False, doc="DMA enable"),
+    Register("PBR", 0x48, 16, 0, "rc", doc="pending bits ECH, EOC, JECH, JEOC"),
+    Register("IMR", 0x4C, 16, 0, "rw", doc="interrupt mask, bits as PBR"),
+) + tuple(Register(f"D{i}", 0x50 + 4 * i, 16, 0, "r", doc=f"channel {i} result") for i in range(16))
+
+ADC_BASE = 0xFFFFD000
+
+Done = Callable[[int, list[int]], None]   # (t, codes of the scanned channels)
+
+
+def volts_to_code(v: float) -> int:
+    """10-bit result of a pin voltage: floor(V / VREF x 1024), clamped to 0..1023."""
+    c = int(v * (1024.0 / VREF_V))
+    return 0 if c < 0 else (FULL_SCALE if c > FULL_SCALE else c)
+
+
+class Adc:
+    __slots__ = ("sched", "eic", "irq_channel", "regs", "trace", "pins", "conv_cycles",
+                 "isr_cycles", "busy", "scans", "cycle_of")
+
+    def __init__(self, sched, eic, irq_channel: int, mclk_hz: int, trace=None,
+                 conv_us: float = 3.0, isr_cycles: int = 200) -> None:
+        self.sched = sched
+        self.eic = eic
+        self.irq_channel = irq_channel
+        self.regs = RegisterFile("ADC", ADC_BASE, REGISTERS)
+        self.trace = trace
+        self.pins: dict[int, object] = {}      # channel -> bus.AnalogDevice
+        self.conv_cycles = int(round(conv_us * mclk_hz / 1e6))
+        self.isr_cycles = isr_cycles
+        self.busy = False
+        self.scans = 0
+        self.cycle_of: Callable[[], int] = lambda: -1
+        self.regs.write("IMR", PBR_EOC)
+
+    def attach(self, channel: int, device) -> None:
+        if not 0 <= channel < 16:
+            raise ValueError(f"ADC channel {channel} out of 0..15")
+        self.pins[channel] = device
+
+    def scan(self, t: int, first: int, n: int, done: Done) -> int:
+        """Start a one-shot scan of channels first..first+n-1 at t. Returns the EOC instant."""
+        if self.busy:
+            raise RuntimeError("ADC scan started while a scan is running")
+        self.busy = True
+        self.scans += 1
+        self.regs.values["CLR3"] = (first & 0xF) | ((n - 1) & 0xF) << 4
+        codes = []
+        tc = t
+        for ch in range(first, first + n):
+            dev = self.pins.get(ch)
+            code = volts_to_code(dev.voltage(tc)) if dev is not None else 0
+            # the device is sampled at tc; the scan hands results over at EOC, in time order
+            self.regs.values[f"D{ch}"] = code
+            codes.append(code)
+            tc += self.conv_cycles
+        if self.trace is not None:
+            self.trace.add(t, "adc_start", self.cycle_of(), first)
+        self.sched.at(tc, self._eoc, (codes, done))
+        return tc
+
+    def _eoc(self, t: int, arg) -> None:
+        codes, cb = arg
+        self.busy = False
+        self.regs.values["PBR"] |= PBR_EOC
+        if self.trace is not None:
+            self.trace.add(t, "adc_eoc", self.cycle_of(), len(codes))
+        slot = self.eic.irq(t, self.irq_channel, self.isr_cycles) if self.regs.values["IMR"] & PBR_EOC else None
+        cb(slot[1] if slot is not None else t, codes)

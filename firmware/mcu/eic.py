@@ -1,0 +1,157 @@
+"""EIC: the STR73x Enhanced Interrupt Controller (64 IRQ channels, 16 priority levels).
+
+Registers and channel numbers as ST's 73x_map.h / 73x_eic.h lay them out (ICR, CICR, CIPR, IVR,
+IER0/1, IPR0/1, SIR0..SIR63: the SIRn holds the channel's 4-bit priority SIPL in bits 3:0).
+
+Behaviour modelled (STR73x reference manual, EIC chapter):
+- a channel interrupts only if ICR.IRQ_EN and its IER bit are set and its priority is > 0;
+- nesting: a request preempts the running ISR only if its priority is strictly higher than
+  CIPR (the current priority); equal or lower priority waits until the running ISR returns;
+- entry latency: from the request to the first ISR instruction, `latency_cycles` (default 40:
+  the ARM7TDMI's worst-case IRQ latency of 27 cycles, plus the IVR fetch and the ISR prologue
+  through the wait-stated flash; configurable, a choice not a datasheet number).
+
+ISRs are modelled as fixed-cost blocks of CPU time. `irq(t, channel, cost)` books one: it returns
+(entry, exit) in cycles, and stretches the ISRs it preempts by its own latency + cost. Thread-level
+code (the control law) asks `busy_between(a, b)` for the ISR time stolen from it. Known limit: an
+event already posted at an ISR's exit is not moved if a later, higher-priority request stretches
+that ISR (docs/mcu.md).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+from firmware.mcu.registers import Field, Register, RegisterFile
+
+# IRQ channel numbers of the STR73x (73x_eic.h). TIM0 exists only as an FIQ source.
+IRQ_CHANNELS: dict[str, int] = {
+    "PRCCUCMU": 0, "TIM1": 17, "TIM2": 18, "TIM3": 19, "TIM4": 20,
+    "TB0": 21, "TB1": 22, "TB2": 23,
+    "TIM5": 24, "TIM6": 25, "TIM7": 26, "TIM8": 27, "TIM9": 28,
+    "UART2": 31, "UART3": 32, "PWM0": 34, "PWM1": 35, "PWM2": 36, "PWM3": 37,
+    "BSPI0": 42, "BSPI1": 43, "BSPI2": 44,
+    "UART0": 45, "UART1": 46, "I2C0ITERR": 47, "I2C1ITERR": 48,
+    "I2C0ITDDC": 51, "I2C1ITDDC": 52, "DMA0": 58, "ADC": 62, "RTC": 63,
+}
+for _n in range(1, 16):
+    IRQ_CHANNELS[f"EXTIT{_n:02d}"] = _n
+
+REGISTERS: tuple[Register, ...] = (
+    Register("ICR", 0x00, 32, 0, "rw", (Field("IRQ_EN", 0), Field("FIQ_EN", 1)), doc="interrupt control"),
+    Register("CICR", 0x04, 32, 0, "r", (Field("CIC", 0, 6),), doc="current interrupt channel"),
+    Register("CIPR", 0x08, 32, 0, "rw", (Field("CIP", 0, 4),), doc="current interrupt priority"),
+    Register("FIER", 0x10, 32, 0, "rw", modelled=False, doc="fast interrupt enable (FIQ not used)"),
+    Register("FIPR", 0x14, 32, 0, "rw", modelled=False, doc="fast interrupt pending (FIQ not used)"),
+    Register("IVR", 0x18, 32, 0, "rw", doc="interrupt vector (jump address base)"),
+    Register("FIR", 0x1C, 32, 0, "rw", modelled=False, doc="fast interrupt register"),
+    Register("IER0", 0x20, 32, 0, "rw", doc="enable, channels 0..31"),
+    Register("IER1", 0x24, 32, 0, "rw", doc="enable, channels 32..63"),
+    Register("IPR0", 0x40, 32, 0, "rc", doc="pending, channels 0..31 (write 1 to clear)"),
+    Register("IPR1", 0x44, 32, 0, "rc", doc="pending, channels 32..63 (write 1 to clear)"),
+) + tuple(
+    Register(f"SIR{n}", 0x60 + 4 * n, 32, 0, "rw", (Field("SIPL", 0, 4), Field("SIV", 16, 16)),
+             doc=f"source interrupt register, channel {n}")
+    for n in range(64)
+)
+
+EIC_BASE = 0xFFFFFC00  # STR73x EIC base address (73x_map.h)
+
+
+class Eic:
+    """Interrupt arbitration, nesting and latency; books ISR CPU time."""
+
+    __slots__ = ("regs", "latency_cycles", "_active", "_busy", "requests", "preemptions",
+                 "max_nesting", "_prio")
+
+    def __init__(self, latency_cycles: int = 40) -> None:
+        self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
+        self.latency_cycles = latency_cycles
+        self._active: list[list[int]] = []      # [priority, start, entry, exit] of booked ISRs
+        self._busy: deque[tuple[int, int]] = deque()   # (start, exit) CPU intervals in ISRs
+        self._prio = [0] * 64
+        self.requests = 0
+        self.preemptions = 0
+        self.max_nesting = 0
+        self.regs.on_write.update({f"SIR{n}": self._sir_writer(n) for n in range(64)})
+
+    def _sir_writer(self, n: int):
+        def w(value: int) -> int:
+            self._prio[n] = value & 0xF
+            return value
+        return w
+
+    # --- configuration, as the firmware's init does it (EIC_IRQChannelConfig & co.) ---
+    def configure(self, channel: int, priority: int, enable: bool = True) -> None:
+        if not 0 <= channel < 64 or not 0 <= priority <= 15:
+            raise ValueError(f"EIC channel {channel} priority {priority} out of range")
+        self.regs.write(f"SIR{channel}", (self.regs.values[f"SIR{channel}"] & ~0xF) | priority)
+        reg = "IER0" if channel < 32 else "IER1"
+        bit = 1 << (channel & 31)
+        v = self.regs.values[reg]
+        self.regs.write(reg, (v | bit) if enable else (v & ~bit))
+
+    def enable_irq(self) -> None:
+        self.regs.write("ICR", self.regs.values["ICR"] | 1)
+
+    def enabled(self, channel: int) -> bool:
+        if not self.regs.values["ICR"] & 1:
+            return False
+        reg = "IER0" if channel < 32 else "IER1"
+        return bool(self.regs.values[reg] >> (channel & 31) & 1) and self._prio[channel] > 0
+
+    def priority(self, channel: int) -> int:
+        return self._prio[channel]
+
+    # --- the model ---
+    def irq(self, t: int, channel: int, cost: int) -> tuple[int, int] | None:
+        """A request on `channel` at t, its ISR taking `cost` cycles. Returns (entry, exit) or
+        None if the channel is masked (the request stays pending in IPR, never serviced)."""
+        if not self.enabled(channel):
+            reg = "IPR0" if channel < 32 else "IPR1"
+            self.regs.values[reg] |= 1 << (channel & 31)
+            return None
+        self.requests += 1
+        p = self._prio[channel]
+        active = [a for a in self._active if a[3] > t]
+        start = t
+        for a in active:
+            if a[0] >= p and a[3] > start:     # same or higher priority runs to its end first
+                start = a[3]
+        lat = self.latency_cycles
+        entry = start + lat
+        exit_ = entry + cost
+        preempted = 0
+        for a in active:
+            if a[0] < p and a[3] > start:      # strictly lower priority: stretched by our time
+                a[3] += lat + cost
+                preempted += 1
+        if preempted:
+            self.preemptions += 1
+        active.append([p, start, entry, exit_])
+        self._active = active
+        depth = 1 + preempted
+        if depth > self.max_nesting:
+            self.max_nesting = depth
+        self._busy.append((start, exit_))
+        return entry, exit_
+
+    def busy_between(self, a: int, b: int) -> int:
+        """CPU cycles spent in ISRs (latency included) within [a, b)."""
+        busy = self._busy
+        while busy and busy[0][1] <= a - 1_000_000:   # forget intervals long past
+            busy.popleft()
+        total = 0
+        for s, e in busy:
+            if e <= a or s >= b:
+                continue
+            total += min(e, b) - max(s, a)
+        return total
+
+    def current(self, t: int) -> tuple[int, int]:
+        """(channel-less) current priority at t: the highest active priority, 0 if thread level."""
+        p = 0
+        for a in self._active:
+            if a[2] <= t < a[3] and a[0] > p:
+                p = a[0]
+        return p, len([a for a in self._active if a[1] <= t < a[3]])

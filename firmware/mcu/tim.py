@@ -1,0 +1,173 @@
+"""TIM: the STR73x 16-bit timers TIM0..TIM9 (ICAR, ICBR, OCAR, OCBR, CNTR, CR1, CR2, SR).
+
+Register layout and bits from ST's 73x_map.h / 73x_tim.h: CR1 EN(15) PWMI(14) OLVLB(9) OLVLA(8)
+OCBE(7) OCAE(6) OPM(5) PWM(4) IEDGB(3) IEDGA(2) EXEDG(1) ECKEN(0); CR2 ICAIE(15) OCAIE(14)
+TOIE(13) ICBIE(12) OCBIE(11) and the prescaler CC in bits 7:0; SR ICFA(15) OCFA(14) TOF(13)
+ICFB(12) OCFB(11). The counter clock is MCLK / (CC + 1).
+
+Two modes are modelled, the two the flight firmware uses:
+
+- PWM mode (motor outputs). Our model of the period: the counter runs 0..OCBR and restarts, so
+  the period is OCBR + 1 ticks; the output is at the pulse level while CNTR < OCAR, so the
+  pulse is OCAR ticks (OCAR = 0: always off; OCAR > OCBR: always on). The STR7 TIM manual
+  describes the counter restarting at 0xFFFC (the "- 5" in its formulas); that offset is not
+  modelled: the firmware writes the 8-bit code straight into OCAR with OCBR = 254, so duty =
+  code / 255 (thesis eq. 6.56). A new OCAR takes effect at the next period start (a compare
+  value written mid-period would otherwise cut one pulse short or long); `pwm_write` returns
+  that instant and the attached bus.PwmSink is told then.
+- PWM-input mode (RC receiver channels). The rising edge captures the counter into ICAR and
+  resets it, the falling edge captures into ICBR: ICAR = period, ICBR = pulse width, in ticks.
+  Captures are computed lazily from the pin's edges (bus.PinSource.next_edge) when the firmware
+  reads the registers, which is what the thesis firmware does ("reads the last data memorized
+  in the PWM inputs"): no event per edge. Ticks are counted on the prescaled clock: an edge at
+  MCLK cycle t falls in tick t // (CC + 1). A period longer than 65536 ticks sets TOF.
+"""
+
+from __future__ import annotations
+
+from firmware.mcu.registers import Field, Register, RegisterFile
+
+CR1_EN, CR1_PWMI, CR1_PWM = 0x8000, 0x4000, 0x0010
+SR_ICFA, SR_OCFA, SR_TOF, SR_ICFB, SR_OCFB = 0x8000, 0x4000, 0x2000, 0x1000, 0x0800
+
+REGISTERS: tuple[Register, ...] = (
+    Register("ICAR", 0x00, 16, 0, "r", doc="input capture A (PWM-input: the period)"),
+    Register("ICBR", 0x04, 16, 0, "r", doc="input capture B (PWM-input: the pulse width)"),
+    Register("OCAR", 0x08, 16, 0x8000, "rw", doc="output compare A (PWM: the pulse length)"),
+    Register("OCBR", 0x0C, 16, 0x8000, "rw", doc="output compare B (PWM: the period - 1 in our model)"),
+    Register("CNTR", 0x10, 16, 0xFFFC, "rw", doc="counter (read computed from the time)"),
+    Register("CR1", 0x14, 16, 0, "rw", (
+        Field("ECKEN", 0), Field("EXEDG", 1), Field("IEDGA", 2), Field("IEDGB", 3), Field("PWM", 4),
+        Field("OPM", 5), Field("OCAE", 6), Field("OCBE", 7), Field("OLVLA", 8), Field("OLVLB", 9),
+        Field("FOLVA", 10), Field("FOLVB", 11), Field("PWMI", 14), Field("EN", 15))),
+    Register("CR2", 0x18, 16, 0, "rw", (
+        Field("CC", 0, 8, "prescaler: f_cnt = MCLK / (CC + 1)"), Field("DMAS", 12, 2), Field("OCBIE", 11),
+        Field("ICBIE", 12), Field("TOIE", 13), Field("OCAIE", 14), Field("ICAIE", 15))),
+    Register("SR", 0x1C, 16, 0, "rc", (
+        Field("OCFB", 11), Field("ICFB", 12), Field("TOF", 13), Field("OCFA", 14), Field("ICFA", 15))),
+)
+
+TIM_BASES = {f"TIM{n}": 0xFFFF8C00 + 0x400 * n for n in range(10)}   # documented choice, see docs/mcu.md
+
+
+class Tim:
+    __slots__ = ("name", "sched", "regs", "t_start", "pin", "sink", "_edge_t", "_edge_level",
+                 "_last_rise", "_period_ticks", "_pulse_ticks", "capture_t", "captures",
+                 "_pending_code", "applied_code")
+
+    def __init__(self, name: str, sched) -> None:
+        self.name = name
+        self.sched = sched
+        self.regs = RegisterFile(name, TIM_BASES[name], REGISTERS)
+        self.regs.on_read["ICAR"] = lambda v: self._capture()[0]
+        self.regs.on_read["ICBR"] = lambda v: self._capture()[1]
+        self.regs.on_read["CNTR"] = lambda v: self.counter(self.sched.now)
+        self.regs.on_read["SR"] = self._read_sr
+        self.regs.on_write["CR1"] = self._write_cr1
+        self.t_start = 0
+        self.pin = None           # bus.PinSource for PWM-input
+        self.sink = None          # bus.PwmSink for PWM output
+        self._edge_t = -1         # time of the last edge consumed
+        self._edge_level = 0
+        self._last_rise: int | None = None
+        self._period_ticks = 0
+        self._pulse_ticks = 0
+        self.capture_t = -1       # time of the last complete (period, pulse) capture
+        self.captures = 0
+        self.applied_code = 0
+
+    @property
+    def div(self) -> int:
+        return (self.regs.values["CR2"] & 0xFF) + 1
+
+    def _write_cr1(self, v: int) -> int:
+        if v & CR1_EN and not self.regs.values["CR1"] & CR1_EN:
+            self.t_start = self.sched.now
+            self._edge_t = self.sched.now
+        return v
+
+    def counter(self, t: int) -> int:
+        if not self.regs.values["CR1"] & CR1_EN:
+            return self.regs.values["CNTR"]
+        ticks = (t - self.t_start) // self.div
+        cr1 = self.regs.values["CR1"]
+        if cr1 & CR1_PWM:
+            return ticks % (self.regs.values["OCBR"] + 1)
+        if cr1 & CR1_PWMI and self._last_rise is not None:
+            return (t // self.div - self._last_rise // self.div) & 0xFFFF
+        return ticks & 0xFFFF
+
+    def _read_sr(self, stored: int) -> int:
+        self._capture()
+        return self.regs.values["SR"]
+
+    # --- PWM output ---
+    def setup_pwm(self, prescaler_cc: int, ocbr: int, sink=None) -> None:
+        self.regs.write("CR2", prescaler_cc & 0xFF)
+        self.regs.write("OCBR", ocbr)
+        self.regs.write("OCAR", 0)
+        self.sink = sink
+        self.regs.write("CR1", CR1_EN | CR1_PWM | 0x0040)   # EN, PWM, OCAE (output on pin A)
+
+    @property
+    def period_cycles(self) -> int:
+        """PWM period in MCLK cycles: (OCBR + 1) ticks of MCLK / (CC + 1)."""
+        return (self.regs.values["OCBR"] + 1) * self.div
+
+    def pwm_write(self, t: int, ocar: int) -> int:
+        """Firmware writes OCAR at t; returns the instant it takes effect (next period start)."""
+        self.regs.write("OCAR", ocar)
+        p = self.period_cycles
+        k = -(-(t - self.t_start) // p)
+        t_apply = self.t_start + k * p
+        self.applied_code = ocar
+        if self.sink is not None:
+            self.sink.set_duty(t_apply, ocar)
+        return t_apply
+
+    def duty(self) -> float:
+        return min(self.regs.values["OCAR"], self.regs.values["OCBR"] + 1) / (self.regs.values["OCBR"] + 1)
+
+    # --- PWM input ---
+    def setup_pwm_input(self, prescaler_cc: int, pin) -> None:
+        self.regs.write("CR2", prescaler_cc & 0xFF)
+        self.pin = pin
+        self.regs.write("CR1", CR1_EN | CR1_PWMI | 0x0004)   # EN, PWMI, IEDGA rising on A
+
+    def _capture(self) -> tuple[int, int]:
+        """Consume the pin's edges up to now; update ICAR/ICBR/flags as the hardware would have."""
+        pin = self.pin
+        if pin is None:
+            return self.regs.values["ICAR"], self.regs.values["ICBR"]
+        now = self.sched.now
+        div = self.div
+        sr = self.regs.values["SR"]
+        while True:
+            e = pin.next_edge(self._edge_t)
+            if e is None or e[0] > now:
+                break
+            te, level = e
+            self._edge_t = te
+            if level == 1:
+                if self._last_rise is not None:
+                    period = te // div - self._last_rise // div
+                    if period > 0xFFFF:
+                        sr |= SR_TOF
+                    self._period_ticks = period & 0xFFFF
+                    self.regs.values["ICAR"] = self._period_ticks
+                    sr |= SR_ICFA
+                self._last_rise = te
+            elif self._last_rise is not None:
+                pulse = te // div - self._last_rise // div
+                self._pulse_ticks = pulse & 0xFFFF
+                self.regs.values["ICBR"] = self._pulse_ticks
+                sr |= SR_ICFB
+                self.capture_t = te
+                self.captures += 1
+        if self._last_rise is not None and (now // div - self._last_rise // div) > 0xFFFF:
+            sr |= SR_TOF
+        self.regs.values["SR"] = sr
+        return self.regs.values["ICAR"], self.regs.values["ICBR"]
+
+    def clear_flags(self, mask: int) -> None:
+        self.regs.values["SR"] &= ~mask & 0xFFFF

@@ -1,0 +1,269 @@
+"""UART: the STR73x asynchronous serial block (UART0..UART3), 8N1 as the firmware uses it.
+
+Registers (73x_map.h UART_TypeDef, 16-bit, 4-byte stride): BR, TxBUFR, RxBUFR, CR, IER, SR,
+TOR, TxRSTR, RxRSTR. Flags (73x_uart.h): SR bit 0 RxBufNotEmpty, 1 TxEmpty, 2 TxHalfEmpty,
+3 ParityError, 4 FrameError, 5 OverrunError, 6 TimeOutNotEmpty, 7 TimeOutIdle, 8 RxHalfFull,
+9 TxFull. CR: Mode 2:0 (0b001 = 8 data bits), StopBits 4:3, ParityOdd 5, LoopBack 6, Run 7,
+RxEnable 8, FifoEnable 10.
+
+Timing:
+- The baud generator divides the block clock by 16 x BR (STR7 UART: baud = f_clk / (16 BR));
+  the block clock is MCLK here. A byte is 10 bit times at 8N1, so the MCU's own TX byte time is
+  160 x BR cycles. At MCLK 32 MHz and 115200 baud BR = 17, the real rate is 117647 baud (+2.1 %)
+  and a TX byte takes 2720 cycles = 85.0 us.
+- RX bytes complete at the instants the sending device gives (bus.UartDevice.next_tx_time): the
+  sender's pacing, e.g. 86.8 us a byte for an MTi-G at 115200. The receiver tolerates the
+  sender/receiver rate mismatch up to 4.5 % (half a bit over the 10 bits of a frame, less the
+  sampling uncertainty); beyond that every byte is a FrameError and is dropped.
+- RX FIFO of 16 bytes (FifoEnable): the RX ISR drains it at its entry instant (EIC latency,
+  nesting). A byte that arrives while 16 are still waiting sets OverrunError and is lost, and
+  is counted.
+
+Speed: incoming bytes are processed in a batch up to the scheduler's horizon (the next other
+event), each with its exact timestamp, so no heap event is spent per byte; the firmware's RX
+handler returns True when it has posted an event (e.g. a frame completed), which ends the batch.
+"""
+
+from __future__ import annotations
+
+from array import array
+from collections import deque
+from typing import Callable
+
+from firmware.mcu.registers import Field, Register, RegisterFile
+
+SR_RXNE, SR_TXE, SR_TXHE, SR_PE, SR_FE, SR_OE = 0x001, 0x002, 0x004, 0x008, 0x010, 0x020
+SR_TONE, SR_TOI, SR_RXHF, SR_TXF = 0x040, 0x080, 0x100, 0x200
+
+REGISTERS: tuple[Register, ...] = (
+    Register("BR", 0x00, 16, 1, "rw", doc="baud rate divisor: baud = f_clk / (16 BR)"),
+    Register("TxBUFR", 0x04, 16, 0, "w", doc="transmit buffer (TX FIFO input)"),
+    Register("RxBUFR", 0x08, 16, 0, "r", doc="receive buffer (RX FIFO output)"),
+    Register("CR", 0x0C, 16, 0, "rw", (
+        Field("Mode", 0, 3), Field("StopBits", 3, 2), Field("ParityOdd", 5), Field("LoopBack", 6),
+        Field("Run", 7), Field("RxEnable", 8), Field("FifoEnable", 10))),
+    Register("IER", 0x10, 16, 0, "rw", doc="interrupt enables, same bit layout as SR"),
+    Register("SR", 0x14, 16, SR_TXE | SR_TXHE, "r", doc="status flags (live)"),
+    Register("TOR", 0x18, 16, 0, "rw", modelled=False, doc="receive timeout (not modelled)"),
+    Register("TxRSTR", 0x1C, 16, 0, "w", doc="any write empties the TX FIFO"),
+    Register("RxRSTR", 0x20, 16, 0, "w", doc="any write empties the RX FIFO"),
+)
+
+UART_BASES = {"UART0": 0xFFFFD400, "UART1": 0xFFFFD800, "UART2": 0xFFFFDC00, "UART3": 0xFFFFE000}
+RX_TOLERANCE = 0.045        # relative baud mismatch an 8N1 receiver survives (see docstring)
+FIFO_DEPTH = 16
+
+
+class UartLog:
+    """Every byte of one UART with its completion time: rx (into the MCU) and tx (out of it)."""
+
+    __slots__ = ("name", "rx_t", "rx_bytes", "tx_t", "tx_bytes")
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.rx_t = array("q")
+        self.rx_bytes = bytearray()
+        self.tx_t = array("q")
+        self.tx_bytes = bytearray()
+
+
+RxHandler = Callable[[int, int, int, int], bool]   # (t_byte, isr_entry, isr_exit, byte) -> posted?
+
+
+class Uart:
+    __slots__ = ("name", "index", "sched", "eic", "irq_channel", "mclk_hz", "regs", "log",
+                 "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
+                 "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
+                 "rx_count", "tx_count", "_mismatch", "_last_rx")
+
+    def __init__(self, name: str, index: int, sched, eic, irq_channel: int, mclk_hz: int,
+                 trace=None, rx_isr_cycles: int = 60, tx_isr_cycles: int = 120) -> None:
+        self.name = name
+        self.index = index
+        self.sched = sched
+        self.eic = eic
+        self.irq_channel = irq_channel
+        self.mclk_hz = mclk_hz
+        self.regs = RegisterFile(name, UART_BASES[name], REGISTERS)
+        self.regs.on_read["SR"] = self._read_sr
+        self.regs.on_read["RxBUFR"] = lambda v: self._last_rx
+        self.regs.on_write["TxBUFR"] = self._write_txbufr
+        self.regs.on_write["RxRSTR"] = self._rx_reset
+        self.log = UartLog(name)
+        self.device = None
+        self.rx_handler: RxHandler | None = None
+        self.rx_isr_cycles = rx_isr_cycles        # RX ISR body: read RxBUFR, feed the parser
+        self.tx_isr_cycles = tx_isr_cycles        # TX half-empty ISR: refill 8 bytes
+        self.taps: list = []
+        self.trace = trace
+        self._rx_pending: deque[int] = deque()    # ISR entry instants of bytes still in the RX FIFO
+        self._armed_at: int | None = None
+        self.tx_busy_until = 0
+        self.overruns = 0
+        self.frame_errors = 0
+        self.rx_count = 0
+        self.tx_count = 0
+        self._mismatch = 0.0
+        self._last_rx = 0
+
+    # --- configuration (UART_Init) ---
+    def configure(self, baud: int) -> None:
+        """8N1, FIFO on, RX on, running; BR rounded to the nearest divisor."""
+        br = max(1, round(self.mclk_hz / (16 * baud)))
+        self.regs.write("BR", br)
+        self.regs.write("CR", 0b001 | (0b01 << 3) | 0x80 | 0x100 | 0x400)
+        self.regs.write("IER", SR_RXNE | SR_OE | SR_FE)
+        self._check_mismatch()
+
+    @property
+    def baud(self) -> float:
+        """The real baud rate from the divisor."""
+        return self.mclk_hz / (16 * self.regs.values["BR"])
+
+    @property
+    def byte_cycles(self) -> int:
+        """The MCU's own 8N1 byte time: 10 bits x 16 x BR cycles."""
+        return 160 * self.regs.values["BR"]
+
+    def attach(self, device) -> None:
+        """Connect a bus.UartDevice (a model, a real link wrapped as one, a replayed capture)."""
+        self.device = device
+        self._check_mismatch()
+        self.poll()
+
+    def _check_mismatch(self) -> None:
+        dev_baud = getattr(self.device, "baud", None)
+        self._mismatch = abs(dev_baud / self.baud - 1.0) if dev_baud else 0.0
+
+    # --- receive ---
+    def poll(self) -> None:
+        """(Re)arm the RX event at the device's next byte. Call after an external source got
+        new bytes (a live link)."""
+        dev = self.device
+        if dev is None:
+            return
+        nt = dev.next_tx_time()
+        if nt is None:
+            return
+        if nt < self.sched.now:
+            nt = self.sched.now        # a live source may report a time already past
+        if self._armed_at is not None and self._armed_at <= nt:
+            return
+        self._armed_at = nt
+        self.sched.at(nt, self._rx_event)
+
+    def _rx_event(self, t: int, _arg=None) -> None:
+        if self._armed_at != t:
+            return                      # superseded by an earlier arm
+        self._armed_at = None
+        dev = self.device
+        sched = self.sched
+        horizon = sched.horizon()
+        log = self.log
+        pending = self._rx_pending
+        eic = self.eic
+        ch = self.irq_channel
+        cost = self.rx_isr_cycles
+        handler = self.rx_handler
+        trace = self.trace if (self.trace is not None and self.trace.bytes) else None
+        bad = self._mismatch > RX_TOLERANCE
+        while True:
+            b = dev.pop_tx(t)
+            log.rx_t.append(t)
+            log.rx_bytes.append(b)
+            self.rx_count += 1
+            if self.taps:
+                for tap in self.taps:
+                    tap(t, self.name, "rx", b)
+            if trace is not None:
+                trace.add(t, "uart_rx", -1, (self.index << 8) | b)
+            while pending and pending[0] <= t:
+                pending.popleft()
+            posted = False
+            if bad:
+                self.frame_errors += 1
+            elif len(pending) >= FIFO_DEPTH:
+                self.overruns += 1
+            else:
+                slot = eic.irq(t, ch, cost)
+                if slot is None:
+                    pending.append(1 << 62)       # masked: stays in the FIFO
+                else:
+                    pending.append(slot[0])
+                    self._last_rx = b
+                    if handler is not None:
+                        posted = handler(t, slot[0], slot[1], b)
+            nt = dev.next_tx_time()
+            if nt is None:
+                return
+            if posted:
+                horizon = sched.horizon()
+            if nt >= horizon or nt < t:
+                break
+            t = nt
+        if nt < sched.now:
+            nt = sched.now
+        self._armed_at = nt
+        sched.at(nt, self._rx_event)
+
+    def _read_sr(self, _stored: int) -> int:
+        now = self.sched.now
+        sr = 0
+        waiting = sum(1 for e in self._rx_pending if e > now)
+        if waiting:
+            sr |= SR_RXNE
+        if waiting >= FIFO_DEPTH // 2:
+            sr |= SR_RXHF
+        if self.overruns:
+            sr |= SR_OE
+        if self.frame_errors:
+            sr |= SR_FE
+        if now >= self.tx_busy_until:
+            sr |= SR_TXE | SR_TXHE
+        elif (self.tx_busy_until - now) <= 8 * self.byte_cycles:
+            sr |= SR_TXHE
+        if (self.tx_busy_until - now) > FIFO_DEPTH * self.byte_cycles:
+            sr |= SR_TXF
+        return sr
+
+    def _rx_reset(self, v: int) -> int:
+        self._rx_pending.clear()
+        return v
+
+    # --- transmit ---
+    def _write_txbufr(self, v: int) -> int:
+        self.write(self.sched.now, bytes([v & 0xFF]))
+        return v
+
+    def write(self, t: int, data: bytes) -> int:
+        """Queue `data` for transmission from t (the TX ISR keeps the 16-byte FIFO fed, one ISR
+        per 8 bytes). Bytes leave back to back at the MCU's byte time. Returns the completion
+        time of the last byte. Each byte reaches the attached device (bus.UartDevice.rx) with
+        its own completion time, which may lie up to a frame ahead of now."""
+        if not data:
+            return max(t, self.tx_busy_until)
+        bc = self.byte_cycles
+        start = t if t > self.tx_busy_until else self.tx_busy_until
+        log = self.log
+        dev = self.device
+        taps = self.taps
+        trace = self.trace if (self.trace is not None and self.trace.bytes) else None
+        tk = start
+        for k, b in enumerate(data):
+            tk += bc
+            log.tx_t.append(tk)
+            if dev is not None:
+                dev.rx(tk, b)
+            if taps:
+                for tap in taps:
+                    tap(tk, self.name, "tx", b)
+            if trace is not None:
+                trace.add(tk, "uart_tx", -1, (self.index << 8) | b)
+            if k % 8 == 7 and k + 1 < len(data):
+                self.eic.irq(tk, self.irq_channel, self.tx_isr_cycles)
+        log.tx_bytes.extend(data)
+        self.tx_count += len(data)
+        self.tx_busy_until = tk
+        if dev is not None:
+            self.poll()
+        return tk

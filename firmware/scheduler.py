@@ -1,0 +1,83 @@
+"""The one owner of "now": next-event scheduling on integer MCLK cycles.
+
+Every model time is an int count of MCLK cycles (quadhil/timebase.py). Nothing is simulated
+cycle by cycle: each block computes the instant of its next event (a byte complete on a UART,
+an I2C bit-phase boundary, an ADC end of conversion, a task finishing) and posts it here; the
+loop jumps straight from one event to the next. Events at the same instant run in the order they
+were posted (a sequence number breaks ties), so a run is deterministic.
+
+Hot path notes: events are plain tuples in a heapq, callbacks are bound methods taking
+(t, arg); cancellation is lazy (a cancelled sequence number is skipped when popped).
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import Any, Callable
+
+Callback = Callable[[int, Any], None]
+
+
+class Scheduler:
+    """A heap of (t, seq, callback, arg). `now` only moves forward."""
+
+    __slots__ = ("now", "_heap", "_seq", "_cancelled", "events_run", "limit")
+
+    def __init__(self, start: int = 0) -> None:
+        self.now: int = start
+        self._heap: list[tuple[int, int, Callback, Any]] = []
+        self._seq = 0
+        self._cancelled: set[int] = set()
+        self.events_run = 0
+        self.limit: int = start       # end of the current run_until: no event past it may run
+
+    def at(self, t: int, fn: Callback, arg: Any = None) -> int:
+        """Run fn(t, arg) at cycle t (>= now). Returns a handle for cancel()."""
+        if t < self.now:
+            raise ValueError(f"event at t={t} is in the past (now={self.now})")
+        self._seq += 1
+        heapq.heappush(self._heap, (t, self._seq, fn, arg))
+        return self._seq
+
+    def after(self, delay: int, fn: Callback, arg: Any = None) -> int:
+        return self.at(self.now + delay, fn, arg)
+
+    def cancel(self, handle: int) -> None:
+        self._cancelled.add(handle)
+
+    def next_time(self) -> int | None:
+        """Time of the earliest pending event (cancelled ones discarded), or None."""
+        heap = self._heap
+        cancelled = self._cancelled
+        while heap and heap[0][1] in cancelled:
+            cancelled.discard(heapq.heappop(heap)[1])
+        return heap[0][0] if heap else None
+
+    def run_until(self, t_end: int) -> None:
+        """Run every event with t <= t_end, in time order; leave now = t_end."""
+        heap = self._heap
+        cancelled = self._cancelled
+        pop = heapq.heappop
+        self.limit = t_end
+        n = 0
+        while heap and heap[0][0] <= t_end:
+            t, seq, fn, arg = pop(heap)
+            if cancelled and seq in cancelled:
+                cancelled.discard(seq)
+                continue
+            self.now = t
+            fn(t, arg)
+            n += 1
+        self.events_run += n
+        if t_end > self.now:
+            self.now = t_end
+
+    def horizon(self) -> int:
+        """The earliest instant something else may happen: the next event, or the run's end.
+        A block may process its own stream of timed items (a UART's incoming bytes) in a batch
+        up to, but not including, this instant: nothing can change in between."""
+        nt = self.next_time()
+        return self.limit + 1 if nt is None or nt > self.limit else nt
+
+    def pending(self) -> int:
+        return len(self._heap) - len(self._cancelled)
