@@ -332,6 +332,13 @@ def parse_scenario(text: str, where: str = "<scenario>") -> Scenario:
     effects = doc.get("effects", [])
     if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
         raise fail(None, 0, "effects", "expected a list of \"NAME:key=value,...\" strings")
+    if effects:
+        from plant.effects import Effects
+
+        try:
+            Effects.parse(effects, where="effects")
+        except InputError as exc:
+            raise fail(None, 0, "effects", str(exc)) from None
 
     raw_segments = doc.get("segment")
     if raw_segments is None:

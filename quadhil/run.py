@@ -1,0 +1,182 @@
+"""`quadhil run`: the emulated firmware flies the simulated quadrotor through a scenario.
+
+    quadhil run [SCENARIO] [--duration S] [--seed N] [--effect NAME:k=v,...]... [--effects-file F]
+                [--params P.toml] [--out DIR] [--mavlink URL] [--speed X]
+
+SCENARIO is a shipped scenario's name (quadhil/scenarios/*.toml, default "default") or a path.
+The run writes into a fresh directory (default runs/<scenario>-<seed>-<n>/, printed), described
+in docs/run-output.md: flight.csv (docs/flight-csv.md with the reference and truth columns),
+capture.qcap (every UART's bytes, docs/capture-format.md), trace.csv (the firmware's event
+trace), summary.json (the thesis's figures, timing, overruns, real-time factor), the PNG plots,
+and the scenario and effects it ran with.
+
+The model itself is quadhil.emulation.Emulation (the STR730 model, the devices and the plant on
+one integer time base); this module turns a scenario into its inputs and its outputs into files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from quadhil.errors import InputError
+from quadhil.scenario import ReferenceSchedule, Scenario, StickScript, load_scenario, resolve
+
+CYCLE_S = 0.01  # the IMU-triggered control cycle (thesis ch. 9.3): one flight-CSV row per cycle
+
+
+@dataclass
+class Flight:
+    """What one run produced, before it is written to disk."""
+
+    scenario: Scenario
+    seed: int
+    duration_s: float
+    columns: dict[str, np.ndarray]      # flight CSV columns (docs/flight-csv.md + extras)
+    wall_s: float                        # wall-clock seconds the emulation took (display only)
+    counters: dict[str, Any]
+    emulation: Any = field(repr=False, default=None)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.duration_s / self.wall_s if self.wall_s > 0 else math.inf
+
+
+def build_effects(scenario: Scenario, effect_args: Sequence[str] = (), effects_file: str | None = None):
+    """The scenario's effects, then the --effect flags, then --effects-file, merged."""
+    from plant.effects import Effects
+
+    fx = Effects.parse(list(scenario.effects), where=f"{scenario.path} effects") if scenario.effects else Effects()
+    if effect_args:
+        fx = fx.merged(Effects.parse(list(effect_args)))
+    if effects_file:
+        fx = fx.merged(Effects.load(effects_file))
+    return fx
+
+
+def make_emulation(scenario: Scenario, *, params=None, effects=None, seed: int = 0, **extra):
+    """An Emulation set up for the scenario: its initial condition, inputs, wind, disturbance."""
+    from quadhil.emulation import Emulation
+
+    kw: dict[str, Any] = dict(
+        params=params, effects=effects, seed=seed,
+        initial=scenario.initial, initial_height_m=scenario.initial_height_m,
+        wind=scenario.wind if scenario.wind else None,
+        disturbance=scenario.disturbance if scenario.disturbance else None,
+    )
+    if scenario.input == "sticks":
+        kw["sticks"] = StickScript(scenario)
+    else:
+        kw["references"] = ReferenceSchedule(scenario)
+    kw.update(extra)
+    return Emulation(**kw)
+
+
+def flight_columns(records: Sequence[Any], scenario: Scenario) -> dict[str, np.ndarray]:
+    """The per-cycle records of Emulation.run as flight-CSV columns (docs/run-output.md)."""
+    raise NotImplementedError("waiting for quadhil/emulation.py's record layout")
+
+
+def fly(
+    scenario: Scenario,
+    *,
+    duration_s: float | None = None,
+    seed: int = 0,
+    params=None,
+    effects=None,
+    progress: Callable[[float, float], None] | None = None,
+    **extra,
+) -> Flight:
+    """Run the scenario in the emulation and collect the flight. No files are written."""
+    duration_s = scenario.duration_s if duration_s is None else float(duration_s)
+    emu = make_emulation(scenario, params=params, effects=effects, seed=seed, **extra)
+    t0 = time.perf_counter()
+    records = emu.run(duration_s, progress=progress)
+    records = list(records)
+    wall = time.perf_counter() - t0
+    cols = flight_columns(records, scenario)
+    counters = dict(emu.summary_counters())
+    return Flight(scenario, seed, duration_s, cols, wall, counters, emu)
+
+
+# ---------------------------------------------------------------- output directory
+
+
+def fresh_dir(out: str | None, scenario_name: str, seed: int, root: str | Path = "runs") -> Path:
+    """--out DIR (must not exist or be empty), else runs/<scenario>-<seed>-<n>/ with the first free n."""
+    if out:
+        d = Path(out)
+        if d.exists() and (not d.is_dir() or any(d.iterdir())):
+            raise InputError("exists and is not an empty directory: a run writes into a fresh one", where=str(d))
+        d.mkdir(parents=True, exist_ok=True)
+        return d
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in scenario_name)
+    root = Path(root)
+    n = 1
+    while True:
+        d = root / f"{safe}-{seed}-{n}"
+        try:
+            d.mkdir(parents=True, exist_ok=False)
+            return d
+        except FileExistsError:
+            n += 1
+        except OSError as exc:
+            raise InputError(f"cannot create the run directory: {exc.strerror}", where=str(d)) from None
+
+
+def sha256_file(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+# ---------------------------------------------------------------- CLI
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="quadhil run",
+        description="fly a scenario: the emulated firmware, its devices and the thesis plant",
+    )
+    ap.add_argument("scenario", nargs="?", default="default",
+                    help="a shipped scenario (default, hover, steps, yaw-tracking, low-hover, "
+                         "takeoff-landing, gusty) or a scenario .toml file (docs/scenarios.md)")
+    ap.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of every random source (sensor noise); default 0")
+    ap.add_argument("--effect", action="append", default=[], metavar="NAME:k=v,...",
+                    help="an effect of docs/effects.md, e.g. ground_effect:rotor_radius_m=0.3 (repeatable)")
+    ap.add_argument("--effects-file", metavar="F.toml", help="effects from a TOML file (as `quadhil diagnose` writes)")
+    ap.add_argument("--params", metavar="P.toml", help="parameter set (default plant/data/thesis.toml)")
+    ap.add_argument("--out", metavar="DIR", help="output directory (default runs/<scenario>-<seed>-<n>/)")
+    ap.add_argument("--mavlink", metavar="URL", help="publish to a ground station, e.g. udpout:127.0.0.1:14550")
+    ap.add_argument("--speed", type=float, default=None, metavar="X",
+                    help="pace against the wall clock: 1 real time, 0.5 half speed, 0 as fast as possible (default)")
+    ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    ap.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return ap
+
+
+def run_main(argv: list[str]) -> int:
+    args = _parser().parse_args(argv)
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None and not (0.0 < args.duration <= 3600.0):
+        raise InputError(f"--duration {args.duration:g}: expected 0 < S <= 3600")
+    if args.speed is not None and args.speed < 0:
+        raise InputError(f"--speed {args.speed:g}: expected >= 0")
+    from plant.params import load_params
+
+    params = load_params(args.params)
+    effects = build_effects(scenario, args.effect, args.effects_file)
+    out = fresh_dir(args.out, scenario.name, args.seed)
+    raise NotImplementedError("waiting for quadhil/emulation.py")
