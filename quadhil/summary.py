@@ -239,3 +239,42 @@ def figure_lines(summary: Mapping[str, Any]) -> list[str]:
         truth = "" if f["truth_value"] is None else f"  (truth {f['truth_value']:.4g} {unit})"
         lines.append(f"  {mark} {name:<22} {f['value']:.4g} {unit} < {f['limit']:g}{truth}")
     return lines
+
+
+def _ms_stats(x_cycles: list[int], mclk_hz: int) -> dict[str, float | int] | None:
+    if not x_cycles:
+        return None
+    a = np.asarray(x_cycles, dtype=np.float64) * 1e3 / mclk_hz
+    s = stats(a)
+    s["min"] = float(np.min(a))
+    return s
+
+
+def timing_from_trace(records, mclk_hz: int) -> dict[str, Any]:
+    """The cycle pipeline measured on the firmware's event trace (firmware/trace.py records
+    (t_cycles, event, cycle, value)): cycle period, IMU frame start -> PWM codes written,
+    -> last telemetry byte, in ms; overrun events counted per phase (thesis ch. 9.3)."""
+    from firmware.trace import PHASES
+
+    first: dict[str, dict[int, int]] = {"imu_frame_start": {}, "pwm_write": {}, "pc_end": {}}
+    starts: list[int] = []
+    overruns = {p: 0 for p in PHASES}
+    for t, ev, cyc, val in records:
+        if ev in first and cyc not in first[ev]:
+            first[ev][cyc] = t
+            if ev == "imu_frame_start":
+                starts.append(t)
+        elif ev == "overrun":
+            name = PHASES[val] if 0 <= val < len(PHASES) else str(val)
+            overruns[name] = overruns.get(name, 0) + 1
+    fs = first["imu_frame_start"]
+    to_pwm = [first["pwm_write"][c] - t for c, t in fs.items() if c in first["pwm_write"]]
+    to_pc = [first["pc_end"][c] - t for c, t in fs.items() if c in first["pc_end"]]
+    return {
+        "cycles": len(fs),
+        "cycle_period_ms": _ms_stats(list(np.diff(starts)), mclk_hz),
+        "frame_to_pwm_ms": _ms_stats(to_pwm, mclk_hz),
+        "frame_to_telemetry_ms": _ms_stats(to_pc, mclk_hz),
+        "overruns": overruns,
+        "thesis_ms": {"cycle_period": 10, "frame_to_pwm": 12, "frame_to_telemetry": 17},
+    }
