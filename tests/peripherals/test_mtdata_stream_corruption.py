@@ -98,7 +98,7 @@ def _stream(data: bytes, cuts: list[float]):
     return frames, dec.stats
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=int(__import__("os").environ.get("QH_EXAMPLES", 300)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     st.lists(SEGMENT, max_size=25),
     st.lists(DAMAGE, max_size=6),

@@ -1,0 +1,288 @@
+"""Xsens MTi-G attitude sensor on a UART, as the STR730 sees it (bus.UartDevice).
+
+Thesis ch. 7.3: the IMU is the master of the control cycle; it sends an MTData frame (17 bytes,
+Euler angles in 12.20, peripherals/xsens_protocol.py) every 10 ms at 115200 bit/s 8N1, and
+"the delay between the beginning and the end of the frame is about 8 ms" because it computes
+while it sends.
+
+Byte schedule (our choice, docs/peripherals.md): frame k starts (start bit of the preamble) at
+    S_k = phase + k * period                      (period 10 ms, phase configurable)
+byte j = 0..16 starts at S_k + round(j * (span - T_byte) / 16) and completes T_byte later, with
+T_byte = 10 bits / 115200 = 86.8 us and span = 8 ms, so the last byte completes at S_k + span
+and the 17 bytes sit ~494.6 us apart. The firmware's cycle trigger is the preamble's
+completion, S_k + T_byte (`trigger_time(k)`).
+
+Attitude (our documented error model, MTi-G datasheet figures): the frame carries the plant's
+true angles sampled at the preamble's completion, delayed by the `imu_delay` effect, plus
+  - a constant bias per axis drawn once from N(0, sigma_b): sigma_b = 0.25 deg roll/pitch and
+    0.5 deg yaw, so that 2 sigma equals the stated static accuracy (< 0.5 deg roll/pitch,
+    < 1 deg heading);
+  - white noise per frame N(0, 0.05 deg) on each axis (0.05 deg: the stated angular resolution);
+  then roll and yaw are wrapped to [-180, 180) (thesis ch. 5.2 "yaw limiter").
+All randomness comes from the Generator passed in: same seed, same bytes.
+
+imu_delay (docs/effects.md): with delay_s = d * 10 ms the frame reports the truth sampled d
+frames earlier; the device keeps the last d samples. Until d samples exist it repeats the
+oldest it has. Samples are taken only for frames actually sent (none in config mode).
+
+Configuration (MT0101P, a minimal but real subset; every request is answered):
+  GoToConfig -> GoToConfigAck, stops MTData (a frame already on the wire is finished first);
+  GoToMeasurement -> ack, MTData resumes at the next slot of the same 10 ms grid;
+  SetOutputMode(0x0004 orientation) / SetOutputSettings(0x00000104 Euler, 12.20, no counter) ->
+  ack; anything else -> Error 0x42 (parameter invalid); with no data they report the current
+  value; SetPeriod(1152 = 100 Hz in 1/115200 s ticks) -> ack, other periods -> Error (period
+  invalid); ReqDID -> DeviceID; any other message, or a Set* outside config mode -> Error
+  (message invalid). A message with a bad checksum is ignored, as the device does. Replies go
+  out REPLY_LATENCY_S after the request completes, back to back at line rate, never inside a
+  frame (a reply that would not end before the next frame slot waits until that frame ends).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from peripherals.bus import TruthSource
+from peripherals.xsens_protocol import (
+    BID_MASTER,
+    ERROR_CODE,
+    EXT_LEN,
+    MID,
+    OUTPUT_MODE_ORIENTATION,
+    OUTPUT_SETTINGS_EULER_1220,
+    PREAMBLE,
+    build_message,
+    build_mtdata_codes,
+    encode_1220,
+)
+from quadhil.timebase import DEFAULT_TIMEBASE, TimeBase
+
+# --- datasheet values and our choices, as data (MTi-G leaflet / MT0101P; thesis ch. 7.3) ---
+BAUD = 115_200                 # bit/s, thesis ch. 7.3
+BITS_PER_BYTE = 10             # 8N1: start + 8 data + stop
+PERIOD_S = 0.010               # 100 Hz MTData, thesis ch. 5.2 / 7.3
+FRAME_SPAN_S = 0.008           # preamble start to checksum end, thesis ch. 7.3 "about 8 ms"
+REPLY_LATENCY_S = 0.001        # our choice: time from a request's last byte to the reply
+STATIC_ACCURACY_DEG = (0.5, 0.5, 1.0)      # MTi-G: roll/pitch < 0.5 deg, heading < 1 deg
+BIAS_SIGMA_DEG = tuple(a / 2 for a in STATIC_ACCURACY_DEG)   # 2 sigma = stated accuracy
+NOISE_SIGMA_DEG = (0.05, 0.05, 0.05)       # MTi-G angular resolution 0.05 deg
+PERIOD_TICKS_100HZ = 1152      # SetPeriod unit is 1/115200 s: 1152 ticks = 10 ms
+DEVICE_ID = 0x0140_0001        # our made-up serial number (DeviceID reply)
+
+
+def wrap_deg(a: float) -> float:
+    """Wrap degrees to [-180, 180)."""
+    return (a + 180.0) % 360.0 - 180.0
+
+
+class MTiG:
+    """The MTi-G on a UART (bus.UartDevice): MTData every 10 ms plus config-message answers."""
+
+    def __init__(
+        self,
+        truth: TruthSource,
+        rng: np.random.Generator,
+        *,
+        timebase: TimeBase = DEFAULT_TIMEBASE,
+        phase_s: float = 0.0,
+        effects=None,
+        imu_delay_s: float | None = None,
+        bias_deg: tuple[float, float, float] | None = None,
+        noise_deg: tuple[float, float, float] = NOISE_SIGMA_DEG,
+        start_in_config: bool = False,
+        keep_log: bool = False,
+    ) -> None:
+        self.truth = truth
+        self.rng = rng
+        self.tb = timebase
+        self.t_byte = timebase.cycles(BITS_PER_BYTE / BAUD)
+        self.period = timebase.cycles(PERIOD_S)
+        self.span = timebase.cycles(FRAME_SPAN_S)
+        self.phase = timebase.cycles(phase_s)
+        if self.phase < 0:
+            raise ValueError("phase_s must be >= 0")
+        self.reply_latency = timebase.cycles(REPLY_LATENCY_S)
+        # byte j of a frame completes at S_k + self.byte_offsets[j]
+        self.byte_offsets = [round(j * (self.span - self.t_byte) / 16) + self.t_byte for j in range(17)]
+        delay = imu_delay_s if imu_delay_s is not None else float(getattr(effects, "imu_delay_s", 0.0) or 0.0)
+        d = delay / PERIOD_S
+        if delay < 0 or abs(d - round(d)) > 1e-9:
+            raise ValueError(f"imu_delay_s must be a non-negative multiple of 0.01 s, got {delay!r}")
+        self.delay_frames = int(round(d))
+        self._history: deque = deque(maxlen=self.delay_frames + 1)
+        self.bias_deg = tuple(
+            float(b) for b in (bias_deg if bias_deg is not None else rng.normal(0.0, BIAS_SIGMA_DEG))
+        )
+        self.noise_deg = tuple(float(s) for s in noise_deg)
+        self.mode = "config" if start_in_config else "measurement"
+        self.output_mode = OUTPUT_MODE_ORIENTATION
+        self.output_settings = OUTPUT_SETTINGS_EULER_1220
+        self.log: list[tuple] | None = [] if keep_log else None
+        self._next_k = 0                 # next frame slot not yet scheduled
+        self._mode_from = 0              # measurement resumes at slots starting at or after this
+        self._tx: deque = deque()        # scheduled (time, byte or None, frame k or None)
+        self._line_free = 0              # completion time of the last scheduled byte
+        self._replies: deque = deque()   # (ready time, bytes)
+        self._rx = bytearray()
+
+    # --- timing the firmware needs --------------------------------------------------------
+    def frame_start_time(self, k: int) -> int:
+        """Start bit of frame slot k's preamble (MCLK cycles)."""
+        return self.phase + k * self.period
+
+    def trigger_time(self, k: int) -> int:
+        """Completion of frame slot k's preamble: where the firmware's control cycle starts."""
+        return self.frame_start_time(k) + self.t_byte
+
+    def frame_start_times(self, n: int) -> list[int]:
+        return [self.frame_start_time(k) for k in range(n)]
+
+    # --- bus.UartDevice -------------------------------------------------------------------
+    def next_tx_time(self) -> int | None:
+        if not self._tx:
+            self._schedule()
+        return self._tx[0][0] if self._tx else None
+
+    def pop_tx(self, t: int) -> int:
+        if not self._tx:
+            self._schedule()
+        if not self._tx or self._tx[0][0] != t:
+            raise ValueError(f"MTiG.pop_tx({t}): the next byte completes at {self.next_tx_time()}")
+        when, byte, k = self._tx.popleft()
+        if byte is None:                 # the preamble of frame k: sample now, fill the rest
+            frame = self._make_frame(k, when)
+            for i in range(16):
+                w, _, kk = self._tx[i]
+                self._tx[i] = (w, frame[i + 1], kk)
+            byte = frame[0]
+        return byte
+
+    def rx(self, t: int, byte: int) -> None:
+        self._rx.append(byte & 0xFF)
+        while True:
+            msg = self._take_message()
+            if msg is None:
+                return
+            self._handle(t, *msg)
+
+    # --- inside ---------------------------------------------------------------------------
+    def _make_frame(self, k: int, t: int) -> bytes:
+        tr = self.truth.at(t)
+        self._history.append((tr.t, tr.roll_rad, tr.pitch_rad, tr.yaw_rad))
+        _, r, p, y = self._history[0]     # maxlen = delay + 1: [0] is delay frames ago
+        noise = self.rng.normal(0.0, 1.0, 3) * np.asarray(self.noise_deg)
+        roll = wrap_deg(math.degrees(r) + self.bias_deg[0] + noise[0])
+        pitch = math.degrees(p) + self.bias_deg[1] + noise[1]
+        yaw = wrap_deg(math.degrees(y) + self.bias_deg[2] + noise[2])
+        codes = (encode_1220(roll), encode_1220(pitch), encode_1220(yaw))
+        if self.log is not None:
+            self.log.append((k, t, tr.t, *(c / 2**20 for c in codes)))
+        return build_mtdata_codes(*codes)
+
+    def _schedule(self) -> None:
+        """Put the next transmission (a frame or a reply) on the line."""
+        slot = None
+        if self.mode == "measurement":
+            k = self._next_k
+            while self.frame_start_time(k) < max(self._line_free, self._mode_from):
+                k += 1
+            slot = k
+        if self._replies:
+            ready, data = self._replies[0]
+            start = max(ready, self._line_free)
+            end = start + len(data) * self.t_byte
+            if slot is None or end <= self.frame_start_time(slot):
+                self._replies.popleft()
+                for i, b in enumerate(data):
+                    self._tx.append((start + (i + 1) * self.t_byte, b, None))
+                self._line_free = end
+                return
+        if slot is not None:
+            s = self.frame_start_time(slot)
+            for j, off in enumerate(self.byte_offsets):
+                self._tx.append((s + off, None if j == 0 else 0, slot))
+            self._line_free = s + self.byte_offsets[-1]
+            self._next_k = slot + 1
+
+    def _cancel_unsent_frame(self, t: int) -> None:
+        """Drop a scheduled frame whose preamble has not gone out (mode left measurement)."""
+        if self._tx and self._tx[0][2] is not None and self._tx[0][1] is None:
+            k = self._tx[0][2]
+            self._tx.clear()
+            self._next_k = k
+            self._line_free = t          # only this frame was queued: the line is idle now
+
+    def _take_message(self) -> tuple[int, bytes] | None:
+        """Next complete message from the RX buffer: (mid, data); drops junk/bad checksums."""
+        buf = self._rx
+        while True:
+            i = buf.find(PREAMBLE)
+            if i < 0:
+                buf.clear()
+                return None
+            del buf[:i]
+            if len(buf) < 4:
+                return None
+            if buf[1] != BID_MASTER:
+                del buf[:1]
+                continue
+            hdr, n = 4, buf[3]
+            if n == EXT_LEN:
+                if len(buf) < 6:
+                    return None
+                hdr, n = 6, (buf[4] << 8) | buf[5]
+            total = hdr + n + 1
+            if len(buf) < total:
+                return None
+            if sum(buf[1:total]) & 0xFF:
+                del buf[:1]              # bad checksum: ignored, rescan from the next byte
+                continue
+            mid, data = buf[2], bytes(buf[hdr:hdr + n])
+            del buf[:total]
+            return mid, data
+
+    def _reply(self, t: int, mid: int, data: bytes = b"") -> None:
+        self._replies.append((t + self.reply_latency, build_message(mid, data)))
+
+    def _error(self, t: int, code: str) -> None:
+        self._reply(t, MID["Error"], bytes([ERROR_CODE[code]]))
+
+    def _handle(self, t: int, mid: int, data: bytes) -> None:
+        config = self.mode == "config"
+        if mid == MID["GoToConfig"]:
+            self.mode = "config"
+            self._cancel_unsent_frame(t)
+            self._reply(t, mid + 1)
+        elif mid == MID["GoToMeasurement"]:
+            if config:
+                self.mode = "measurement"
+                self._mode_from = t + self.reply_latency
+            self._reply(t, mid + 1)
+        elif mid == MID["ReqDID"]:
+            self._reply(t, MID["DeviceID"], DEVICE_ID.to_bytes(4, "big"))
+        elif mid in (MID["SetOutputMode"], MID["SetOutputSettings"], MID["SetPeriod"]):
+            if not config:
+                self._error(t, "message_invalid")
+                return
+            width = {MID["SetOutputMode"]: 2, MID["SetOutputSettings"]: 4, MID["SetPeriod"]: 2}[mid]
+            current = {
+                MID["SetOutputMode"]: self.output_mode,
+                MID["SetOutputSettings"]: self.output_settings,
+                MID["SetPeriod"]: PERIOD_TICKS_100HZ,
+            }[mid]
+            if not data:                 # a request: report the current value
+                self._reply(t, mid + 1, current.to_bytes(width, "big"))
+                return
+            if len(data) != width:
+                self._error(t, "message_invalid")
+                return
+            value = int.from_bytes(data, "big")
+            if value != current:
+                # only the thesis's configuration is modelled: refuse rather than lie
+                self._error(t, "period_invalid" if mid == MID["SetPeriod"] else "parameter_invalid")
+                return
+            self._reply(t, mid + 1)
+        else:
+            self._error(t, "message_invalid")
