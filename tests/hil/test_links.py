@@ -156,3 +156,37 @@ def test_port_that_disappears_is_reported_reconnected_and_nothing_captured_is_lo
     lost, restored = c.events
     assert restored.t - lost.t >= 0.15e9       # the gap, in host monotonic ns
     assert c.damage.ok
+
+
+def test_capture_command_killed_with_sigkill_keeps_every_chunk_it_read(tmp_path):
+    """Two links at once (imu in, pc out); kill -9 the recorder; every byte it had read is there."""
+    out = tmp_path / "k.qcap"
+    imu_dev, pc_dev = tmp_path / "ttyIMU", tmp_path / "ttyPC"
+    m_imu, m_pc = _new_pty(imu_dev), _new_pty(pc_dev)
+    cap = subprocess.Popen(
+        [sys.executable, "-m", "quadhil", "capture", f"imu={imu_dev}", f"pc={pc_dev}:115200", "--out", str(out)],
+        env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )
+    try:
+        _wait_line(cap, b"recording")
+        _wait_line(cap, b"recording")
+        sent_imu, sent_pc = bytearray(), bytearray()
+        for k in range(50):
+            a, b = bytes([k]) * 17, bytes([255 - k]) * 40
+            os.write(m_imu, a)
+            os.write(m_pc, b)
+            sent_imu += a
+            sent_pc += b
+            time.sleep(0.004)
+        time.sleep(0.3)                         # let the recorder read the last chunks
+        cap.kill()                              # SIGKILL: no cleanup, no flush at exit
+        cap.wait(5)
+    finally:
+        os.close(m_imu)
+        os.close(m_pc)
+    c = read_capture(out)
+    assert c.stream_bytes("imu", "to_board")[0] == bytes(sent_imu)
+    assert c.stream_bytes("pc", "from_board")[0] == bytes(sent_pc)
+    assert c.streams["pc"]["baud"] == 115200
+    assert not c.damage.skipped
+    assert len(c.records) > 2                   # one record per chunk, not one per run
