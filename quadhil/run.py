@@ -167,16 +167,87 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def write_run(flight: Flight, out: Path, *, scenario_text: str, effects, params_path: str | None,
+              plots: bool = True, argv: Sequence[str] = ()) -> dict[str, Any]:
+    """Write flight.csv, capture.qcap, trace.csv, summary.json, the plots, scenario.toml and
+    effects.toml into `out` (docs/run-output.md); returns the summary."""
+    from quadhil.summary import summarize, timing_from_trace
+    from quadhil.tables import write_table
+
+    emu = flight.emulation
+    write_table(out / "flight.csv", flight.columns)
+    write_capture(emu, out / "capture.qcap")
+    emu.trace.write_csv(out / "trace.csv")
+    (out / "scenario.toml").write_text(scenario_text, encoding="utf-8")
+    effects.dump(out / "effects.toml")
+    mclk_hz = int(getattr(emu, "mclk_hz", 0) or emu.trace.mclk_hz)
+    summary = summarize(
+        flight.columns, flight.scenario,
+        counters=flight.counters,
+        timing=timing_from_trace(emu.trace.records, mclk_hz),
+        run={
+            "scenario": flight.scenario.name,
+            "scenario_path": flight.scenario.path,
+            "seed": flight.seed,
+            "duration_s": flight.duration_s,
+            "effects": effects.to_dict(),
+            "params": params_path or "plant/data/thesis.toml (default)",
+            "mclk_hz": mclk_hz,
+            "argv": list(argv),
+            "capture_sha256": sha256_file(out / "capture.qcap"),
+            "flight_csv_sha256": sha256_file(out / "flight.csv"),
+            "wall_s": round(flight.wall_s, 4),
+            "real_time_factor": round(flight.real_time_factor, 2),
+        },
+    )
+    with open(out / "summary.json", "w", encoding="utf-8") as fh:
+        json.dump(summary, fh, indent=1, allow_nan=False, default=_json_default)
+        fh.write("\n")
+    if plots:
+        from quadhil.plots import write_plots
+
+        write_plots(flight.columns, flight.scenario, out)
+    return summary
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, (set, tuple)):
+        return list(o)
+    return str(o)
+
+
 def run_main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     scenario = load_scenario(args.scenario)
+    scenario_text, _ = resolve(args.scenario)
     if args.duration is not None and not (0.0 < args.duration <= 3600.0):
         raise InputError(f"--duration {args.duration:g}: expected 0 < S <= 3600")
     if args.speed is not None and args.speed < 0:
         raise InputError(f"--speed {args.speed:g}: expected >= 0")
     from plant.params import load_params
+    from quadhil.progress import Progress
+    from quadhil.summary import figure_lines
 
     params = load_params(args.params)
     effects = build_effects(scenario, args.effect, args.effects_file)
     out = fresh_dir(args.out, scenario.name, args.seed)
-    raise NotImplementedError("waiting for quadhil/emulation.py")
+    prog = Progress("run", unit="s sim", enabled=not args.quiet)
+    extra = live_hooks(args)
+    try:
+        flight = fly(scenario, duration_s=args.duration, seed=args.seed, params=params, effects=effects,
+                     progress=prog.update, **extra)
+    finally:
+        prog.done()
+        close_hooks(extra)
+    summary = write_run(flight, out, scenario_text=scenario_text, effects=effects, params_path=args.params,
+                        plots=not args.no_plots, argv=argv)
+    print(out)
+    print(f"  {flight.duration_s:g} s flown in {flight.wall_s:.2f} s wall ({flight.real_time_factor:.0f}x real time), "
+          f"seed {args.seed}, scenario {scenario.name}")
+    for line in figure_lines(summary):
+        print(line)
+    return 0
