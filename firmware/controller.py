@@ -236,7 +236,7 @@ class Controller:
 
         # --- tilt and the height MIXER (slant readings to the earth frame) ---
         cc = asr(cos_q30(self.meas[0]) * cos_q30(self.meas[1]), 30)
-        src = mixer(self.ir_mm, ir_ok, self.sonar_mm, sonar_ok, p[27])
+        src = mixer(ir_ok, self.sonar_mm, sonar_ok, p[27])
         z_new = 0
         if src != SRC_NONE:
             z_new = (self.ir_age == 0) if src == SRC_IR else (self.sonar_age == 0)

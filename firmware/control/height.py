@@ -61,7 +61,7 @@ def cos_q30(angle_q20: int) -> int:
     return c0 + asr((c1 - c0) * frac, 20)
 
 
-def mixer(ir_mm: int, ir_ok: int, sonar_mm: int, sonar_ok: int, z_cross_mm: int) -> int:
+def mixer(ir_ok: int, sonar_mm: int, sonar_ok: int, z_cross_mm: int) -> int:
     """Which source the height comes from this cycle (SRC_*), from the fresh slant readings."""
     if ir_ok and sonar_ok:
         if sonar_mm < IR_MIN_MM or sonar_mm > z_cross_mm:

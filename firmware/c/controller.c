@@ -1,0 +1,442 @@
+/* The quadhil flight controller, C99 reference. Mirrors firmware/controller.py and
+ * firmware/control/{pid,height,output}.py statement by statement; see docs/controller.md. */
+#include "controller.h"
+
+#include <string.h>
+
+#define DEG180_Q20 ((int64_t)180 << 20)
+#define DEG360_Q20 ((int64_t)360 << 20)
+
+/* ---- C integer helpers (firmware/fixed.py) ---- */
+
+/* floor(x / 2^n): C99 leaves >> of a negative value implementation-defined. */
+static int64_t qc_asr64(int64_t x, int n) { return x >= 0 ? x >> n : ~(~x >> n); }
+
+static int64_t qc_sat(int64_t x, int64_t lo, int64_t hi) { return x > hi ? hi : (x < lo ? lo : x); }
+
+static int32_t qc_sat32(int64_t x) { return (int32_t)qc_sat(x, INT32_MIN, INT32_MAX); }
+
+static int64_t qc_min(int64_t a, int64_t b) { return a < b ? a : b; }
+static int64_t qc_max(int64_t a, int64_t b) { return a > b ? a : b; }
+
+/* The FOLDER block: an angle difference into (-180, 180] deg, Q20. */
+static int64_t qc_folder(int64_t x)
+{
+    int64_t r = x % DEG360_Q20; /* C99: sign of the dividend */
+    if (r > DEG180_Q20)
+        r -= DEG360_Q20;
+    else if (r <= -DEG180_Q20)
+        r += DEG360_Q20;
+    return r;
+}
+
+/* ---- the enhanced PID (firmware/control/pid.py) ---- */
+
+static int32_t qc_pid(qc_pid_t *st, int32_t e, int32_t delta, int32_t ncyc, int new_, int qe,
+                      int32_t kp, int32_t ki, int32_t kd, int32_t tf_ms, int32_t ilim, int32_t ulim)
+{
+    int64_t p, i, d, u_raw, u;
+    if (new_) {
+        int32_t rate = qc_sat32(qc_asr64(((int64_t)delta * QC_DT_HZ) / ncyc, qe - 16));
+        int64_t alpha = ((int64_t)tf_ms * 65536) / (tf_ms + 1000 / QC_DT_HZ); /* Q16 */
+        st->rate_f = qc_sat32(qc_asr64(alpha * st->rate_f + (65536 - alpha) * rate, 16));
+    }
+    p = qc_sat32(qc_asr64((int64_t)kp * e, qe));
+    i = qc_sat32(qc_asr64((int64_t)ki * st->integ, qe));
+    d = qc_sat32(qc_asr64(-((int64_t)kd * st->rate_f), 16));
+    u_raw = p + i + d;
+    u = qc_sat(u_raw, -(int64_t)ulim, ulim);
+    if (new_ && !((u_raw > ulim && e > 0) || (u_raw < -(int64_t)ulim && e < 0)))
+        st->integ = (int32_t)qc_sat((int64_t)st->integ + e / QC_DT_HZ, -(int64_t)ilim, ilim);
+    st->p = (int32_t)p;
+    st->i = (int32_t)i;
+    st->d = (int32_t)d;
+    st->u = (int32_t)u;
+    return (int32_t)u;
+}
+
+/* ---- height (firmware/control/height.py) ---- */
+
+#define SRC_NONE 0
+#define SRC_IR 1
+#define SRC_SONAR 2
+
+static int32_t qc_ir_mm(int32_t code)
+{
+    int k = 1;
+    if (code >= QC_IR_CODE[0])
+        return QC_IR_MM[0];
+    if (code < QC_IR_CODE[QC_N_IR - 1])
+        return 0;
+    while (QC_IR_CODE[k] > code)
+        k++;
+    return QC_IR_MM[k - 1] + (int32_t)(((int64_t)(code - QC_IR_CODE[k - 1]) * (QC_IR_MM[k] - QC_IR_MM[k - 1])) /
+                                      (QC_IR_CODE[k] - QC_IR_CODE[k - 1]));
+}
+
+static int32_t qc_sonar_mm(int32_t cm)
+{
+    if (cm <= 0 || cm > QC_SONAR_MAX_CM)
+        return 0;
+    if (cm < QC_SONAR_MIN_CM)
+        cm = QC_SONAR_MIN_CM;
+    return cm * 10;
+}
+
+static int64_t qc_cos_q30(int32_t angle_q20)
+{
+    int64_t a = angle_q20 < 0 ? -(int64_t)angle_q20 : (int64_t)angle_q20;
+    int64_t k = a >> 20, frac = a & 0xFFFFF;
+    int64_t c0, c1;
+    if (k >= 90)
+        return 0;
+    c0 = QC_COS_Q30[k];
+    c1 = QC_COS_Q30[k + 1];
+    return c0 + qc_asr64((c1 - c0) * frac, 20);
+}
+
+static int32_t qc_mixer(int ir_ok, int32_t sonar_mm, int sonar_ok, int32_t z_cross_mm)
+{
+    if (ir_ok && sonar_ok) {
+        if (sonar_mm < QC_IR_MIN_MM || sonar_mm > z_cross_mm)
+            return SRC_SONAR;
+        return SRC_IR;
+    }
+    if (sonar_ok)
+        return SRC_SONAR;
+    if (ir_ok)
+        return SRC_IR;
+    return SRC_NONE;
+}
+
+/* ---- output chain (firmware/control/output.py) ---- */
+
+static void qc_omega2(int32_t u1, int32_t u2, int32_t u3, int32_t u4, int64_t w2[4])
+{
+    int64_t t1 = qc_asr64((int64_t)u1 * QC_INV_4B_Q8, 24);
+    int64_t t2 = qc_asr64((int64_t)u2 * QC_INV_2LB_Q8, 32);
+    int64_t t3 = qc_asr64((int64_t)u3 * QC_INV_2LB_Q8, 32);
+    int64_t t4 = qc_asr64((int64_t)u4 * QC_INV_4D_Q8, 32);
+    w2[0] = qc_sat(t1 - t3 - t4, 0, QC_W2_MAX);
+    w2[1] = qc_sat(t1 - t2 + t4, 0, QC_W2_MAX);
+    w2[2] = qc_sat(t1 + t3 - t4, 0, QC_W2_MAX);
+    w2[3] = qc_sat(t1 + t2 + t4, 0, QC_W2_MAX);
+}
+
+static int64_t qc_volts_mv(int64_t w2, int32_t vdd)
+{
+    return qc_sat(QC_V_HOVER_MV + qc_asr64((int64_t)QC_KDC_MV_Q16 * (w2 - QC_W2_HOVER), 16), 0, vdd);
+}
+
+static int32_t qc_code(int64_t v_mv, int32_t vdd)
+{
+    return (int32_t)qc_sat((v_mv * QC_CODE_MAX + (vdd >> 1)) / vdd, 0, QC_CODE_MAX);
+}
+
+/* ---- state ---- */
+
+size_t qc_state_size(void) { return sizeof(qc_state_t); }
+
+void qc_reset(qc_state_t *s)
+{
+    int32_t keep[QC_N_PARAMS];
+    int k;
+    memcpy(keep, s->params, sizeof keep);
+    memset(s, 0, sizeof *s);
+    memcpy(s->params, keep, sizeof keep);
+    s->mode = QC_MODE_OFF;
+    s->imu_age = s->z_age = s->ir_age = s->sonar_age = s->rc_age = QC_AGE_MAX;
+    s->z_src = SRC_NONE;
+    for (k = 0; k < 5; k++)
+        s->rc[k] = QC_RC_MID_US;
+    s->rc[2] = 1000;
+    s->rc[4] = 1000;
+}
+
+void qc_init(qc_state_t *s)
+{
+    memcpy(s->params, QC_P_DEFAULT, sizeof s->params);
+    qc_reset(s);
+}
+
+int qc_set_param(qc_state_t *s, int32_t id, int32_t raw)
+{
+    if (id <= 0 || id >= QC_N_PARAMS || !QC_P_KNOWN[id])
+        return 1;
+    if (raw < QC_P_MIN[id] || raw > QC_P_MAX[id])
+        return 2;
+    s->params[id] = raw;
+    return 0;
+}
+
+static void qc_pid_reset(qc_pid_t *st) { memset(st, 0, sizeof *st); }
+
+static int32_t qc_age_inc(int32_t age) { return (int32_t)qc_min((int64_t)age + 1, QC_AGE_MAX); }
+
+static int32_t qc_err_inc(int32_t n) { return (int32_t)qc_min((int64_t)n + 1, 65535); }
+
+/* ---- one control cycle (firmware/controller.py Controller.step_list) ---- */
+
+void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
+{
+    const int32_t *p = s->params;
+    int32_t imu_st = in[QC_IN_IMU_STATUS], roll = in[QC_IN_ROLL_Q20], pitch = in[QC_IN_PITCH_Q20];
+    int32_t yaw = in[QC_IN_YAW_Q20], son_st = in[QC_IN_SONAR_STATUS], son_cm = in[QC_IN_SONAR_CM];
+    int32_t ir_st = in[QC_IN_IR_STATUS], ir_code = in[QC_IN_IR_CODE], rc_st = in[QC_IN_RC_STATUS];
+    int32_t rcin[5];
+    int32_t oc = in[QC_IN_OC_ALARM], vdd = in[QC_IN_VDD_MV];
+    int32_t prev[4], mm, ncyc_att, ncyc_z, src, z_new, d_z, mode, k;
+    int imu_new, first_imu, imu_silent, sonar_ok, ir_ok, rc_valid, rc_lost, switched, switch_on;
+    int active, new_att, new_z, all_zero;
+    int64_t cc, ccf, ref_roll, ref_pitch, ref_yawrate;
+    int32_t d_roll, d_pitch, d_yaw, e_roll, e_pitch, e_yaw, e_z;
+    int32_t a_roll, a_pitch, a_yaw, a_z, u1, u2, u3, u4, flags, codes[4];
+    qc_pid_t *pr = &s->pid[0], *pp = &s->pid[1], *py = &s->pid[2], *pz = &s->pid[3];
+
+    rcin[0] = in[QC_IN_RC1_US];
+    rcin[1] = in[QC_IN_RC2_US];
+    rcin[2] = in[QC_IN_RC3_US];
+    rcin[3] = in[QC_IN_RC4_US];
+    rcin[4] = in[QC_IN_RC5_US];
+    if (vdd < 1000)
+        vdd = QC_VDD_NOMINAL_MV;
+    s->cycle = s->cycle + 1u;
+
+    /* acquisition bookkeeping: ages, error counters, hold-last */
+    imu_new = imu_st == QC_ST_NEW;
+    if (imu_st == QC_ST_ERROR)
+        s->errors[0] = qc_err_inc(s->errors[0]);
+    memcpy(prev, s->meas, sizeof prev);
+    ncyc_att = s->imu_age < QC_AGE_MAX ? s->imu_age + 1 : 1;
+    if (imu_new) {
+        s->meas[0] = roll;
+        s->meas[1] = pitch;
+        s->meas[2] = yaw;
+        first_imu = !s->imu_seen;
+        s->imu_seen = 1;
+        s->imu_age = 0;
+    } else {
+        first_imu = 0;
+        s->imu_age = qc_age_inc(s->imu_age);
+    }
+    imu_silent = s->imu_age > p[QC_P_IMU_SILENT];
+
+    if (son_st == QC_ST_NEW) {
+        mm = qc_sonar_mm(son_cm);
+        if (mm) {
+            s->sonar_mm = mm;
+            s->sonar_age = 0;
+        } else {
+            s->sonar_age = qc_age_inc(s->sonar_age);
+        }
+    } else if (son_st == QC_ST_ERROR) {
+        s->errors[1] = qc_err_inc(s->errors[1]);
+        s->sonar_age = QC_AGE_MAX;
+    } else {
+        s->sonar_age = qc_age_inc(s->sonar_age);
+    }
+    if (ir_st == QC_ST_NEW) {
+        mm = qc_ir_mm(ir_code & 0x3FF);
+        if (mm) {
+            s->ir_mm = mm;
+            s->ir_age = 0;
+        } else {
+            s->ir_age = qc_age_inc(s->ir_age);
+        }
+    } else if (ir_st == QC_ST_ERROR) {
+        s->errors[2] = qc_err_inc(s->errors[2]);
+        s->ir_age = QC_AGE_MAX;
+    } else {
+        s->ir_age = qc_age_inc(s->ir_age);
+    }
+    sonar_ok = s->sonar_age <= p[QC_P_SONAR_STALE];
+    ir_ok = s->ir_age <= p[QC_P_IR_STALE];
+
+    rc_valid = rc_st == QC_ST_NEW;
+    for (k = 0; k < 5; k++)
+        if (rcin[k] < QC_RC_MIN_US || rcin[k] > QC_RC_MAX_US)
+            rc_valid = 0;
+    if (rc_valid) {
+        memcpy(s->rc, rcin, sizeof rcin);
+        s->rc_age = 0;
+    } else {
+        if (rc_st != QC_ST_NONE)
+            s->errors[3] = qc_err_inc(s->errors[3]);
+        s->rc_age = qc_age_inc(s->rc_age);
+    }
+    rc_lost = s->rc_age > p[QC_P_RC_LOST];
+
+    /* tilt and the height MIXER */
+    cc = qc_asr64(qc_cos_q30(s->meas[0]) * qc_cos_q30(s->meas[1]), 30);
+    src = qc_mixer(ir_ok, s->sonar_mm, sonar_ok, p[QC_P_Z_CROSS]);
+    z_new = 0;
+    if (src != SRC_NONE) {
+        int32_t slant = src == SRC_IR ? s->ir_mm : s->sonar_mm;
+        z_new = src == SRC_IR ? s->ir_age == 0 : s->sonar_age == 0;
+        s->meas[3] = (int32_t)qc_asr64((((int64_t)slant * 65536) / 1000) * cc, 30);
+    }
+    ncyc_z = s->z_age < QC_AGE_MAX ? s->z_age + 1 : 1;
+    switched = src != s->z_src;
+    s->z_src = src;
+    d_z = qc_sat32((int64_t)s->meas[3] - s->z_last);
+    if (z_new) {
+        s->z_age = 0;
+        s->z_last = s->meas[3];
+    } else {
+        s->z_age = qc_age_inc(s->z_age);
+    }
+
+    /* mode transitions */
+    switch_on = s->rc[4] >= QC_RC_MID_US;
+    mode = s->mode;
+    if (!rc_lost && !switch_on)
+        s->latched = 0;
+    if (mode == QC_MODE_OFF) {
+        if (switch_on && !rc_lost && !s->latched && s->imu_seen && !imu_silent &&
+            s->rc[2] <= p[QC_P_ARM_THR_MAX]) {
+            mode = QC_MODE_FLY;
+            for (k = 0; k < 4; k++)
+                qc_pid_reset(&s->pid[k]);
+            s->ref_yaw = s->meas[2];
+        }
+    } else if (mode == QC_MODE_FLY || mode == QC_MODE_DESCENT) {
+        if (imu_silent)
+            mode = QC_MODE_RAMPDOWN;
+        else if (mode == QC_MODE_FLY && rc_lost)
+            mode = QC_MODE_DESCENT;
+        else if (mode == QC_MODE_DESCENT && !rc_lost)
+            mode = switch_on ? QC_MODE_FLY : QC_MODE_OFF;
+        else if (mode == QC_MODE_FLY && !switch_on)
+            mode = QC_MODE_OFF;
+    }
+    s->mode = mode;
+
+    /* references */
+    if (mode == QC_MODE_DESCENT) {
+        ref_roll = ref_pitch = ref_yawrate = 0;
+        s->ref_z = (int32_t)qc_max((int64_t)s->ref_z - ((int64_t)p[QC_P_DESCENT_RATE] * 65536) / (1000 * QC_DT_HZ), 0);
+    } else {
+        ref_roll = qc_sat(((int64_t)(s->rc[0] - QC_RC_MID_US) * p[QC_P_REF_ATT_MAX]) / 500,
+                          -(int64_t)p[QC_P_REF_ATT_MAX], p[QC_P_REF_ATT_MAX]);
+        ref_pitch = qc_sat(((int64_t)(s->rc[1] - QC_RC_MID_US) * p[QC_P_REF_ATT_MAX]) / 500,
+                           -(int64_t)p[QC_P_REF_ATT_MAX], p[QC_P_REF_ATT_MAX]);
+        ref_yawrate = qc_sat(((int64_t)(s->rc[3] - QC_RC_MID_US) * p[QC_P_REF_YAWR_MAX]) / 500,
+                             -(int64_t)p[QC_P_REF_YAWR_MAX], p[QC_P_REF_YAWR_MAX]);
+        if (mode == QC_MODE_FLY)
+            s->ref_z = (int32_t)qc_sat(((int64_t)(s->rc[2] - 1000) * p[QC_P_REF_Z_MAX]) / 1000, 0,
+                                       p[QC_P_REF_Z_MAX]);
+    }
+    if (mode == QC_MODE_FLY || mode == QC_MODE_DESCENT)
+        s->ref_yaw = (int32_t)qc_folder((int64_t)s->ref_yaw + (ref_yawrate * 16) / QC_DT_HZ);
+
+    /* the four loops */
+    active = mode == QC_MODE_FLY || mode == QC_MODE_DESCENT;
+    new_att = imu_new && !first_imu && active;
+    d_roll = qc_sat32(qc_folder((int64_t)s->meas[0] - prev[0]));
+    d_pitch = qc_sat32(qc_folder((int64_t)s->meas[1] - prev[1]));
+    d_yaw = qc_sat32(qc_folder((int64_t)s->meas[2] - prev[2])); /* SIGN COHERENCE */
+    e_roll = qc_sat32(ref_roll - s->meas[0]);
+    e_pitch = qc_sat32(ref_pitch - s->meas[1]);
+    e_yaw = qc_sat32(qc_folder((int64_t)s->ref_yaw - s->meas[2])); /* FOLDER */
+    a_roll = qc_pid(pr, e_roll, d_roll, ncyc_att, new_att, 20, p[QC_P_KP_ROLL], p[QC_P_KI_ROLL],
+                    p[QC_P_KD_ROLL], p[QC_P_TF_ROLL], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT]);
+    a_pitch = qc_pid(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[QC_P_KP_PITCH], p[QC_P_KI_PITCH],
+                     p[QC_P_KD_PITCH], p[QC_P_TF_PITCH], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT]);
+    a_yaw = qc_pid(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[QC_P_KP_YAW], p[QC_P_KI_YAW],
+                   p[QC_P_KD_YAW], p[QC_P_TF_YAW], p[QC_P_ILIM_YAW], p[QC_P_ALIM_YAW]);
+    new_z = z_new && !switched && active;
+    e_z = qc_sat32((int64_t)s->ref_z - s->meas[3]);
+    a_z = qc_pid(pz, e_z, d_z, ncyc_z, new_z, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z],
+                 p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z]);
+
+    /* U1..U4 */
+    u2 = qc_sat32(qc_asr64((int64_t)QC_IXX_Q32 * a_roll, 24));
+    u3 = qc_sat32(qc_asr64((int64_t)QC_IYY_Q32 * a_pitch, 24));
+    u4 = qc_sat32(qc_asr64((int64_t)QC_IZZ_Q32 * a_yaw, 24));
+    ccf = qc_max(cc, p[QC_P_TILT_CC_MIN]);
+    u1 = (int32_t)qc_sat((qc_asr64((int64_t)QC_M_Q16 * ((int64_t)QC_G_Q16 + a_z), 16) * ((int64_t)1 << 30)) / ccf,
+                         0, QC_U1_MAX_Q16);
+
+    /* output chain and the code-side failsafes */
+    flags = 0;
+    if (mode == QC_MODE_RAMPDOWN) {
+        all_zero = 1;
+        for (k = 0; k < 4; k++) {
+            codes[k] = (int32_t)qc_max((int64_t)s->codes[k] - p[QC_P_RAMP_STEP], 0);
+            if (codes[k])
+                all_zero = 0;
+        }
+        if (all_zero) {
+            mode = s->mode = QC_MODE_OFF;
+            s->latched = 1;
+        }
+    } else if (mode == QC_MODE_OFF) {
+        for (k = 0; k < 4; k++)
+            codes[k] = 0;
+    } else {
+        int64_t w2[4];
+        qc_omega2(u1, u2, u3, u4, w2);
+        for (k = 0; k < 4; k++)
+            codes[k] = qc_code(qc_volts_mv(w2[k], vdd), vdd);
+        if (mode == QC_MODE_DESCENT && s->meas[3] <= ((int64_t)p[QC_P_LAND_Z] * 65536) / 1000 && src != SRC_NONE) {
+            mode = s->mode = QC_MODE_OFF;
+            s->latched = 1;
+            for (k = 0; k < 4; k++)
+                codes[k] = 0;
+        }
+    }
+    for (k = 0; k < 4; k++) {
+        if ((oc >> k) & 1) {
+            flags |= 1 << (QC_F_OC_SHIFT + k);
+            if (codes[k] > p[QC_P_OC_CODE_MAX])
+                codes[k] = p[QC_P_OC_CODE_MAX];
+        }
+    }
+    memcpy(s->codes, codes, sizeof codes);
+
+    if (imu_silent)
+        flags |= QC_F_IMU_SILENT;
+    if (!sonar_ok)
+        flags |= QC_F_SONAR_LOST;
+    if (!ir_ok)
+        flags |= QC_F_IR_LOST;
+    if (src == SRC_NONE)
+        flags |= QC_F_HEIGHT_LOST;
+    if (rc_lost)
+        flags |= QC_F_RC_LOST;
+    if (s->latched)
+        flags |= QC_F_LATCHED;
+    if (ir_ok && s->ir_mm == QC_IR_MIN_MM)
+        flags |= QC_F_FOLDBACK;
+    if (!active)
+        ref_yawrate = 0;
+
+    out[QC_OUT_CYCLE] = (int32_t)s->cycle; /* the CSV prints it as unsigned */
+    out[QC_OUT_MODE] = mode;
+    out[QC_OUT_FLAGS] = flags;
+    for (k = 0; k < 4; k++)
+        out[QC_OUT_CODE1 + k] = codes[k];
+    out[QC_OUT_REF_ROLL_Q20] = (int32_t)ref_roll;
+    out[QC_OUT_REF_PITCH_Q20] = (int32_t)ref_pitch;
+    out[QC_OUT_REF_YAW_Q20] = s->ref_yaw;
+    out[QC_OUT_REF_YAWRATE_Q16] = (int32_t)ref_yawrate;
+    out[QC_OUT_REF_Z_Q16] = s->ref_z;
+    for (k = 0; k < 4; k++) {
+        out[QC_OUT_P_ROLL + 3 * k] = s->pid[k].p;
+        out[QC_OUT_I_ROLL + 3 * k] = s->pid[k].i;
+        out[QC_OUT_D_ROLL + 3 * k] = s->pid[k].d;
+    }
+    out[QC_OUT_U1_Q16] = u1;
+    out[QC_OUT_U2_Q24] = u2;
+    out[QC_OUT_U3_Q24] = u3;
+    out[QC_OUT_U4_Q24] = u4;
+    out[QC_OUT_Z_Q16] = s->meas[3];
+    out[QC_OUT_Z_SRC] = src;
+    out[QC_OUT_IR_MM] = ir_ok ? s->ir_mm : 0;
+    out[QC_OUT_SONAR_MM] = sonar_ok ? s->sonar_mm : 0;
+    out[QC_OUT_CC_Q30] = (int32_t)cc;
+    out[QC_OUT_IMU_AGE] = s->imu_age;
+    for (k = 0; k < 4; k++)
+        out[QC_OUT_IMU_ERRORS + k] = s->errors[k];
+    out[QC_OUT_RC_AGE] = s->rc_age;
+}

@@ -1,0 +1,47 @@
+/* The quadhil flight controller (thesis ch. 4) in portable C99, no OS: the reference the
+ * Python firmware/controller.py is checked against, bit for bit. docs/controller.md.
+ *
+ * Integer semantics: int32_t variables, int64_t products and sums, truncating division (C99
+ * 6.5.5), arithmetic right shift written portably (qc_asr64), saturation where noted. */
+#ifndef QC_CONTROLLER_H
+#define QC_CONTROLLER_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "qc_tables.h"
+
+typedef struct {
+    int32_t integ;   /* integral of the error: measurement Q x s (deg Q20 s, or m Q16 s) */
+    int32_t rate_f;  /* filtered measurement rate, Q16 per second */
+    int32_t p, i, d; /* last terms, Q16 acceleration (telemetry) */
+    int32_t u;       /* last clamped output, Q16 */
+} qc_pid_t;
+
+typedef struct {
+    int32_t params[QC_N_PARAMS]; /* raw tunables, index = id */
+    uint32_t cycle;              /* control cycles since reset (wraps) */
+    int32_t mode, latched;
+    qc_pid_t pid[4];             /* roll, pitch, yaw, height */
+    int32_t meas[4];             /* last roll, pitch, yaw (deg Q20), height (m Q16) */
+    int32_t imu_seen, imu_age;
+    int32_t z_age, z_src, z_last;
+    int32_t ir_mm, ir_age, sonar_mm, sonar_age;
+    int32_t rc[5], rc_age;
+    int32_t ref_yaw, ref_z;
+    int32_t codes[4];
+    int32_t errors[4];           /* imu, sonar, ir, rc: saturate at 65535 */
+} qc_state_t;
+
+/* Power-on state with the default tunables. */
+void qc_init(qc_state_t *s);
+/* Power-on state, tunables kept. */
+void qc_reset(qc_state_t *s);
+/* Set one tunable: 0 applied, 1 unknown id, 2 out of range (not applied). */
+int qc_set_param(qc_state_t *s, int32_t id, int32_t raw);
+/* One 10 ms control cycle: in[QC_N_IN] -> out[QC_N_OUT] (order in qc_tables.h). */
+void qc_step(qc_state_t *s, const int32_t *in, int32_t *out);
+/* For ctypes: the size to allocate for a qc_state_t. */
+size_t qc_state_size(void);
+
+#endif
