@@ -117,3 +117,19 @@ class PwmSink(Protocol):
     def set_duty(self, t: int, code: int) -> None:
         """From t on, the PWM compare value is `code` of 255 (thesis eq. 6.56)."""
         ...
+
+
+@runtime_checkable
+class TimedDevice(Protocol):
+    """Optional (added by peripherals/): a device with internal events of its own (an IR sensor
+    update, the end of a SONAR ranging, an over-current trip). A scheduler that wants the truth
+    sampled exactly at those instants calls tick(t) at next_event_time(); a scheduler that does
+    not is still correct, the device then samples at the next call it receives."""
+
+    def next_event_time(self) -> int | None:
+        """Time of the device's next internal event, or None."""
+        ...
+
+    def tick(self, t: int) -> None:
+        """Catch up to t (t non-decreasing, like every other call)."""
+        ...
