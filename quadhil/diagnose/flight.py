@@ -1,0 +1,255 @@
+"""The flight CSV (docs/flight-csv.md) turned into what the diagnosis compares: measured
+accelerations, the states the model needs at each row, and the noise floor of each channel.
+
+Acceleration space (docs/diagnose.md "Method"): the plant is open-loop unstable, so it is never
+flown free against the data. At every row the base model is evaluated AT the measured state
+(angles, rates, height, rotor speeds reconstructed from the codes) and its accelerations are
+compared with the accelerations the measurements show:
+    angles  a_k = (x[k+m] - 2 x[k] + x[k-m]) / (m dt)^2
+    height  the same on the earth-frame height interpolated onto the rows
+A centred second difference at lag m is exactly the triangle-weighted mean of the true
+acceleration over [t-m dt, t+m dt], so the model's accelerations get the same triangle filter
+(smoothing.triangle): both sides then see the same band, and no smoothing bias enters.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from quadhil.errors import InputError
+from quadhil.tables import read_flight_csv
+
+ROW_S = 0.01            # nominal row period (docs/flight-csv.md)
+LAG_ANGLE = 6           # rows: second-difference lag for roll/pitch/yaw (60 ms)
+LAG_HEIGHT = 12         # rows: for the height (120 ms; SONAR 70 ms, IR 40 ms samples)
+SMOOTH = 4              # rows: half-window of the quadratic smoother for states (angles, rates)
+SETTLE_S = 0.5          # s dropped at the start: the rotor-speed reconstruction starts at steady state
+MIN_FLIGHT_S = 8.0      # s of usable rows needed to fit and hold out (5 folds of >= 1.6 s)
+GROUND_Z_M = 0.03       # m: rows this close to the ground may be resting (contact is not a force here)
+MAX_HEIGHT_GAP_S = 0.25  # s: longer without any height sample and the vertical channel is not used
+BLOCK_S = 1.0           # s: cross-validation block length
+
+CHANNELS = ("roll_acc_rad_s2", "pitch_acc_rad_s2", "yaw_acc_rad_s2", "vert_acc_m_s2")
+
+
+@dataclass
+class Flight:
+    """The table as arrays, plus the derived per-row quantities (see build())."""
+
+    path: str
+    t: np.ndarray                 # s
+    angles_raw: np.ndarray        # (n, 3) rad, yaw unwrapped, as measured
+    codes: np.ndarray             # (n, 4)
+    vdd: np.ndarray               # V
+    sonar: np.ndarray             # m, NaN when no sample
+    ir: np.ndarray                # m, NaN when no sample
+    lines: np.ndarray             # file line of each row
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return self.t.size
+
+
+def load(path: str | Path) -> Flight:
+    t = read_flight_csv(path)
+    where = str(path)
+    n = t.n
+    if n < 2:
+        raise InputError(f"has {n} data rows: a flight of at least {MIN_FLIGHT_S:g} s (100 rows/s) is needed", where=where)
+    ts = t["t_s"]
+    dts = np.diff(ts)
+    med = float(np.median(dts))
+    if not (0.008 <= med <= 0.012):
+        raise InputError(f"rows are {med * 1000:.1f} ms apart (median): the flight CSV has one row per 10 ms control cycle", where=f"{where} column t_s")
+    deg = math.pi / 180
+    ang = np.column_stack([t["roll_deg"], t["pitch_deg"], t["yaw_deg"]]) * deg
+    ang[:, 2] = np.unwrap(ang[:, 2])
+    codes = np.column_stack([t[f"code_{k}"] for k in (1, 2, 3, 4)])
+    vdd = t["vdd_v"]
+    bad = np.flatnonzero(~(vdd > 0))
+    if bad.size:
+        raise InputError(f"vdd_v {vdd[bad[0]]:g} is not a positive voltage", where=f"{where} line {t.lines[bad[0]]} column vdd_v")
+    for name in ("height_sonar_m", "height_ir_m"):
+        h = t[name]
+        bad = np.flatnonzero(np.isfinite(h) & (h < 0))
+        if bad.size:
+            raise InputError(f"negative distance {h[bad[0]]:g}", where=f"{where} line {t.lines[bad[0]]} column {name}")
+    return Flight(where, ts, ang, codes, vdd, t["height_sonar_m"], t["height_ir_m"], t.lines)
+
+
+def second_difference(x: np.ndarray, lag: int, dt: float = ROW_S) -> np.ndarray:
+    """(x[k+m] - 2 x[k] + x[k-m]) / (m dt)^2 along axis 0; NaN where the window leaves the data."""
+    out = np.full(x.shape, np.nan)
+    if x.shape[0] > 2 * lag:
+        out[lag:-lag] = (x[2 * lag:] - 2 * x[lag:-lag] + x[: -2 * lag]) / (lag * dt) ** 2
+    return out
+
+
+def triangle(a: np.ndarray, lag: int) -> np.ndarray:
+    """The triangle-weighted mean over +-lag rows that a lag-m second difference applies to the
+    acceleration: weights (m - |j|) / m^2, j = -m..m (trapezoid rule of the exact kernel)."""
+    j = np.arange(-lag, lag + 1)
+    w = (lag - np.abs(j)) / lag**2
+    out = np.full(a.shape, np.nan)
+    n = a.shape[0]
+    if n > 2 * lag:
+        acc = np.zeros((n - 2 * lag,) + a.shape[1:])
+        for jj, ww in zip(j, w):
+            if ww:
+                acc += ww * a[lag + jj: n - lag + jj]
+        out[lag:-lag] = acc
+    return out
+
+
+def smooth_quadratic(x: np.ndarray, half: int, dt: float = ROW_S) -> tuple[np.ndarray, np.ndarray]:
+    """Local quadratic least-squares value and slope (Savitzky-Golay) over +-half rows."""
+    j = np.arange(-half, half + 1, dtype=float)
+    m = half
+    c0 = (3 * (3 * m * m + 3 * m - 1) - 15 * j * j) / ((2 * m + 1) * (4 * m * m + 4 * m - 3))
+    c1 = j / (np.sum(j * j) * dt)
+    val = np.array(x, dtype=float, copy=True)
+    der = np.zeros_like(val)
+    n = x.shape[0]
+    if n > 2 * half:
+        v = np.zeros((n - 2 * half,) + x.shape[1:])
+        d = np.zeros_like(v)
+        for jj in range(-half, half + 1):
+            seg = x[half + jj: n - half + jj]
+            v += c0[jj + half] * seg
+            d += c1[jj + half] * seg
+        val[half:-half] = v
+        der[half:-half] = d
+        der[:half] = der[half]
+        der[-half:] = der[-half - 1]
+    return val, der
+
+
+def euler_to_body(ang: np.ndarray, rates: np.ndarray) -> np.ndarray:
+    """Body rates (p, q, r) from Euler angles and Euler rates: the inverse of T_Theta (eq. A.16)."""
+    ph, th = ang[:, 0], ang[:, 1]
+    dph, dth, dps = rates[:, 0], rates[:, 1], rates[:, 2]
+    p = dph - np.sin(th) * dps
+    q = np.cos(ph) * dth + np.sin(ph) * np.cos(th) * dps
+    r = -np.sin(ph) * dth + np.cos(ph) * np.cos(th) * dps
+    return np.column_stack([p, q, r])
+
+
+def body_to_euler_acc(ang: np.ndarray, rates_e: np.ndarray, body: np.ndarray, body_dot: np.ndarray) -> np.ndarray:
+    """Euler-angle accelerations d/dt(T_Theta w) = T_Theta w' + (dT_Theta/dt) w (eq. A.16)."""
+    def T_times(a, v):
+        ph, th = a[:, 0], a[:, 1]
+        sph, cph, tth, cth = np.sin(ph), np.cos(ph), np.tan(th), np.cos(th)
+        return np.column_stack([
+            v[:, 0] + sph * tth * v[:, 1] + cph * tth * v[:, 2],
+            cph * v[:, 1] - sph * v[:, 2],
+            (sph * v[:, 1] + cph * v[:, 2]) / cth,
+        ])
+    eps = 1e-4  # s: dT/dt by a central difference along the measured Euler rates
+    dT = (T_times(ang + eps * rates_e, body) - T_times(ang - eps * rates_e, body)) / (2 * eps)
+    return T_times(ang, body_dot) + dT
+
+
+@dataclass
+class Heights:
+    z: np.ndarray              # (n,) earth-frame height interpolated on the rows, m (NaN = unknown)
+    ok: np.ndarray             # (n,) bool: a sample within MAX_HEIGHT_GAP_S on both sides
+    sample_t: np.ndarray       # times of the merged samples, s
+    sample_z: np.ndarray       # merged earth-frame samples, m
+    sample_sigma: np.ndarray   # their noise sigma, m
+    sensors: dict[str, tuple[int, float]]  # name -> (samples, noise sigma)
+
+
+def sensor_noise(ts: np.ndarray, zs: np.ndarray) -> float:
+    """Noise sigma of one sensor's samples from its own data: residual of a local cubic fit over
+    7 neighbouring samples (the motion is smooth on that scale), robust (median based)."""
+    n = ts.size
+    if n < 12:
+        return float("nan")
+    res = []
+    for i in range(3, n - 3):
+        tt = ts[i - 3: i + 4] - ts[i]
+        if tt[-1] - tt[0] > 1.0:
+            continue
+        c = np.polyfit(tt, zs[i - 3: i + 4], 3)
+        res.append(zs[i] - c[-1])
+    if len(res) < 8:
+        return float("nan")
+    # leave-in residual of a 4-parameter fit to 7 points: var(res_centre) = sigma^2 (1 - h_cc),
+    # h_cc = 0.69 for equally spaced points (the hat-matrix diagonal at the centre)
+    return float(1.4826 * np.median(np.abs(res)) / math.sqrt(1 - 0.69))
+
+
+def heights(fl: Flight, ang_s: np.ndarray) -> Heights:
+    """Earth-frame heights: slant distance x cos(phi) cos(theta) (flat ground, facts.md Sharp IR),
+    SONAR and IR merged with inverse-variance weights, stamped mid-row."""
+    tilt = np.cos(ang_s[:, 0]) * np.cos(ang_s[:, 1])
+    sens = {}
+    zs, ws, have = [], [], []
+    for name, col in (("sonar", fl.sonar), ("ir", fl.ir)):
+        m = np.isfinite(col)
+        z = col * tilt
+        sig = sensor_noise(fl.t[m], z[m]) if m.sum() else float("nan")
+        sens[name] = (int(m.sum()), sig)
+        zs.append(np.where(m, z, 0.0))
+        s = sig if math.isfinite(sig) and sig > 0 else 0.005
+        s = max(s, 0.001)   # never trust a sensor below 1 mm (quantisation / resolution)
+        ws.append(np.where(m, 1.0 / s**2, 0.0))
+        have.append(m)
+    wsum = ws[0] + ws[1]
+    anyh = have[0] | have[1]
+    if anyh.sum() < 4:
+        z = np.full(fl.n, np.nan)
+        return Heights(z, np.zeros(fl.n, bool), np.array([]), np.array([]), np.array([]), sens)
+    st = fl.t[anyh] + 0.5 * ROW_S
+    sz = (zs[0] * ws[0] + zs[1] * ws[1])[anyh] / wsum[anyh]
+    ssig = 1.0 / np.sqrt(wsum[anyh])
+    z = np.interp(fl.t, st, sz)
+    # gap test: distance to the previous and next sample
+    idx = np.searchsorted(st, fl.t)
+    prev_t = np.where(idx > 0, st[np.maximum(idx - 1, 0)], -np.inf)
+    next_t = np.where(idx < st.size, st[np.minimum(idx, st.size - 1)], np.inf)
+    ok = (fl.t - prev_t <= MAX_HEIGHT_GAP_S) & (next_t - fl.t <= MAX_HEIGHT_GAP_S)
+    return Heights(z, ok, st, sz, ssig, sens)
+
+
+def window_all(ok: np.ndarray, lag: int) -> np.ndarray:
+    """True where ok holds over the whole window [k - lag, k + lag]."""
+    c = np.concatenate([[0], np.cumsum(~ok)])
+    n = ok.size
+    out = np.zeros(n, bool)
+    if n > 2 * lag:
+        k = np.arange(lag, n - lag)
+        out[lag:-lag] = (c[k + lag + 1] - c[k - lag]) == 0
+    return out
+
+
+@dataclass
+class Measured:
+    """One version of the measurement side (imu_delay candidates shift the angles)."""
+
+    shift: int                  # rows the angles were moved back (0 = as recorded)
+    ang: np.ndarray             # (n, 3) smoothed Euler angles, rad
+    rates_e: np.ndarray         # (n, 3) Euler rates, rad/s
+    body: np.ndarray            # (n, 3) body rates p, q, r, rad/s
+    acc: np.ndarray             # (n, 4) measured accelerations (CHANNELS), NaN where unusable
+    z: np.ndarray               # (n,) earth height used for the model state, m
+
+
+def measure(fl: Flight, shift: int = 0) -> Measured:
+    """Measured accelerations and states with the angles read `shift` rows later: a row's true
+    attitude is what the IMU reported `shift` rows after it (imu_delay, docs/effects.md)."""
+    raw = fl.angles_raw
+    if shift:
+        raw = np.concatenate([raw[shift:], np.full((shift, 3), np.nan)])
+    ang, rates = smooth_quadratic(raw, SMOOTH)
+    body = euler_to_body(ang, rates)
+    acc = np.full((fl.n, 4), np.nan)
+    acc[:, :3] = second_difference(raw, LAG_ANGLE)
+    hz = heights(fl, np.where(np.isfinite(ang), ang, 0.0))
+    acc[:, 3] = np.where(window_all(hz.ok, LAG_HEIGHT), second_difference(hz.z, LAG_HEIGHT), np.nan)
+    return Measured(shift, ang, rates, body, acc, hz.z)

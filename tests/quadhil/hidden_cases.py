@@ -1,0 +1,311 @@
+"""Hidden-case generator for `quadhil diagnose` (issue 7): data with one effect the diagnosis
+must find from the CSV alone.
+
+Bench cases: a motor/propeller table made from the steady-state motor model of
+docs/effects.md with random constants around the thesis values, one bench effect (or none)
+with random realistic parameters, and measurement noise.
+Flight cases: see make_flight_case below.
+Parameter ranges are documented in docs/diagnose.md "Hidden cases".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from quadhil.tables import write_table
+
+BENCH_CAUSES = ("none", "thrust_speed_dependence", "idle_current", "supply_sag")
+# realistic and detectable ranges (magnitude; sign random for k)
+BENCH_RANGES = {
+    "thrust_speed_dependence": ("k_per_rad_s", 3e-4, 1.2e-3),   # 7..30 % thrust change at 250 rad/s
+    "idle_current": ("idle_a", 0.08, 0.4),                         # electronics / ESC draw
+    "supply_sag": ("internal_resistance_ohm", 0.3, 0.8),           # pack or bench supply + leads
+}
+
+
+@dataclass
+class Case:
+    cause: str
+    parameters: dict[str, float]
+    path: Path
+    extra: dict = field(default_factory=dict)
+
+
+def bench_case(seed: int, cause: str, directory: Path, rows: int = 60) -> Case:
+    """A bench table of `rows` steady operating points with `cause` hidden in it."""
+    rng = np.random.default_rng(seed)
+    R = 0.6 * rng.uniform(0.8, 1.25)           # ohm
+    KE = 6.3e-3 * rng.uniform(0.85, 1.15)      # V s/rad
+    N, eta = 5.6, 0.9
+    d = 1.1e-6 * rng.uniform(0.8, 1.25)        # N m s^2
+    b = 54.2e-6 * rng.uniform(0.8, 1.25)       # N s^2
+    c = d / (KE * eta * N)
+    params: dict[str, float] = {}
+    if cause != "none":
+        key, lo, hi = BENCH_RANGES[cause]
+        val = rng.uniform(lo, hi)
+        if cause == "thrust_speed_dependence":
+            val *= rng.choice([-1.0, 1.0])
+        params[key] = float(val)
+    code = np.round(rng.uniform(40, 255, rows))
+    vdd = rng.choice([10.5, 11.0, 11.1], rows) + rng.normal(0, 0.02, rows)
+    a = code / 255
+    quad = R * c + (a * params["internal_resistance_ohm"] * c if cause == "supply_sag" else 0.0)
+    w = (-KE * N + np.sqrt((KE * N) ** 2 + 4 * quad * a * vdd)) / (2 * quad)
+    i = c * w**2 + params.get("idle_a", 0.0)
+    k = params.get("k_per_rad_s", 0.0)
+    T = b * (1 + k * w) * w**2
+    w_m = w * (1 + rng.normal(0, 0.001, rows)) + rng.normal(0, 0.2, rows)
+    i_m = i * (1 + rng.normal(0, 0.005, rows)) + rng.normal(0, 0.003, rows)
+    T_m = T * (1 + rng.normal(0, 0.005, rows)) + rng.normal(0, 0.003, rows)
+    cols: dict[str, np.ndarray] = {"code": code, "vdd_v": vdd, "current_a": i_m}
+    if rng.random() < 0.5:
+        cols["speed_rad_s"] = w_m
+    else:
+        cols["motor_speed_rad_s"] = w_m * N
+        cols["gear_ratio"] = np.full(rows, N)
+    cols["thrust_n"] = T_m
+    path = Path(directory) / f"bench_{seed}_{cause}.csv"
+    write_table(path, cols)
+    return Case(cause, params, path, {"R": R, "K_E": KE, "b": b, "d": d})
+
+
+# ---------------------------------------------------------------------------------------------
+# Flight cases: the batched plant (plant.batch) flown by a plain controller of this file.
+
+FLIGHT_CAUSES = ("none", "ground_effect", "imu_delay", "battery_sag", "com_offset", "weak_motor",
+                 "thrust_scale", "rotational_damping", "motor_deadzone")
+ROW_S = 0.01
+SUBSTEPS = 5                  # plant RK4 steps of 2 ms per 10 ms row
+ANGLE_NOISE_DEG = (0.03, 0.03, 0.05)   # IMU noise sigma roll, pitch, yaw (then 12.20 quantised)
+SONAR_PERIOD_S, IR_PERIOD_S = 0.070, 0.040   # facts.md: thesis simulator sensor periods
+IR_NOISE_M = 0.004
+
+
+def draw_flight_effect(rng: np.random.Generator, cause: str) -> dict[str, float]:
+    """Realistic and detectable parameters for one flight effect (docs/diagnose.md ranges)."""
+    if cause == "none":
+        return {}
+    if cause == "ground_effect":
+        return {"rotor_radius_m": float(rng.uniform(0.12, 0.22))}
+    if cause == "imu_delay":
+        return {"delay_s": float(rng.integers(1, 6)) * ROW_S}
+    if cause == "battery_sag":
+        return {"internal_resistance_ohm": float(rng.uniform(0.1, 0.4))}
+    if cause == "com_offset":
+        r, a = rng.uniform(0.005, 0.02), rng.uniform(0, 2 * math.pi)
+        return {"dx_m": float(r * math.cos(a)), "dy_m": float(r * math.sin(a))}
+    if cause == "weak_motor":
+        return {"motor": float(rng.integers(1, 5)), "loss": float(rng.uniform(0.1, 0.3))}
+    if cause == "thrust_scale":
+        return {"scale": float(rng.choice([-1, 1]) * rng.uniform(0.08, 0.2) + 1.0)}
+    if cause == "rotational_damping":
+        return {"k_rot_nms": float(rng.uniform(4e-3, 1.2e-2))}
+    if cause == "motor_deadzone":
+        return {"deadzone_v": float(rng.uniform(0.3, 1.2))}
+    raise ValueError(cause)
+
+
+NEUTRAL = {
+    "ground_effect": {"rotor_radius_m": 0.0}, "battery_sag": {"internal_resistance_ohm": 0.0},
+    "com_offset": {"dx_m": 0.0, "dy_m": 0.0}, "weak_motor": {"motor": 1.0, "loss": 0.0},
+    "thrust_scale": {"scale": 1.0}, "rotational_damping": {"k_rot_nms": 0.0},
+    "motor_deadzone": {"deadzone_v": 0.0},
+}
+
+
+def _references(rng: np.random.Generator, n: int):
+    """Random manoeuvres: height holds alternating high (0.5-1.2 m) and low (7-12 cm, the
+    ground-effect regime), roll/pitch steps, yaw-rate segments, all repeated through the flight
+    so that every cross-validation fold sees every regime."""
+    t = np.arange(n) * ROW_S
+    z_ref = np.empty(n)
+    low = np.zeros(n, bool)
+    i, high = 0, True
+    while i < n:
+        dur = int(rng.uniform(2.0, 3.5) / ROW_S) if high else int(rng.uniform(1.8, 2.8) / ROW_S)
+        z_ref[i:i + dur] = rng.uniform(0.5, 1.2) if high else rng.uniform(0.10, 0.15)
+        low[i:i + dur] = not high
+        i += dur
+        high = not high
+    z_ref[:150] = 0.8
+    low[:150] = False
+    att = np.zeros((n, 2))
+    i = 100
+    while i < n:
+        dur = int(rng.uniform(0.3, 1.0) / ROW_S)
+        amp = 4.0 if low[i] else 12.0
+        att[i:i + dur] = rng.uniform(-amp, amp, 2) * (rng.random(2) < 0.8)
+        i += dur
+    yaw_rate = np.zeros(n)
+    i = 100
+    while i < n:
+        dur = int(rng.uniform(0.5, 1.5) / ROW_S)
+        yaw_rate[i:i + dur] = rng.choice([-1, 1]) * rng.uniform(20, 60) if rng.random() < 0.6 else 0.0
+        i += dur
+    return t, z_ref, np.radians(att), np.radians(yaw_rate)
+
+
+class Controller:
+    """A plain cascaded PID for N vehicles at 10 ms (tests only; the firmware has its own).
+
+    Attitude PID on the IMU angles (derivative from differenced, low-passed angles), yaw-rate
+    PI, height PID on the latest SONAR/IR sample; U1..U4 -> rotor speeds by the inverse of
+    eq. 3.21 -> volts by the steady motor eq. 3.47 -> integer codes. Knows only the base model."""
+
+    def __init__(self, P, n: int):
+        self.P = P
+        self.n = n
+        self.i_att = np.zeros((n, 2))
+        self.i_yaw = np.zeros(n)
+        self.i_z = np.zeros(n)
+        self.prev_ang = None
+        self.d_ang = np.zeros((n, 3))
+        self.z_hat = np.full(n, 0.8)
+        self.prev_z = np.full(n, 0.8)
+        self.dz_hat = np.zeros(n)
+        P_ = P
+        self.am = P_.K_E * P_.K_M * P_.eta * P_.N**2 / (P_.R * P_.J_TP)
+        self.dj = P_.d / P_.J_TP
+        self.bm = P_.K_M * P_.eta * P_.N / (P_.R * P_.J_TP)
+
+    def codes(self, ang, z_meas, refs, vdd):
+        P = self.P
+        z_ref, att_ref, yaw_rate_ref = refs
+        if self.prev_ang is None:
+            self.prev_ang = ang.copy()
+        raw_rate = (ang - self.prev_ang) / ROW_S
+        self.prev_ang = ang.copy()
+        self.d_ang += (raw_rate - self.d_ang) * 0.5          # ~ 10 ms low-pass of the rate
+        e = att_ref - ang[:, :2]
+        self.i_att = np.clip(self.i_att + e * ROW_S, -3.0, 3.0)
+        wn, zeta, ki = 6.0, 0.9, 20.0
+        tau_rp = (wn**2 * e - 2 * zeta * wn * self.d_ang[:, :2] + ki * self.i_att)
+        er = yaw_rate_ref - self.d_ang[:, 2]
+        self.i_yaw = np.clip(self.i_yaw + er * ROW_S, -1, 1)
+        # yaw authority is small (d << b l): keep its share of the rotor-speed budget bounded
+        tau_y = np.clip(P.Izz * (2.5 * er + 4.0 * self.i_yaw), -0.02, 0.02)
+        # alpha-beta tracker on the sparse height samples: predict every row, correct on a sample
+        self.z_hat = self.z_hat + self.dz_hat * ROW_S
+        have = np.isfinite(z_meas)
+        res = np.where(have, z_meas - self.z_hat, 0.0)
+        self.z_hat = self.z_hat + 0.5 * res
+        self.dz_hat = self.dz_hat + 5.0 * res
+        self.since = np.where(have, 0.0, getattr(self, "since", np.zeros(self.n)) + ROW_S)
+        self.dz_hat = np.where(self.since > 0.2, 0.9 * self.dz_hat, self.dz_hat)  # coast, do not run away
+        # the height reference is followed through a 0.6 s first-order filter (no overshoot into
+        # the ground when the low segment starts)
+        if not hasattr(self, "z_ref_f"):
+            self.z_ref_f = z_ref.copy()
+        self.z_ref_f += (z_ref - self.z_ref_f) * (ROW_S / 0.6)
+        ez = self.z_ref_f - self.z_hat
+        self.i_z = np.clip(self.i_z + ez * ROW_S, -1.5, 1.5)
+        tilt = np.clip(np.cos(ang[:, 0]) * np.cos(ang[:, 1]), 0.7, 1)
+        acc_z = np.clip(6.0 * ez - 4.5 * self.dz_hat + 2.0 * self.i_z, -3.0, 3.0)
+        u1 = P.m * (P.g + acc_z) / tilt
+        u2 = P.Ixx * tau_rp[:, 0]
+        u3 = P.Iyy * tau_rp[:, 1]
+        u4 = tau_y
+        b, d, l = P.b, P.d, P.l
+        sq = np.column_stack([
+            u1 / (4 * b) - u3 / (2 * l * b) - u4 / (4 * d),
+            u1 / (4 * b) - u2 / (2 * l * b) + u4 / (4 * d),
+            u1 / (4 * b) + u3 / (2 * l * b) - u4 / (4 * d),
+            u1 / (4 * b) + u2 / (2 * l * b) + u4 / (4 * d),
+        ])
+        # saturation: keep the torques, give up collective thrust (attitude first)
+        w_max2 = ((-self.am + np.sqrt(self.am**2 + 4 * self.dj * self.bm * 0.95 * vdd)) / (2 * self.dj)) ** 2
+        mean = u1 / (4 * b)
+        over = np.max(sq, axis=1) - w_max2
+        under = -np.min(sq, axis=1)
+        shift = np.where(over > 0, -over, 0.0) + np.where(under > 0, under, 0.0)
+        sq = sq + shift[:, None]
+        w = np.sqrt(np.maximum(sq, 0))
+        v = (self.am * w + self.dj * w * w) / self.bm
+        return np.clip(np.round(v / vdd[:, None] * 255), 0, 255)
+
+
+def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: float = 30.0) -> list[Case]:
+    """Fly one vehicle per (seed, cause) at once with plant.batch and write one flight CSV each."""
+    from plant.batch import advance_batch
+    from plant.model import IDX, hover_state
+    from plant.params import load_params
+
+    P = load_params()
+    nv = len(specs)
+    n = int(round(seconds / ROW_S))
+    rngs = [np.random.default_rng(1000 + seed) for seed, _ in specs]
+    params = [draw_flight_effect(r, c) for r, (_, c) in zip(rngs, specs)]
+    fx = {name: {k: np.array([float(p.get(k, v)) if c == name else v for p, (_, c) in zip(params, specs)])
+                 for k, v in kv.items()} for name, kv in NEUTRAL.items()}
+    refs = [_references(r, n) for r in rngs]
+    z_ref = np.stack([rf[1] for rf in refs], 1)
+    att_ref = np.stack([rf[2] for rf in refs], 1)
+    yaw_ref = np.stack([rf[3] for rf in refs], 1)
+    vdd = np.stack([10.9 + 0.15 * np.sin(2 * math.pi * np.arange(n) * ROW_S / r.uniform(20, 60) + r.uniform(0, 6))
+                    for r in rngs], 1)
+    delay = np.array([int(round(p.get("delay_s", 0.0) / ROW_S)) if c == "imu_delay" else 0 for p, (_, c) in zip(params, specs)])
+    X = np.tile(hover_state(P, 0.8), (nv, 1))
+    ctl = Controller(P, nv)
+    true_ang = np.zeros((n, nv, 3))
+    z_true = np.zeros((n, nv))
+    codes = np.zeros((n, nv, 4))
+    rep_ang = np.zeros((n, nv, 3))
+    sonar = np.full((n, nv), np.nan)
+    ir = np.full((n, nv), np.nan)
+    noise = np.stack([r.normal(0, 1, (n, 3)) for r in rngs], 1) * np.radians(ANGLE_NOISE_DEG)
+    son_phase = np.array([r.uniform(0, SONAR_PERIOD_S) for r in rngs])
+    ir_next = np.array([r.uniform(0, IR_PERIOD_S) for r in rngs])
+    son_next = son_phase.copy()
+    son_noise = [r for r in rngs]
+    last_codes = None
+    for k in range(n):
+        t0 = k * ROW_S
+        true_ang[k] = X[:, IDX["phi"]:IDX["psi"] + 1]
+        z_true[k] = X[:, IDX["z"]]
+        # the IMU reports the attitude delay rows ago (imu_delay), with noise
+        src = np.clip(k - delay, 0, None)
+        rep_ang[k] = true_ang[src, np.arange(nv)] + noise[k]
+        tilt = np.cos(X[:, IDX["phi"]]) * np.cos(X[:, IDX["theta"]])
+        slant = X[:, IDX["z"]] / np.maximum(tilt, 0.3)
+        for v in range(nv):
+            if son_next[v] < t0 + ROW_S:
+                son_next[v] += SONAR_PERIOD_S
+                if 0.03 <= slant[v] <= 6.0:
+                    sonar[k, v] = round(slant[v] + son_noise[v].normal(0, 0.002), 2)   # 1 cm steps
+            if ir_next[v] < t0 + ROW_S:
+                ir_next[v] += IR_PERIOD_S + son_noise[v].uniform(-0.005, 0.005)
+                if 0.10 <= slant[v] <= 0.80:
+                    ir[k, v] = slant[v] + son_noise[v].normal(0, IR_NOISE_M)
+        # pipeline: the codes in force over row k were computed from row k-1's measurements
+        if last_codes is None:
+            h = math.sqrt(P.m * P.g / (4 * P.b))
+            v0 = (ctl.am * h + ctl.dj * h * h) / ctl.bm
+            last_codes = np.full((nv, 4), np.round(v0 / vdd[0, 0] * 255))
+        codes[k] = last_codes
+        zm = np.where(np.isfinite(sonar[k]), sonar[k] * tilt, np.where(np.isfinite(ir[k]), ir[k] * tilt, np.nan))
+        ang_ctl = rep_ang[k].copy()
+        last_codes = ctl.codes(ang_ctl, zm, (z_ref[k], att_ref[k], yaw_ref[k]), vdd[k])
+        volts = codes[k] * vdd[k][:, None] / 255
+        X = advance_batch(X, volts, P, fx, dt=ROW_S / SUBSTEPS, n_steps=SUBSTEPS, vdd_v=vdd[k])
+    cases = []
+    q = 2.0**-20  # MTi-G 12.20 fixed point, degrees
+    for v, ((seed, cause), p) in enumerate(zip(specs, params)):
+        deg = np.degrees(rep_ang[:, v])
+        deg[:, 2] = (deg[:, 2] + 180) % 360 - 180
+        deg = np.round(deg / q) * q
+        cols = {"t_s": np.arange(n) * ROW_S, "roll_deg": deg[:, 0], "pitch_deg": deg[:, 1], "yaw_deg": deg[:, 2],
+                "height_sonar_m": sonar[:, v], "height_ir_m": ir[:, v]}
+        for m in range(4):
+            cols[f"code_{m + 1}"] = codes[:, v, m]
+        cols["vdd_v"] = np.round(vdd[:, v], 3)
+        path = Path(directory) / f"flight_{seed}_{cause}.csv"
+        write_table(path, cols)
+        if cause == "weak_motor":
+            p = {"motor": int(p["motor"]), "loss": p["loss"]}
+        cases.append(Case(cause, p, path, {"z_true": z_true[:, v], "ang_true": true_ang[:, v]}))
+    return cases
