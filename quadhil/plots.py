@@ -18,18 +18,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadhil.scenario import Scenario, windows  # noqa: E402
-from quadhil.summary import errors, sensor_height_m  # noqa: E402
+from quadhil.scenario import Scenario  # noqa: E402
+from quadhil.summary import errors, measured_windows, sensor_height_m  # noqa: E402
 
 AXIS_LABEL = {"roll": "roll [deg]", "pitch": "pitch [deg]", "yaw": "yaw [deg]", "height": "height [m]"}
 SHADE = {"static": "#d8f0d8", "tracking": "#fbe3c8"}
 MOTOR_NAMES = ("1 front", "2 right", "3 rear", "4 left")
 
 
-def _shade(ax, scenario: Scenario | None, axis: str, t_end: float) -> None:
+def _shade(ax, scenario: Scenario | None, axis: str, wins, t_end: float) -> None:
     if scenario is None:
         return
-    for w in windows(scenario, duration_s=t_end):
+    for w in wins:
         if w.axis == axis:
             ax.axvspan(w.t0_s, w.t1_s, color=SHADE[w.kind], lw=0, zorder=0)
     for s in scenario.segments:
@@ -48,8 +48,10 @@ def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario 
         sensor = np.asarray(flight[f"{axis}_deg"])
         truth = flight.get(f"{axis}_true_deg")
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
-    _shade(a1, scenario, axis, float(t[-1]))
-    _shade(a2, scenario, axis, float(t[-1]))
+    wins = measured_windows(flight, scenario) if scenario is not None else []
+    t_end = float(t[-1])
+    _shade(a1, scenario, axis, wins, t_end)
+    _shade(a2, scenario, axis, wins, t_end)
     if axis == "height":
         for col, style, lab in (("height_sonar_m", "^", "SONAR sample (slant)"), ("height_ir_m", "v", "IR sample (slant)")):
             if col in flight:
@@ -73,7 +75,7 @@ def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario 
     e = errs["sensor"][axis]
     if scenario is not None:
         m = np.zeros(t.shape, dtype=bool)
-        for w in windows(scenario, duration_s=float(t[-1])):
+        for w in wins:
             if w.axis == axis:
                 m |= (t >= w.t0_s) & (t < w.t1_s)
         finite = e[m & np.isfinite(e)]

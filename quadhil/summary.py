@@ -174,6 +174,43 @@ def thesis_figures(entries: list[dict]) -> dict[str, Any]:
     return out
 
 
+def windows_from_references(flight: Mapping[str, np.ndarray], settle_s: float = 1.5,
+                            min_s: float = 0.5) -> list[Window]:
+    """Windows for a flight whose references are only known as recorded (a stick scenario, or
+    a flight CSV from elsewhere): every stretch where an axis's reference column holds one value
+    is static (for yaw: the rate 0) or tracking (yaw: a constant non-zero rate), counted from
+    settle_s after the value changed; stretches shorter than min_s after settling are dropped.
+    A reference that changes every row (a stick being moved) gives no window."""
+    t = np.asarray(flight["t_s"], dtype=np.float64)
+    out: list[Window] = []
+    for axis, col in (("roll", "ref_roll_deg"), ("pitch", "ref_pitch_deg"),
+                      ("yaw", "ref_yaw_rate_dps"), ("height", "ref_height_m")):
+        r = np.asarray(flight[col], dtype=np.float64)
+        if r.size == 0:
+            continue
+        change = np.flatnonzero(np.diff(r) != 0) + 1
+        bounds = [0, *change.tolist(), r.size]
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            t0 = t[a] + settle_s  # every stretch starts with a change (or the start of the flight)
+            t1 = t[b - 1] + (t[1] - t[0] if t.size > 1 else 0.01)
+            if t1 - t0 < min_s:
+                continue
+            v = float(r[a])
+            kind = "tracking" if (axis == "yaw" and v != 0.0) else "static"
+            out.append(Window(-1, f"{t[a]:g}-{t1:g} s", axis, kind, float(t0), float(t1), v))
+    return out
+
+
+def measured_windows(flight: Mapping[str, np.ndarray], scenario: Scenario) -> list[Window]:
+    """The windows the figures are taken over: the scenario's segments for a references
+    scenario, the recorded references for a stick scenario (docs/run-output.md)."""
+    t = np.asarray(flight["t_s"], dtype=np.float64)
+    if scenario.input == "references":
+        return windows(scenario, duration_s=float(t[-1]) + 0.01 if t.size else 0.0)
+    settle = scenario.segments[0].settle_s if scenario.segments else 1.5
+    return windows_from_references(flight, settle_s=settle)
+
+
 def summarize(
     flight: Mapping[str, np.ndarray],
     scenario: Scenario,
@@ -184,7 +221,7 @@ def summarize(
 ) -> dict[str, Any]:
     """The summary.json of a run (docs/run-output.md)."""
     t = np.asarray(flight["t_s"], dtype=np.float64)
-    wins = windows(scenario, duration_s=float(t[-1]) + 0.01 if t.size else 0.0)
+    wins = measured_windows(flight, scenario)
     entries = window_figures(flight, wins)
     per_axis: dict[str, Any] = {}
     errs = errors(flight)
