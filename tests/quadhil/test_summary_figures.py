@@ -164,3 +164,23 @@ def test_windows_skip_settle_time_after_a_step_and_transients():
     assert w[(2, "roll")].t0_s == 7.0 and w[(2, "roll")].ref == 3.0   # the roll step settles
     assert w[(2, "pitch")].t0_s == 6.0                     # pitch did not step: counted at once
     assert all(x.kind == "static" for x in w.values())
+
+
+def test_stick_flights_take_their_windows_from_the_recorded_references():
+    from quadhil.summary import windows_from_references
+
+    t = np.arange(0.0, 10.0, 0.01)
+    f = {
+        "t_s": t,
+        "ref_roll_deg": np.where(t < 4.0, 0.0, 3.0),
+        "ref_pitch_deg": np.zeros_like(t),
+        "ref_yaw_rate_dps": np.where((t >= 6.0) & (t < 9.0), 10.0, 0.0),
+        "ref_height_m": np.linspace(0.0, 1.0, t.size),   # a moving throttle: no height window
+    }
+    w = windows_from_references(f, settle_s=1.0)
+    roll = [x for x in w if x.axis == "roll"]
+    assert [(x.t0_s, round(x.t1_s, 6), x.ref) for x in roll] == [(1.0, 4.0, 0.0), (5.0, 10.0, 3.0)]
+    yaw = [x for x in w if x.axis == "yaw"]
+    assert [(x.kind, x.t0_s) for x in yaw] == [("static", 1.0), ("tracking", 7.0)]
+    # the last yaw stretch (9.0 .. 10.0) is shorter than the settle time: dropped
+    assert not [x for x in w if x.axis == "height"]
