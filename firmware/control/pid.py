@@ -3,7 +3,8 @@
 u = KP e + KI integral(e) - KD * lowpass(d y/dt)
 
 - The derivative acts on the measurement y, not on the error (ch. 4.2: a reference step would
-  otherwise kick the actuators), through the filter pole of eq. 4.8, 1 / (1 + s Tf), discretised
+  otherwise kick the actuators); for yaw, on the measured rate minus the yaw-rate reference
+  (ref_rate), through the filter pole of eq. 4.8, 1 / (1 + s Tf), discretised
   by backward Euler at the 10 ms cycle: rate_f <- a rate_f + (1 - a) rate, a = Tf / (Tf + dt).
 - It is updated only when a new measurement arrived, with the rate taken over the cycles since
   the previous one (the SONAR gives a sample every ~7 cycles; a held value is not a zero rate).
@@ -39,13 +40,16 @@ class PidState:
 
 
 def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
-             kp: int, ki: int, kd: int, tf_ms: int, ilim: int, ulim: int) -> int:
+             kp: int, ki: int, kd: int, tf_ms: int, ilim: int, ulim: int, ref_rate: int = 0) -> int:
     """One cycle of a loop; returns the clamped output u (Q16).
 
     e: error (int32, Q qe); delta: change of the measurement since its previous sample (int32,
     Q qe); ncyc: cycles since that sample (>= 1); new: 1 if a new measurement arrived this cycle;
     kp, ki, kd: Q16 gains; tf_ms: filter time constant; ilim: integrator clamp (Q qe s);
-    ulim: output clamp (Q16).
+    ulim: output clamp (Q16); ref_rate: the reference's own rate (Q16 per second), subtracted
+    from the measured rate in the D term. 0 for roll, pitch and height (their references step,
+    so their D sees the measurement only); the yaw-rate reference for yaw, whose reference is a
+    ramp: without it the D term would fight every commanded turn.
     """
     if new:
         rate = sat32(asr(div_trunc(delta * DT_HZ, ncyc), qe - 16))
@@ -53,7 +57,7 @@ def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
         st.rate_f = sat32(asr(alpha * st.rate_f + (65536 - alpha) * rate, 16))
     p = sat32(asr(kp * e, qe))
     i = sat32(asr(ki * st.integ, qe))
-    d = sat32(asr(-(kd * st.rate_f), 16))
+    d = sat32(asr(-(kd * (st.rate_f - ref_rate)), 16))
     u_raw = p + i + d
     u = sat(u_raw, -ulim, ulim)
     if new and not ((u_raw > ulim and e > 0) or (u_raw < -ulim and e < 0)):
