@@ -62,7 +62,7 @@ class Eic:
     """Interrupt arbitration, nesting and latency; books ISR CPU time."""
 
     __slots__ = ("regs", "latency_cycles", "_active", "_busy", "requests", "preemptions",
-                 "max_nesting", "_prio")
+                 "max_nesting", "_prio", "free_at", "_en")
 
     def __init__(self, latency_cycles: int = 40) -> None:
         self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
@@ -70,6 +70,8 @@ class Eic:
         self._active: list[list[int]] = []      # [priority, start, entry, exit] of booked ISRs
         self._busy: deque[tuple[int, int]] = deque()   # (start, exit) CPU intervals in ISRs
         self._prio = [0] * 64
+        self._en = [False] * 64                 # enabled(channel), cached
+        self.free_at = 0                        # every booked ISR has returned by then
         self.requests = 0
         self.preemptions = 0
         self.max_nesting = 0
@@ -90,9 +92,14 @@ class Eic:
         bit = 1 << (channel & 31)
         v = self.regs.values[reg]
         self.regs.write(reg, (v | bit) if enable else (v & ~bit))
+        self._refresh()
 
     def enable_irq(self) -> None:
         self.regs.write("ICR", self.regs.values["ICR"] | 1)
+        self._refresh()
+
+    def _refresh(self) -> None:
+        self._en = [self.enabled(ch) for ch in range(64)]
 
     def enabled(self, channel: int) -> bool:
         if not self.regs.values["ICR"] & 1:
@@ -107,7 +114,18 @@ class Eic:
     def irq(self, t: int, channel: int, cost: int) -> tuple[int, int] | None:
         """A request on `channel` at t, its ISR taking `cost` cycles. Returns (entry, exit) or
         None if the channel is masked (the request stays pending in IPR, never serviced)."""
-        if not self.enabled(channel):
+        if t >= self.free_at and self._en[channel]:
+            # fast path: the CPU is at thread level at t, nothing to nest with
+            self.requests += 1
+            entry = t + self.latency_cycles
+            exit_ = entry + cost
+            self._active = [[self._prio[channel], t, entry, exit_]]
+            self._busy.append((t, exit_))
+            self.free_at = exit_
+            if self.max_nesting == 0:
+                self.max_nesting = 1
+            return entry, exit_
+        if not self._en[channel]:
             reg = "IPR0" if channel < 32 else "IPR1"
             self.regs.values[reg] |= 1 << (channel & 31)
             return None
@@ -130,6 +148,7 @@ class Eic:
             self.preemptions += 1
         active.append([p, start, entry, exit_])
         self._active = active
+        self.free_at = max(a[3] for a in active)
         depth = 1 + preempted
         if depth > self.max_nesting:
             self.max_nesting = depth
@@ -137,9 +156,10 @@ class Eic:
         return entry, exit_
 
     def busy_between(self, a: int, b: int) -> int:
-        """CPU cycles spent in ISRs (latency included) within [a, b)."""
+        """CPU cycles spent in ISRs (latency included) within [a, b). Callers (the thread-level
+        tasks) ask with non-decreasing `a`; intervals that ended before it are forgotten."""
         busy = self._busy
-        while busy and busy[0][1] <= a - 1_000_000:   # forget intervals long past
+        while busy and busy[0][1] <= a:    # callers ask with non-decreasing a: forget the past
             busy.popleft()
         total = 0
         for s, e in busy:

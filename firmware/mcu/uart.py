@@ -74,7 +74,7 @@ class Uart:
     __slots__ = ("name", "index", "sched", "eic", "irq_channel", "mclk_hz", "regs", "log",
                  "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
                  "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
-                 "rx_count", "tx_count", "_mismatch", "_last_rx")
+                 "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud")
 
     def __init__(self, name: str, index: int, sched, eic, irq_channel: int, mclk_hz: int,
                  trace=None, rx_isr_cycles: int = 60, tx_isr_cycles: int = 120) -> None:
@@ -105,10 +105,12 @@ class Uart:
         self.tx_count = 0
         self._mismatch = 0.0
         self._last_rx = 0
+        self.nominal_baud = 115_200
 
     # --- configuration (UART_Init) ---
     def configure(self, baud: int) -> None:
         """8N1, FIFO on, RX on, running; BR rounded to the nearest divisor."""
+        self.nominal_baud = baud
         br = max(1, round(self.mclk_hz / (16 * baud)))
         self.regs.write("BR", br)
         self.regs.write("CR", 0b001 | (0b01 << 3) | 0x80 | 0x100 | 0x400)
@@ -124,6 +126,12 @@ class Uart:
     def byte_cycles(self) -> int:
         """The MCU's own 8N1 byte time: 10 bits x 16 x BR cycles."""
         return 160 * self.regs.values["BR"]
+
+    @property
+    def line_byte_cycles(self) -> int:
+        """10 bit times at the nominal line rate (what the sender paces: 86.8 us at 115200):
+        the receiver dates a byte's start bit this long before its completion."""
+        return round(10 * self.mclk_hz / self.nominal_baud)
 
     def attach(self, device) -> None:
         """Connect a bus.UartDevice (a model, a real link wrapped as one, a replayed capture)."""
@@ -167,40 +175,60 @@ class Uart:
         handler = self.rx_handler
         trace = self.trace if (self.trace is not None and self.trace.bytes) else None
         bad = self._mismatch > RX_TOLERANCE
+        pop = dev.pop_tx
+        nxt = dev.next_tx_time
+        rx_t = log.rx_t.append
+        rx_b = log.rx_bytes.append
+        taps = self.taps
+        n = 0
         while True:
-            b = dev.pop_tx(t)
-            log.rx_t.append(t)
-            log.rx_bytes.append(b)
-            self.rx_count += 1
-            if self.taps:
-                for tap in self.taps:
+            b = pop(t)
+            rx_t(t)
+            rx_b(b)
+            n += 1
+            if taps:
+                for tap in taps:
                     tap(t, self.name, "rx", b)
             if trace is not None:
                 trace.add(t, "uart_rx", -1, (self.index << 8) | b)
-            while pending and pending[0] <= t:
-                pending.popleft()
             posted = False
             if bad:
                 self.frame_errors += 1
-            elif len(pending) >= FIFO_DEPTH:
-                self.overruns += 1
-            else:
+            elif t >= eic.free_at and not pending:
+                # fast path: the CPU is at thread level and the FIFO empty: the ISR enters after
+                # the EIC latency (eic.irq's own fast path), no overrun possible
                 slot = eic.irq(t, ch, cost)
-                if slot is None:
-                    pending.append(1 << 62)       # masked: stays in the FIFO
-                else:
-                    pending.append(slot[0])
+                if slot is not None:
                     self._last_rx = b
                     if handler is not None:
                         posted = handler(t, slot[0], slot[1], b)
-            nt = dev.next_tx_time()
+                else:
+                    pending.append(1 << 62)
+            else:
+                while pending and pending[0] <= t:
+                    pending.popleft()
+                if len(pending) >= FIFO_DEPTH:
+                    self.overruns += 1
+                else:
+                    slot = eic.irq(t, ch, cost)
+                    if slot is None:
+                        pending.append(1 << 62)       # masked: stays in the FIFO
+                    else:
+                        if slot[0] > t:
+                            pending.append(slot[0])
+                        self._last_rx = b
+                        if handler is not None:
+                            posted = handler(t, slot[0], slot[1], b)
+            nt = nxt()
             if nt is None:
+                self.rx_count += n
                 return
             if posted:
                 horizon = sched.horizon()
             if nt >= horizon or nt < t:
                 break
             t = nt
+        self.rx_count += n
         if nt < sched.now:
             nt = sched.now
         self._armed_at = nt

@@ -1,0 +1,143 @@
+"""`Board`: the STR730 model and the flight firmware, with attachment points for devices.
+
+The Board owns the one scheduler (integer MCLK cycles), the event trace, the on-chip blocks
+(firmware/mcu/), wired as the pin table says (firmware/pins.py), and the main cycle
+(firmware/tasks.py). Devices attach to it through the bus interfaces (peripherals/bus.py):
+
+    board = Board()
+    board.attach_uart("UART0", imu)          # any bus.UartDevice: a model, a real link, a replay
+    board.attach_pc(pc_tool)                 # the PC link's far end (optional)
+    board.attach_sonar(srf08)                # bus.I2cDevice on I2C0
+    board.attach_ir(sharp)                   # bus.AnalogDevice on ADC channel 0
+    board.attach_current_sense(i, dev)       # bus.AnalogDevice on ADC channel i (motor i = 1..4)
+    board.attach_rc(i, pin)                  # bus.PinSource on TIM1..TIM5 (receiver channel i = 1..5)
+    board.attach_motor(i, sink)              # bus.PwmSink on TIM6..TIM9 (motor i = 1..4)
+    board.attach_oc_alarm(i, fn)             # fn(t) -> bool, the TD310 alarm pin of board i
+    board.on_uart_byte(cb)                   # tap: cb(t, uart_name, "rx"|"tx", byte) for every byte
+    board.run_until(t)                       # advance the machine to cycle t
+
+Every UART's bytes are also kept with their times in `board.uart_log` (name -> UartLog). Any
+UART device can be replaced by an external byte stream: wrap it as a bus.UartDevice; a live one
+whose next byte was not known calls `board.poll_uart(name)` when bytes arrive.
+"""
+
+from __future__ import annotations
+
+from firmware import pins
+from firmware.controller import Controller
+from firmware.mcu.adc import Adc
+from firmware.mcu.eic import IRQ_CHANNELS, Eic
+from firmware.mcu.i2c import I2c
+from firmware.mcu.tim import Tim
+from firmware.mcu.uart import Uart
+from firmware.scheduler import Scheduler
+from firmware.tasks import FlightFirmware, TaskConfig
+from firmware.trace import Trace
+from quadhil.timebase import DEFAULT_MCLK_HZ, TimeBase
+
+# EIC priorities (15 = highest): the IMU line must never overrun, the I2C sequencer holds the bus
+# while it waits, the ADC and the PC link can wait.
+PRIORITIES = {"UART0": 10, "I2C0ITDDC": 8, "ADC": 6, "UART1": 4, "TB0": 12}
+MOTOR_PWM_CC = 7            # TIM6..9 prescaler: 32 MHz / 8 = 4 MHz
+MOTOR_PWM_OCBR = 254        # period 255 ticks: duty = OCAR / 255 = code / 255 (thesis eq. 6.56)
+
+
+class Board:
+    def __init__(self, mclk_hz: int = DEFAULT_MCLK_HZ, controller: Controller | None = None,
+                 config: TaskConfig | None = None, *, imu_baud: int = 115_200, pc_baud: int = 115_200,
+                 eic_latency_cycles: int = 40, trace_bytes: bool = False, i2c_hz: int = 100_000) -> None:
+        self.tb = TimeBase(mclk_hz)
+        self.sched = Scheduler()
+        self.trace = Trace(mclk_hz, bytes=trace_bytes)
+        self.eic = Eic(eic_latency_cycles)
+        self.eic.enable_irq()
+        for name, prio in PRIORITIES.items():
+            self.eic.configure(IRQ_CHANNELS[name], prio)
+        self.uart: dict[str, Uart] = {}
+        for name, baud in ((pins.IMU_UART, imu_baud), (pins.PC_UART, pc_baud)):
+            u = Uart(name, int(name[-1]), self.sched, self.eic, IRQ_CHANNELS[name], mclk_hz, self.trace)
+            u.configure(baud)
+            self.uart[name] = u
+        self.i2c = I2c(pins.SONAR_I2C, self.sched, self.eic, IRQ_CHANNELS["I2C0ITDDC"], mclk_hz, self.trace)
+        self.i2c.configure(i2c_hz)
+        self.adc = Adc(self.sched, self.eic, IRQ_CHANNELS["ADC"], mclk_hz, self.trace)
+        self.tim: dict[str, Tim] = {f"TIM{n}": Tim(f"TIM{n}", self.sched) for n in range(10)}
+        rc_cc = mclk_hz // 1_000_000 - 1
+        if (rc_cc + 1) * 1_000_000 != mclk_hz:
+            raise ValueError(f"MCLK {mclk_hz} Hz is not a whole number of MHz: the RC timers need a 1 us tick")
+        self._rc_cc = rc_cc
+        for name in pins.MOTOR_TIMERS:
+            self.tim[name].setup_pwm(MOTOR_PWM_CC, MOTOR_PWM_OCBR)
+        self.oc_alarms: list = [None, None, None, None]
+        self.firmware = FlightFirmware(self, controller, config)
+        self.i2c.cycle_of = self._cycle_of
+        self.adc.cycle_of = self._cycle_of
+        self.firmware.start(0)
+
+    def _cycle_of(self) -> int:
+        a = self.firmware._acq
+        return a.k if a is not None else self.firmware.k_next - 1
+
+    # ---------------------------------------------------------------- attachment
+    def attach_uart(self, name: str, device) -> None:
+        self.uart[name].attach(device)
+
+    def attach_imu(self, device) -> None:
+        self.attach_uart(pins.IMU_UART, device)
+
+    def attach_pc(self, device) -> None:
+        self.attach_uart(pins.PC_UART, device)
+
+    def poll_uart(self, name: str) -> None:
+        self.uart[name].poll()
+
+    def attach_sonar(self, device) -> None:
+        self.i2c.attach(device)
+
+    def attach_ir(self, device) -> None:
+        self.adc.attach(pins.IR_ADC_CHANNEL, device)
+
+    def attach_current_sense(self, motor: int, device) -> None:
+        self.adc.attach(pins.ISENSE_ADC_CHANNELS[motor - 1], device)
+
+    def attach_rc(self, channel: int, pin) -> None:
+        self.tim[pins.RC_TIMERS[channel - 1]].setup_pwm_input(self._rc_cc, pin)
+
+    def attach_motor(self, motor: int, sink) -> None:
+        self.tim[pins.MOTOR_TIMERS[motor - 1]].sink = sink
+
+    def attach_oc_alarm(self, motor: int, fn) -> None:
+        self.oc_alarms[motor - 1] = fn
+
+    def on_uart_byte(self, callback) -> None:
+        """callback(t, uart_name, direction "rx"|"tx", byte) for every byte of every UART.
+        (Per-byte Python calls cost time: the UartLog holds the same bytes for free.)"""
+        for u in self.uart.values():
+            u.taps.append(callback)
+
+    @property
+    def uart_log(self):
+        return {name: u.log for name, u in self.uart.items()}
+
+    # ---------------------------------------------------------------- running
+    def run_until(self, t: int) -> None:
+        self.sched.run_until(t)
+
+    @property
+    def now(self) -> int:
+        return self.sched.now
+
+    def pwm_period_cycles(self, motor: int = 1) -> int:
+        return self.tim[pins.MOTOR_TIMERS[motor - 1]].period_cycles
+
+    def counters(self) -> dict[str, int]:
+        c = dict(self.firmware.counters())
+        c["i2c_nacks"] = self.i2c.nacks
+        c["i2c_timeouts"] = self.i2c.timeouts
+        for name, u in self.uart.items():
+            c[f"{name.lower()}_overruns"] = u.overruns
+            c[f"{name.lower()}_frame_errors"] = u.frame_errors
+        c["eic_max_nesting"] = self.eic.max_nesting
+        c["eic_preemptions"] = self.eic.preemptions
+        c["events"] = self.sched.events_run
+        return c

@@ -1,0 +1,497 @@
+"""The firmware's main cycle (thesis ch. 9.3, fig. 9.4), as tasks on the STR730 model.
+
+The IMU is the master: the RX ISR of its UART parses the MTData frame byte by byte, and the
+frame's first byte (the preamble) opens cycle k's acquisition:
+
+  acquisition (~8 ms)  the IMU frame (the MTi-G spreads its 17 bytes over ~8 ms), the SONAR
+                       over I2C (every `sonar_every` cycles: read the last ranging, start the
+                       next one; the SRF08 needs 65 ms) and the IR + current-sense channels
+                       over the ADC (every `ir_every` cycles), all launched at the preamble;
+  control (~4 ms)      at thread level when the acquisition is complete: reads the RC captures
+                       (TIM1..5 PWM-input registers) and the TD310 alarms, runs the control law
+                       (firmware/controller.py), costs `ctrl_cost_ms` of CPU plus every cycle
+                       the ISRs steal meanwhile, then writes the four motor OCARs;
+  PC communication     right after the PWM setting: the telemetry frame (and the ACK/NACK of
+  (~5 ms)              parameter commands) is queued on the PC UART and ends when its last
+                       byte is on the line.
+
+17 ms > 10 ms, so the phases are pipelined: cycle k's control and telemetry run while cycle
+k+1's acquisition is under way. Every boundary goes in the trace (firmware/trace.py).
+
+Overruns are counted, never hidden: a phase longer than its budget; a cycle whose acquisition
+ended while the previous control was still running (it waits, counted as a "cycle" overrun; if
+a newer one arrives meanwhile the waiting one is dropped and counted as a missed frame); an IMU
+frame that did not arrive when expected (gap > 1.5 periods); a frame with a bad checksum. If no
+frame has begun 15 ms after the last preamble, a time-base watchdog (TB0) runs the cycle without
+new attitude every 10 ms, so the controller's IMU-silent failsafe can act.
+
+Parameter commands received on the PC UART are applied at the cycle boundary (control start).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from firmware import pins
+from firmware.controller import ST_ERROR, ST_NEW, ST_NONE, Controller, ControllerInputs
+from firmware.mcu.adc import FULL_SCALE
+
+PREAMBLE, BID, MID_MTDATA = 0xFA, 0xFF, 0x32
+PHASE_ACQ, PHASE_CTRL, PHASE_PC, PHASE_CYCLE = 0, 1, 2, 3
+
+
+@dataclass
+class TaskConfig:
+    """Timing of the main cycle. Costs are model inputs; budgets are what overruns are judged by."""
+
+    period_ms: float = 10.0          # IMU frame period (thesis: triggered every 10 ms)
+    ctrl_cost_ms: float = 4.0        # CPU time of the control law (thesis: "more or less 4 ms")
+    pc_prep_us: float = 150.0        # building the telemetry frame before the first byte goes out
+    acq_budget_ms: float = 9.0       # thesis 8 ms + 1 ms margin
+    ctrl_budget_ms: float = 5.0      # thesis 4 ms + 1 ms
+    pc_budget_ms: float = 6.0        # thesis 5 ms + 1 ms
+    imu_watchdog_ms: float = 15.0    # no preamble this long after the last one: run the cycle anyway
+    sonar_every: int = 7             # cycles between SRF08 readings (thesis simulator: 70 ms)
+    ir_every: int = 4                # cycles between IR conversions (thesis simulator: 40 ms)
+    sonar_address: int = 0xE0        # SRF08 default, 8-bit form
+    sonar_command: int = 0x51        # start ranging, result in cm
+    rc_tick_hz: int = 1_000_000      # PWM-input timer tick: 1 us
+
+
+@dataclass(slots=True)
+class CycleRecord:
+    """One 10 ms cycle as the firmware lived it. Times in MCLK cycles (-1 = did not happen)."""
+
+    k: int
+    t_frame_start: int = -1       # start bit of the IMU preamble (or the watchdog instant)
+    t_frame_end: int = -1
+    t_acq_end: int = -1
+    t_ctrl_start: int = -1
+    t_ctrl_end: int = -1
+    t_pwm_applied: int = -1       # the new codes reach the motors (next PWM period start)
+    t_pc_start: int = -1
+    t_pc_end: int = -1
+    imu_status: int = ST_NONE
+    roll_q20: int = 0
+    pitch_q20: int = 0
+    yaw_q20: int = 0
+    sonar_status: int = ST_NONE
+    sonar_cm: int = 0
+    t_sonar_ping: int = -1        # when the SRF08 was told to range (its echo describes then)
+    ir_status: int = ST_NONE
+    ir_code: int = 0
+    t_ir_sample: int = -1         # ADC sampling instant of the IR channel
+    isense_codes: tuple = ()      # current-sense ADC codes, motors 1..4
+    rc_status: int = ST_NONE
+    rc_us: tuple = ()
+    oc_alarm: int = 0
+    codes: tuple = (0, 0, 0, 0)   # codes the control law produced (applied at t_pwm_applied)
+    telemetry: list = field(default_factory=list)   # ControllerOutput.values
+    references: tuple | None = None                 # injected references (deg, deg, dps, m), if any
+    pc_bytes: int = 0
+    late: bool = False            # control started after its acquisition ended (previous overran)
+
+
+class FlightFirmware:
+    """The ch. 9.3 main cycle on a Board's blocks."""
+
+    def __init__(self, board, controller: Controller | None = None, config: TaskConfig | None = None) -> None:
+        self.b = board
+        self.cfg = config or TaskConfig()
+        self.ctrl = controller if controller is not None else Controller()
+        tb = board.tb
+        c = self.cfg
+        self.period = tb.cycles_ms(c.period_ms)
+        self.ctrl_cost = tb.cycles_ms(c.ctrl_cost_ms)
+        self.pc_prep = tb.cycles_us(c.pc_prep_us)
+        self.budget = (tb.cycles_ms(c.acq_budget_ms), tb.cycles_ms(c.ctrl_budget_ms),
+                       tb.cycles_ms(c.pc_budget_ms))
+        self.wdg_window = tb.cycles_ms(c.imu_watchdog_ms)
+        self.trace = board.trace
+        # counters (summary_counters)
+        self.overruns = [0, 0, 0, 0]
+        self.missed_frames = 0
+        self.imu_frames = 0
+        self.imu_bad = 0
+        self.imu_timeouts = 0
+        self.imu_other_msgs = 0
+        self.sonar_nacks = 0
+        self.sonar_timeouts = 0
+        self.cycles_run = 0
+        self.params_applied = 0
+        # state
+        self.k_next = 0
+        self._acq: CycleRecord | None = None
+        self._acq_pending = 0         # outstanding SONAR/ADC jobs of the open acquisition
+        self._acq_imu_done = False
+        self._ctrl_busy = False
+        self._queued: CycleRecord | None = None
+        self._ctrl_rec: CycleRecord | None = None
+        self._ctrl_t0 = 0
+        self._last_pre: int | None = None
+        self._wdg_gen = 0
+        self._sonar_ping_t = -1
+        self._sonar_ping_pending = -1
+        self._pc_replies = b""
+        self._ir_prev = (ST_NONE, 0)
+        self._rc_counts = [0] * 5
+        self._last_pc_cycles = 0
+        # MTData parser
+        self._ps = 0
+        self._plen = 0
+        self._pmid = 0
+        self._psum = 0
+        self._pbuf = bytearray()
+        self._t_pre = 0
+        self.on_cycle = None           # callback(rec) when a cycle's telemetry is complete
+        self.on_pwm = None             # callback(t_apply, codes) when new codes take effect
+        self.references = None         # callable t_s -> (roll_deg, pitch_deg, yawrate_dps, z_m)
+        self.pc_link = None            # object with submit(bytes), apply_pending(ctrl)->bytes, telemetry(rec, ...)->bytes
+
+    # ------------------------------------------------------------------ start
+    def start(self, t: int) -> None:
+        self.b.uart[pins.IMU_UART].rx_handler = self._imu_rx
+        self.b.uart[pins.PC_UART].rx_handler = self._pc_rx
+        self._arm_wdg(t)
+
+    def _arm_wdg(self, t_from: int) -> None:
+        self._wdg_gen += 1
+        self.b.sched.at(t_from + self.wdg_window, self._wdg, self._wdg_gen)
+
+    # ------------------------------------------------------------------ IMU RX ISR
+    def _imu_rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
+        s = self._ps
+        if s == 0:
+            if b == PREAMBLE:
+                self._ps = 1
+                self._t_pre = t
+                return self._preamble(t, exit_)
+            return False
+        if s == 1:
+            if b == BID:
+                self._ps = 2
+                self._psum = b
+            else:
+                self._ps = 1 if b == PREAMBLE else 0
+                if b == PREAMBLE:
+                    self._t_pre = t
+            return False
+        self._psum = (self._psum + b) & 0xFF
+        if s == 2:
+            self._pmid = b
+            self._ps = 3
+            return False
+        if s == 3:
+            self._plen = b
+            self._pbuf.clear()
+            self._ps = 4 if b else 5
+            return False
+        if s == 4:
+            self._pbuf.append(b)
+            if len(self._pbuf) >= self._plen:
+                self._ps = 5
+            return False
+        # s == 5: checksum byte
+        self._ps = 0
+        ok = self._psum == 0
+        if self._pmid != MID_MTDATA or self._plen != 12:
+            if ok:
+                self.imu_other_msgs += 1
+            return False
+        if ok:
+            d = self._pbuf
+            roll = int.from_bytes(d[0:4], "big", signed=True)
+            pitch = int.from_bytes(d[4:8], "big", signed=True)
+            yaw = int.from_bytes(d[8:12], "big", signed=True)
+            self.b.sched.at(exit_, self._frame_done, (ST_NEW, roll, pitch, yaw))
+        else:
+            self.imu_bad += 1
+            self.b.sched.at(exit_, self._frame_done, (ST_ERROR, 0, 0, 0))
+        return True
+
+    def _preamble(self, t: int, exit_: int) -> bool:
+        """A preamble on the IMU line: open the cycle's acquisition (SONAR, IR launched now)."""
+        if self._acq is not None and not self._acq_imu_done:
+            return False            # a frame started before the last one completed: keep its acquisition
+        t_start = t - self.b.uart[pins.IMU_UART].line_byte_cycles
+        if self._last_pre is not None:
+            gap = t_start - self._last_pre
+            missed = (2 * gap + self.period) // (2 * self.period) - 1    # round(gap / period) - 1
+            if missed > 0:
+                self.missed_frames += missed
+                self.trace.add(t_start, "imu_missed", self.k_next, missed)
+        self._last_pre = t_start
+        self._arm_wdg(t)
+        self._open_acq(t_start, exit_)
+        return True
+
+    def _wdg(self, t: int, gen: int) -> None:
+        if gen != self._wdg_gen:
+            return
+        self.imu_timeouts += 1
+        self.trace.add(t, "imu_timeout", self.k_next, self.imu_timeouts)
+        if self._acq is not None and not self._acq_imu_done:
+            self._ps = 0                       # an unfinished frame: give it up
+            self.imu_bad += 1
+            self._imu_part_done(t, ST_ERROR, 0, 0, 0)
+        elif self._acq is None:
+            self._open_acq(t, t)
+            self._imu_part_done(t, ST_NONE, 0, 0, 0)
+        self._wdg_gen += 1
+        self.b.sched.at(t + self.period, self._wdg, self._wdg_gen)
+
+    # ------------------------------------------------------------------ acquisition
+    def _open_acq(self, t_start: int, t: int) -> None:
+        k = self.k_next
+        self.k_next += 1
+        rec = CycleRecord(k, t_frame_start=t_start)
+        self._acq = rec
+        self._acq_imu_done = False
+        self._acq_pending = 0
+        tr = self.trace
+        tr.add(t_start, "imu_frame_start", k, k)
+        tr.add(t_start, "acq_start", k, 0)
+        c = self.cfg
+        b = self.b
+        if c.sonar_every and k % c.sonar_every == 0 and b.i2c.devices and not b.i2c.busy:
+            self._acq_pending += 1
+            segs: list[tuple] = []
+            if self._sonar_ping_t >= 0:      # read the ranging started sonar_every cycles ago
+                segs = [("w", c.sonar_address, b"\x02"), ("r", c.sonar_address, 2)]
+                b.i2c.transaction(t, segs, self._sonar_read_done)
+            else:
+                self._sonar_command(t)
+        if c.ir_every and k % c.ir_every == 0 and not b.adc.busy:
+            self._acq_pending += 1
+            rec.t_ir_sample = t
+            b.adc.scan(t, pins.IR_ADC_CHANNEL, 1 + len(pins.ISENSE_ADC_CHANNELS), self._adc_done)
+
+    def _sonar_command(self, t: int) -> None:
+        c = self.cfg
+        self._sonar_ping_pending = t
+        self.b.i2c.transaction(t, [("w", c.sonar_address, bytes([0x00, c.sonar_command]))], self._sonar_cmd_done)
+
+    def _sonar_read_done(self, t: int, ok: bool, reason: str, data: bytes) -> None:
+        rec = self._acq
+        if rec is not None:
+            if ok and len(data) == 2 and data != b"\xff\xff":
+                rec.sonar_status = ST_NEW
+                rec.sonar_cm = (data[0] << 8) | data[1]
+                rec.t_sonar_ping = self._sonar_ping_t
+            else:
+                rec.sonar_status = ST_ERROR
+        self._count_i2c(ok, reason)
+        self._sonar_command(t)
+
+    def _sonar_cmd_done(self, t: int, ok: bool, reason: str, data: bytes) -> None:
+        self._count_i2c(ok, reason)
+        self._sonar_ping_t = self._sonar_ping_pending if ok else -1
+        if not ok and self._acq is not None and self._acq.sonar_status == ST_NONE:
+            self._acq.sonar_status = ST_ERROR
+        self._job_done(t)
+
+    def _count_i2c(self, ok: bool, reason: str) -> None:
+        if not ok:
+            if reason == "timeout":
+                self.sonar_timeouts += 1
+            else:
+                self.sonar_nacks += 1
+
+    def _adc_done(self, t: int, codes: list[int]) -> None:
+        rec = self._acq
+        if rec is not None:
+            ir = codes[0]
+            rec.ir_status = ST_NEW if 0 <= ir <= FULL_SCALE else ST_ERROR
+            rec.ir_code = ir
+            rec.isense_codes = tuple(codes[1:])
+        self._job_done(t)
+
+    def _frame_done(self, t: int, arg) -> None:
+        st, roll, pitch, yaw = arg
+        if self._acq is None or self._acq_imu_done:
+            return                              # the watchdog already closed this cycle's IMU part
+        self._imu_part_done(t, st, roll, pitch, yaw)
+
+    def _imu_part_done(self, t: int, st: int, roll: int, pitch: int, yaw: int) -> None:
+        rec = self._acq
+        rec.imu_status = st
+        rec.roll_q20, rec.pitch_q20, rec.yaw_q20 = roll, pitch, yaw
+        rec.t_frame_end = t
+        if st == ST_NEW:
+            self.imu_frames += 1
+        self.trace.add(t, "imu_frame_end", rec.k, 1 if st == ST_NEW else 0)
+        self._acq_imu_done = True
+        if self._acq_pending == 0:
+            self._acq_end(t)
+
+    def _job_done(self, t: int) -> None:
+        self._acq_pending -= 1
+        if self._acq_pending == 0 and self._acq_imu_done:
+            self._acq_end(t)
+
+    def _acq_end(self, t: int) -> None:
+        rec = self._acq
+        self._acq = None
+        rec.t_acq_end = t
+        dur = t - rec.t_frame_start
+        self.trace.add(t, "acq_end", rec.k, dur)
+        if dur > self.budget[PHASE_ACQ]:
+            self._overrun(t, rec.k, PHASE_ACQ)
+        if self._ctrl_busy:
+            self._overrun(t, rec.k, PHASE_CYCLE)
+            if self._queued is not None:
+                self.missed_frames += 1
+                self.trace.add(t, "imu_missed", self._queued.k, 1)
+            rec.late = True
+            self._queued = rec
+        else:
+            self._ctrl_start(t, rec)
+
+    def _overrun(self, t: int, k: int, phase: int) -> None:
+        self.overruns[phase] += 1
+        self.trace.add(t, "overrun", k, phase)
+
+    # ------------------------------------------------------------------ control (thread level)
+    def _ctrl_start(self, t: int, rec: CycleRecord) -> None:
+        self._ctrl_busy = True
+        self._ctrl_rec = rec
+        self._ctrl_t0 = t
+        rec.t_ctrl_start = t
+        self.trace.add(t, "ctrl_start", rec.k, 0)
+        replies = b""
+        if self.pc_link is not None:
+            replies, n = self.pc_link.apply_pending(self.ctrl)
+            if n:
+                self.params_applied += n
+                self.trace.add(t, "param_applied", rec.k, n)
+        self._pc_replies = replies
+        inp = self._inputs(t, rec)
+        out = self.ctrl.step(inp)
+        rec.codes = out.codes
+        rec.telemetry = out.values
+        self.b.sched.at(t + self.ctrl_cost, self._ctrl_check, rec)
+
+    def _inputs(self, t: int, rec: CycleRecord) -> ControllerInputs:
+        b = self.b
+        refs = self.references
+        if refs is not None:
+            ref = tuple(refs(t / b.tb.mclk_hz))
+            rc = self._rc_from_refs(ref)
+            rec.references = ref
+            rc_status = ST_NEW
+        else:
+            rc_list = []
+            fresh = True
+            for i, name in enumerate(pins.RC_TIMERS):
+                tim = b.tim[name]
+                if tim.pin is None:
+                    fresh = False
+                    rc_list.append(0)
+                    continue
+                ticks = tim.regs.read("ICBR")
+                rc_list.append(ticks * 1_000_000 // self.cfg.rc_tick_hz)
+                if tim.captures == self._rc_counts[i]:
+                    fresh = False
+                self._rc_counts[i] = tim.captures
+            rc = tuple(rc_list)
+            rc_status = ST_NEW if fresh else ST_NONE
+        rec.rc_us = rc
+        rec.rc_status = rc_status
+        oc = 0
+        for i, src in enumerate(b.oc_alarms):
+            if src is not None and src(t):
+                oc |= 1 << i
+        rec.oc_alarm = oc
+        # thesis ch. 4 / controller: the channel order of ControllerInputs is roll, pitch,
+        # throttle, yaw rate, mode; the RC receiver's is throttle, roll, pitch, yaw, mode.
+        return ControllerInputs(
+            imu_status=rec.imu_status, roll_q20=rec.roll_q20, pitch_q20=rec.pitch_q20, yaw_q20=rec.yaw_q20,
+            sonar_status=rec.sonar_status, sonar_cm=rec.sonar_cm,
+            ir_status=rec.ir_status, ir_code=rec.ir_code,
+            rc_status=rc_status, rc1_us=rc[1], rc2_us=rc[2], rc3_us=rc[0], rc4_us=rc[3], rc5_us=rc[4],
+            oc_alarm=oc, vdd_mv=0)
+
+    def _rc_from_refs(self, ref) -> tuple[int, int, int, int, int]:
+        """References (roll deg, pitch deg, yaw rate dps, height m) as the pulse widths (us) the
+        controller's RC decode maps back onto them (firmware/controller.py: ref = (pulse - 1500)
+        x max / 500 for the sticks, (pulse - 1000) x zmax / 1000 for the height), so they enter
+        in place of the RC decode with 1 us resolution. Mode switch on (2000 us)."""
+        p = self.ctrl.params
+        roll, pitch, yawrate, z = ref
+        max_att_deg = p[23] / (1 << 20)
+        max_rate_dps = p[24] / (1 << 16)
+        max_z_m = p[25] / (1 << 16)
+
+        def stick(v: float, vmax: float) -> int:
+            return min(2000, max(1000, 1500 + round(500 * v / vmax))) if vmax > 0 else 1500
+
+        if self.ctrl.mode == 0:
+            return (1000, 1500, 1500, 1500, 2000)   # arming: throttle low, switch on
+        thr = min(2000, max(1000, 1000 + round(1000 * z / max_z_m))) if max_z_m > 0 else 1000
+        return (thr, stick(roll, max_att_deg), stick(pitch, max_att_deg), stick(yawrate, max_rate_dps), 2000)
+
+    def _ctrl_check(self, t: int, rec: CycleRecord) -> None:
+        t0 = self._ctrl_t0
+        end = t0 + self.ctrl_cost + self.b.eic.busy_between(t0, t)
+        if end > t:
+            self.b.sched.at(end, self._ctrl_check, rec)    # the ISRs took CPU time meanwhile
+            return
+        rec.t_ctrl_end = t
+        dur = t - t0
+        self.trace.add(t, "ctrl_end", rec.k, dur)
+        if dur > self.budget[PHASE_CTRL]:
+            self._overrun(t, rec.k, PHASE_CTRL)
+        # PWM setting
+        codes = rec.codes
+        packed = codes[0] | codes[1] << 8 | codes[2] << 16 | codes[3] << 24
+        self.trace.add(t, "pwm_write", rec.k, packed)
+        t_apply = t
+        for name, code in zip(pins.MOTOR_TIMERS, codes):
+            t_apply = self.b.tim[name].pwm_write(t, code)
+        rec.t_pwm_applied = t_apply
+        self.trace.add(t_apply, "pwm_applied", rec.k, packed)
+        if self.on_pwm is not None:
+            self.on_pwm(t_apply, codes)
+        # PC communication
+        t_pc = t + self.pc_prep
+        data = b""
+        if self.pc_link is not None:
+            data = self.pc_link.telemetry(rec, self) + self._pc_replies
+        rec.t_pc_start = t_pc
+        rec.pc_bytes = len(data)
+        self.trace.add(t_pc, "pc_start", rec.k, len(data))
+        t_end = self.b.uart[pins.PC_UART].write(t_pc, data)
+        self.b.sched.at(max(t_end, t_pc), self._pc_end, rec)
+        # the thread is free: a waiting cycle runs now
+        self._ctrl_busy = False
+        self.cycles_run += 1
+        q = self._queued
+        if q is not None:
+            self._queued = None
+            self._ctrl_start(t, q)
+
+    def _pc_end(self, t: int, rec: CycleRecord) -> None:
+        rec.t_pc_end = t
+        self.trace.add(t, "pc_end", rec.k, rec.pc_bytes)
+        self._last_pc_cycles = t - rec.t_pc_start
+        if t - rec.t_ctrl_end > self.budget[PHASE_PC]:
+            self._overrun(t, rec.k, PHASE_PC)
+        if self.on_cycle is not None:
+            self.on_cycle(rec)
+
+    # ------------------------------------------------------------------ PC RX ISR
+    def _pc_rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
+        if self.pc_link is not None:
+            self.pc_link.submit(bytes([b]))
+        return False
+
+    def counters(self) -> dict[str, int]:
+        return {
+            "cycles": self.cycles_run, "imu_frames": self.imu_frames, "imu_bad_frames": self.imu_bad,
+            "imu_missed_frames": self.missed_frames, "imu_timeouts": self.imu_timeouts,
+            "imu_other_messages": self.imu_other_msgs,
+            "overrun_acq": self.overruns[0], "overrun_ctrl": self.overruns[1],
+            "overrun_pc": self.overruns[2], "overrun_cycle": self.overruns[3],
+            "sonar_nacks": self.sonar_nacks, "sonar_timeouts": self.sonar_timeouts,
+            "params_applied": self.params_applied,
+        }
