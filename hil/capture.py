@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
+import numpy as np
+
 from quadhil.errors import InputError
 
 MAGIC = b"\x89QCAP\r\n\x1a"
@@ -162,11 +164,12 @@ class CaptureWriter:
         if times is not None:
             if len(times) != len(data):
                 raise ValueError(f"{len(times)} byte times for {len(data)} bytes")
-            t = int(times[0])
-            offs = [int(x) - t for x in times]
-            if min(offs) < 0 or max(offs) > 0xFFFFFFFF:
+            offs = np.asarray(times, dtype=np.int64)
+            t = int(offs[0])
+            offs = offs - t
+            if offs.min() < 0 or offs.max() > 0xFFFFFFFF:
                 raise ValueError("byte times must be >= the first and within 2^32 clock units of it")
-            payload = _DATA.pack(t, sid, d) + struct.pack(f"<{len(offs)}I", *offs) + data
+            payload = _DATA.pack(t, sid, d) + offs.astype("<u4").tobytes() + data
             self._emit(_frame(KIND_DATA, FLAG_BYTE_TIMES, payload))
         else:
             self._emit(_frame(KIND_DATA, 0, _DATA.pack(int(t), sid, d) + data))
