@@ -37,7 +37,7 @@ class Progress:
             return
         frac = done / total if total else 1.0
         speed = f", {done / wall:.0f} {self.unit}/s wall" if wall > 0 else ""
-        text = f"{self.label}: {done:.1f}/{total:.1f} {self.unit} ({100 * frac:.0f} %{speed})"
+        text = f"{self.label}: {done:.6g}/{total:.6g} {self.unit} ({100 * frac:.0f} %{speed})"
         if self.tty:
             if now - self._last < self.every_s and done < total:
                 return

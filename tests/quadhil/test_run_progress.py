@@ -23,7 +23,7 @@ def test_progress_to_a_file_prints_a_line_per_tenth():
         p.update(k * 0.1, 60.0)
     lines = buf.getvalue().splitlines()
     assert len(lines) == 11                        # 0 %, 10 %, ..., 100 %
-    assert lines[-1].startswith("run: 60.0/60.0 s sim (100 %")
+    assert lines[-1].startswith("run: 60/60 s sim (100 %")
     assert "\r" not in buf.getvalue()
 
 
