@@ -15,6 +15,7 @@ which they enter the equations).
 from __future__ import annotations
 
 import math
+import numbers
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +40,7 @@ class ParamSpec:
     typical: tuple[float, float] = (0.0, 1.0)  # a sensible search range for identification
 
     def check(self, value: object, where: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise InputError(f"{self.key}={value!r} is not a number", where=where)
         v = float(value)
         if not math.isfinite(v):
