@@ -1,0 +1,239 @@
+"""Hobby RC receiver: five PWM channels into the STR730's timer input captures (bus.PinSource).
+
+Facts (facts.md "RC receiver"): one pulse per channel every ~20 ms, 1.0 .. 2.0 ms wide, 1.5 ms
+centre. Channel order (ours, docs/peripherals.md): 1 height/throttle, 2 roll, 3 pitch,
+4 yaw rate, 5 mode switch.
+
+Our modelling choices:
+- frames start at phase + f * 20 ms; the pulses are staggered as a receiver decoding a PPM
+  stream puts them out: channel 1 rises at the frame start and each next channel rises when the
+  previous one falls (so the five pulses end at most 10 ms into the 20 ms frame);
+- width = 1500 us + 500 us * stick, stick in -1 .. 1 (throttle -1 = 1.0 ms = idle; mode
+  switch -1 / +1 = 1.0 / 2.0 ms), rounded to the nearest MCLK cycle; a frame's widths are the
+  sticks at the frame start;
+- signal loss: for frames starting inside a loss window [t0, t1) every pin stays low (no
+  pulses at all; what the firmware does about it is the firmware's business).
+
+Stick sources: `StickScript` (a CSV: t_s plus one column per channel, named throttle, roll,
+pitch, yaw_rate, mode in -1..1, or throttle_us, ... in microseconds 1000..2000; missing
+channels are neutral: throttle and mode -1, the others 0; sticks are linearly interpolated
+between rows, the mode switch holds the last row; before the first row the first row applies,
+after the last the last) or `LiveSticks` (set_sticks(t_s, roll=...) from a live program; a
+change is seen from the first frame that has not started yet).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from quadhil.errors import InputError
+from quadhil.tables import read_table
+from quadhil.timebase import DEFAULT_TIMEBASE, TimeBase
+
+CHANNELS = ("throttle", "roll", "pitch", "yaw_rate", "mode")
+NEUTRAL = {"throttle": -1.0, "roll": 0.0, "pitch": 0.0, "yaw_rate": 0.0, "mode": -1.0}
+FRAME_PERIOD_S = 0.020
+CENTRE_US = 1500.0
+HALF_RANGE_US = 500.0
+
+
+def stick_to_us(stick: float) -> float:
+    """Pulse width in microseconds for a stick position (clamped to -1 .. 1)."""
+    return CENTRE_US + HALF_RANGE_US * min(1.0, max(-1.0, stick))
+
+
+class StickSource(Protocol):
+    def sticks_at(self, t_s: float) -> tuple[float, float, float, float, float]: ...
+
+
+class LiveSticks:
+    """Sticks set by a live program: each set_sticks(t_s, ...) holds from t_s on."""
+
+    def __init__(self, **initial: float) -> None:
+        self._t: list[float] = [-math.inf]
+        self._v: list[tuple[float, ...]] = [tuple(initial.get(c, NEUTRAL[c]) for c in CHANNELS)]
+
+    def set_sticks(self, t_s: float, **sticks: float) -> None:
+        unknown = set(sticks) - set(CHANNELS)
+        if unknown:
+            raise ValueError(f"unknown channel(s) {sorted(unknown)}; channels are {CHANNELS}")
+        if t_s < self._t[-1]:
+            raise ValueError(f"set_sticks at {t_s} s is before the last change at {self._t[-1]} s")
+        last = dict(zip(CHANNELS, self._v[-1]))
+        for name, v in sticks.items():
+            if not -1.0 <= v <= 1.0:
+                raise ValueError(f"stick {name} = {v} outside -1 .. 1")
+            last[name] = float(v)
+        self._t.append(float(t_s))
+        self._v.append(tuple(last[c] for c in CHANNELS))
+
+    def sticks_at(self, t_s: float) -> tuple[float, ...]:
+        return self._v[bisect.bisect_right(self._t, t_s) - 1]
+
+
+def _header(path: str | Path) -> list[str]:
+    import csv
+
+    try:
+        with Path(path).open(newline="", encoding="utf-8") as fh:
+            row = next(csv.reader(fh), [])
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return []                          # read_table reports the problem properly
+    return [h.strip() for h in row]
+
+
+class StickScript:
+    """Sticks over time from a CSV (see the module docstring for the columns)."""
+
+    def __init__(self, t_s: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        self.t_s = np.asarray(t_s, dtype=np.float64)
+        self.values = {c: np.asarray(values[c], dtype=np.float64) for c in CHANNELS}
+
+    @classmethod
+    def load(cls, path: str | Path) -> "StickScript":
+        present = [h for h in _header(path) if h in CHANNELS or h in {f"{c}_us" for c in CHANNELS}]
+        # every channel column present is required numeric (a text cell is an error, not a
+        # silently neutral channel)
+        table = read_table(path, ["t_s", *present])
+        values = {}
+        for c in CHANNELS:
+            us = f"{c}_us"
+            if c in table and us in table:
+                raise InputError(f"both {c!r} and {us!r} given: use one", where=str(path))
+            if c in table:
+                v = table[c]
+                lo, hi, col = -1.0, 1.0, c
+            elif us in table:
+                v = (table[us] - CENTRE_US) / HALF_RANGE_US
+                lo, hi, col = 1000.0, 2000.0, us
+            else:
+                values[c] = np.full(table.n, NEUTRAL[c])
+                continue
+            raw = table[col]
+            bad = np.flatnonzero(~((raw >= lo) & (raw <= hi)))
+            if bad.size:
+                i = int(bad[0])
+                raise InputError(
+                    f"{raw[i]:g} outside {lo:g} .. {hi:g}", where=f"{path} line {int(table.lines[i])} column {col}"
+                )
+            values[c] = v
+        return cls(table["t_s"], values)
+
+    def sticks_at(self, t_s: float) -> tuple[float, ...]:
+        out = []
+        for c in CHANNELS:
+            v = self.values[c]
+            if c == "mode":                # a switch: hold the last row
+                i = max(bisect.bisect_right(self.t_s, t_s) - 1, 0)
+                out.append(float(v[i]))
+            else:
+                out.append(float(np.interp(t_s, self.t_s, v)))
+        return tuple(out)
+
+
+class RcReceiver:
+    """Five channels of PWM; `pins[i]` (or `channel(name)`) is the bus.PinSource of channel i+1."""
+
+    def __init__(
+        self,
+        sticks: StickSource,
+        *,
+        timebase: TimeBase = DEFAULT_TIMEBASE,
+        phase_s: float = 0.0,
+        loss: list[tuple[float, float]] = (),
+    ) -> None:
+        self.sticks = sticks
+        self.tb = timebase
+        self.period = timebase.cycles(FRAME_PERIOD_S)
+        self.phase = timebase.cycles(phase_s)
+        self.loss = [(timebase.cycles(a), timebase.cycles(b) if math.isfinite(b) else None) for a, b in loss]
+        for a, b in loss:
+            if not b > a:
+                raise ValueError(f"signal loss window ({a}, {b}): the end must be after the start")
+        self._frames: dict[int, tuple[int, ...] | None] = {}
+        self.pins = tuple(RcChannelPin(self, i) for i in range(len(CHANNELS)))
+
+    def channel(self, name: str) -> "RcChannelPin":
+        return self.pins[CHANNELS.index(name)]
+
+    def frame_start(self, f: int) -> int:
+        return self.phase + f * self.period
+
+    def lost(self, f: int) -> bool:
+        s = self.frame_start(f)
+        return any(a <= s and (b is None or s < b) for a, b in self.loss)
+
+    def edges(self, f: int, now: int) -> tuple[int, ...] | None:
+        """Rise times of channels 1..5 and the fall of channel 5 in frame f (6 values), or None
+        if the frame is lost. A frame is frozen once `now` reaches its start; asked about
+        earlier (a scheduler looking ahead) it is computed from the sticks known so far and not
+        kept, so a live change still reaches it."""
+        if f < 0:
+            return None
+        got = self._frames.get(f, False)
+        if got is not False:
+            return got
+        if self.lost(f):
+            e = None
+        else:
+            s = self.frame_start(f)
+            widths = [self.tb.cycles_us(stick_to_us(v)) for v in self.sticks.sticks_at(self.tb.seconds(s))]
+            e = [s]
+            for w in widths:
+                e.append(e[-1] + w)
+            e = tuple(e)
+        if now < self.frame_start(f):
+            return e
+        self._frames[f] = e
+        if len(self._frames) > 8:          # only the frames around "now" are ever asked again
+            del self._frames[min(self._frames)]
+        return e
+
+    def frame_of(self, t: int) -> int:
+        return (t - self.phase) // self.period if t >= self.phase else -1
+
+    def next_unlost_frame(self, f: int) -> int | None:
+        """First frame >= f that is not lost (None if a loss window never ends)."""
+        while self.lost(f):
+            s = self.frame_start(f)
+            ends = [b for a, b in self.loss if a <= s and (b is None or s < b)]
+            if any(b is None for b in ends):
+                return None
+            f = max(f + 1, self.frame_of(max(ends) - 1) + 1)
+        return f
+
+
+class RcChannelPin:
+    """One channel's pin (bus.PinSource)."""
+
+    def __init__(self, rx: RcReceiver, index: int) -> None:
+        self.rx = rx
+        self.index = index
+        self.name = CHANNELS[index]
+
+    def level(self, t: int) -> int:
+        f = self.rx.frame_of(t)
+        e = self.rx.edges(f, t)
+        if e is None:
+            return 0
+        return 1 if e[self.index] <= t < e[self.index + 1] else 0
+
+    def next_edge(self, after: int) -> tuple[int, int] | None:
+        f = max(self.rx.frame_of(after), 0)
+        for _ in range(3):
+            nf = self.rx.next_unlost_frame(f)
+            if nf is None:
+                return None
+            e = self.rx.edges(nf, after)
+            rise, fall = e[self.index], e[self.index + 1]
+            if rise > after:
+                return rise, 1
+            if fall > after:
+                return fall, 0
+            f = nf + 1
+        return None

@@ -1,0 +1,96 @@
+"""The RC receiver: pulse widths at the stick extremes, 20 ms frames, stagger, loss, scripts."""
+
+from __future__ import annotations
+
+import pytest
+
+from peripherals.rc_receiver import CHANNELS, LiveSticks, RcReceiver, StickScript
+from quadhil.errors import InputError
+from tests.peripherals.conftest import TB
+
+
+def pulses(pin, until):
+    """(rise, width) of every pulse on a pin up to `until`, walking next_edge like a timer."""
+    out, t, rise = [], -1, None
+    while (e := pin.next_edge(t)) is not None and e[0] <= until:
+        t, lvl = e
+        if lvl == 1:
+            assert pin.level(t) == 1 and pin.level(t - 1) == 0
+            rise = t
+        else:
+            assert pin.level(t) == 0 and pin.level(t - 1) == 1
+            out.append((rise, t - rise))
+    return out
+
+
+def test_stick_extremes_give_1_and_2_ms_and_centre_1_5_ms():
+    sticks = LiveSticks(throttle=-1.0, roll=1.0, pitch=0.0, yaw_rate=-1.0, mode=1.0)
+    rx = RcReceiver(sticks)
+    widths = {c: {w for _, w in pulses(rx.channel(c), TB.cycles(0.1))} for c in CHANNELS}
+    assert widths["throttle"] == {TB.cycles_us(1000)}
+    assert widths["roll"] == {TB.cycles_us(2000)}
+    assert widths["pitch"] == {TB.cycles_us(1500)}
+    assert widths["yaw_rate"] == {TB.cycles_us(1000)}
+    assert widths["mode"] == {TB.cycles_us(2000)}
+
+
+def test_frames_every_20ms_with_channels_staggered_in_order():
+    rx = RcReceiver(LiveSticks(throttle=0.0), phase_s=0.003)
+    per = [pulses(p, TB.cycles(0.2)) for p in rx.pins]
+    assert all(len(p) == 10 for p in per)
+    for k in range(10):
+        start = TB.cycles(0.003) + k * TB.cycles(0.02)
+        assert per[0][k][0] == start
+        for i in range(1, 5):                       # each channel rises as the previous falls
+            assert per[i][k][0] == per[i - 1][k][0] + per[i - 1][k][1]
+
+
+def test_signal_loss_means_no_pulses_in_the_window():
+    rx = RcReceiver(LiveSticks(), loss=[(0.05, 0.11)])
+    rises = [r for r, _ in pulses(rx.channel("roll"), TB.cycles(0.2))]
+    frames = sorted({(r - TB.cycles_us(1000)) // TB.cycles(0.02) for r in rises})
+    assert frames == [0, 1, 2, 6, 7, 8, 9]          # frames starting at 60..100 ms are lost
+    assert rx.channel("throttle").level(TB.cycles(0.0605)) == 0
+
+
+def test_live_sticks_change_the_next_frame():
+    sticks = LiveSticks()
+    rx = RcReceiver(sticks)
+    pin = rx.channel("pitch")
+    assert pulses(pin, TB.cycles(0.03))[0][1] == TB.cycles_us(1500)
+    sticks.set_sticks(0.035, pitch=0.5)
+    later = pulses(pin, TB.cycles(0.1))
+    assert [w for _, w in later] == [TB.cycles_us(1500)] * 2 + [TB.cycles_us(1750)] * 3
+    with pytest.raises(ValueError):
+        sticks.set_sticks(0.01, pitch=0.0)
+    with pytest.raises(ValueError):
+        sticks.set_sticks(0.2, pitch=1.5)
+
+
+def test_stick_script_interpolates_sticks_and_holds_the_mode_switch(tmp_path):
+    p = tmp_path / "sticks.csv"
+    p.write_text("t_s,roll,mode_us,throttle\n0,0,1000,-1\n1,1,2000,1\n")
+    s = StickScript.load(p)
+    thr, roll, pitch, yaw, mode = s.sticks_at(0.5)
+    assert (thr, roll, pitch, yaw, mode) == (0.0, 0.5, 0.0, 0.0, -1.0)
+    assert s.sticks_at(1.5)[4] == 1.0 and s.sticks_at(-1)[1] == 0.0
+    rx = RcReceiver(s)
+    w = [w for _, w in pulses(rx.channel("roll"), TB.cycles(1.2))]
+    assert w[0] == TB.cycles_us(1500) and w[25] == TB.cycles_us(1750) and w[-1] == TB.cycles_us(2000)
+
+
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("t_s,roll\n0,0\n1,1.5\n", "line 3 column roll"),
+        ("t_s,roll_us\n0,1500\n1,900\n", "line 3 column roll_us"),
+        ("t_s,roll,roll_us\n0,0,1500\n", "both"),
+        ("t_s,roll\n0,0\n0,1\n", "line 3 column t_s"),
+        ("t_s,roll\n0,abc\n", "line 2 column roll"),
+    ],
+)
+def test_bad_stick_scripts_name_the_line_and_column(tmp_path, text, where):
+    p = tmp_path / "s.csv"
+    p.write_text(text)
+    with pytest.raises(InputError, match=where):
+        StickScript.load(p)
