@@ -1,0 +1,433 @@
+"""`Emulation`: the emulated board (firmware/board.py), the devices (peripherals/) and the plant
+(plant/) on one integer time base, the plant stepped lazily as the devices' TruthSource.
+
+    emu = Emulation(seed=0, initial="ground", references=schedule)   # or sticks=script
+    rows = emu.run(60.0)            # one FlightRow per 10 ms cycle
+    emu.trace, emu.uart_log, emu.summary_counters()
+
+How the plant is stepped (docs/mcu.md, "The plant inside the emulation"): the motor voltages
+change only when a new PWM compare takes effect (`pwm_applied`, about 12 ms after each IMU
+frame start). Between changes the plant advances by fixed RK4 steps of `plant_dt_s` (default
+5 ms, chosen from the plant's step-size study: see docs/mcu.md); a step never crosses a voltage
+change (the step before it is shortened to land on it). A device asking for the truth at t
+between two grid points gets the linear interpolation of the grid states on both sides (the
+step ahead is computed with the voltages in force, which cannot change before `now`).
+
+Randomness: one numpy SeedSequence(seed) spawns a child per device (IMU, SONAR, IR, RC, power
+boards), so the same seed gives bit-identical bytes and rows.
+
+References: either a stick script through the RC receiver's pulses and the TIM PWM-input
+captures (`sticks=`, an object with at(t_s) -> (throttle, roll, pitch, yaw, mode) in -1..1), or
+references injected in place of the RC decode (`references=`, at(t_s) -> (roll_deg,
+pitch_deg, yaw_rate_dps, height_m)); see firmware/tasks.py `_rc_from_refs`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from firmware.board import Board
+from firmware.control.height import ir_code_to_mm
+from firmware.controller import ST_NEW, Controller
+from firmware.tasks import CycleRecord, TaskConfig
+from peripherals.bus import VehicleTruth
+from quadhil.errors import InputError
+
+DEG = 180.0 / math.pi
+DEFAULT_PLANT_DT_S = 0.005
+DEFAULT_IMU_PHASE_S = 0.001       # first MTData frame starts 1 ms after power-on
+
+
+class LazyPlant:
+    """The plant as a bus.TruthSource: advanced on demand, voltages piecewise constant."""
+
+    __slots__ = ("step", "s", "t_c", "dt", "hz", "v", "vdd", "changes", "ahead", "history",
+                 "wind", "disturbance", "steps", "_sched")
+
+    def __init__(self, stepper, state, dt_cycles: int, mclk_hz: int, vdd: float, sched,
+                 wind=None, disturbance=None) -> None:
+        self.step = stepper
+        self.s = [float(x) for x in state]
+        self.t_c = 0
+        self.dt = dt_cycles
+        self.hz = mclk_hz
+        self.v = (0.0, 0.0, 0.0, 0.0)
+        self.vdd = vdd
+        self.changes: deque[tuple[int, tuple]] = deque()     # (t_apply, volts) not yet reached
+        self.ahead: tuple[int, list] | None = None           # (t_next, state): the step ahead
+        self.history: deque[tuple[int, list]] = deque(maxlen=64)
+        self.history.append((0, self.s))
+        self.wind = wind
+        self.disturbance = disturbance
+        self.steps = 0
+        self._sched = sched
+
+    def set_volts(self, t: int, volts: tuple) -> None:
+        """From t on (t >= now) the motors see `volts`."""
+        if self.ahead is not None and self.ahead[0] > t:
+            self.ahead = None                 # the step ahead would cross the change: redo it
+        self.changes.append((t, volts))
+
+    def _step_to(self, t_next: int) -> list:
+        h = (t_next - self.t_c) / self.hz
+        t_s = self.t_c / self.hz
+        f = self.wind(t_s) if self.wind is not None else (0.0, 0.0, 0.0)
+        m = self.disturbance(t_s) if self.disturbance is not None else (0.0, 0.0, 0.0)
+        v = self.v
+        self.steps += 1
+        return self.step(self.s, h, v[0], v[1], v[2], v[3], self.vdd, f[0], f[1], f[2], m[0], m[1], m[2])
+
+    def _target(self) -> int:
+        """The next grid point: dt ahead, or the next voltage change if sooner."""
+        t_next = self.t_c + self.dt
+        if self.changes and self.changes[0][0] < t_next:
+            t_next = self.changes[0][0]
+        return t_next
+
+    def _commit(self) -> None:
+        t_next = self._target()
+        ahead = self.ahead
+        s = ahead[1] if ahead is not None and ahead[0] == t_next else self._step_to(t_next)
+        self.ahead = None
+        self.s = s
+        self.t_c = t_next
+        self.history.append((t_next, s))
+        while self.changes and self.changes[0][0] <= t_next:
+            self.v = self.changes.popleft()[1]
+
+    def state_at(self, t: int) -> list:
+        if t < self.t_c:
+            return self._past(t)
+        while True:
+            while self.changes and self.changes[0][0] <= self.t_c:
+                self.v = self.changes.popleft()[1]
+            t_next = self._target()
+            if t < t_next:
+                break
+            self._commit()
+        if t == self.t_c:
+            return self.s
+        ahead = self.ahead
+        if ahead is None or ahead[0] != t_next:
+            ahead = self.ahead = (t_next, self._step_to(t_next))
+        a = (t - self.t_c) / (t_next - self.t_c)
+        s0, s1 = self.s, ahead[1]
+        return [x + a * (y - x) for x, y in zip(s0, s1)]
+
+    def _past(self, t: int) -> list:
+        hist = self.history
+        prev = hist[0]
+        if t <= prev[0]:
+            return list(prev[1])
+        for item in hist:
+            if item[0] >= t:
+                t0, s0 = prev
+                t1, s1 = item
+                a = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+                return [x + a * (y - x) for x, y in zip(s0, s1)]
+            prev = item
+        return list(self.s)
+
+    def at(self, t: int) -> VehicleTruth:
+        s = self.state_at(t)
+        return VehicleTruth(t, s[0], s[1], s[2], s[6], s[7], s[8], s[9], s[10], s[11],
+                            (s[12], s[13], s[14], s[15]))
+
+
+@dataclass(slots=True)
+class FlightRow:
+    """One 10 ms cycle, in the flight-CSV convention (docs/flight-csv.md): every value stamped
+    with the instant it describes. t_s is the IMU sampling instant of the cycle's frame (the
+    preamble's completion; for a cycle the watchdog ran, the watchdog instant). The angles are
+    the MTi-G's as reported (held from the last frame when none arrived: imu_new = 0); the
+    codes are those in force over the larger part of [t_s, t_s + 10 ms) (the ones in force at
+    its midpoint: the previous cycle's output, applied about 2 ms after t_s); the heights are
+    samples taken in this row's interval (NaN when none: the SONAR's reading is placed at its
+    ping instant, the IR at its ADC sampling instant); the truth is the plant at t_s."""
+
+    t_s: float
+    k: int
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+    imu_new: int
+    height_sonar_m: float
+    height_ir_m: float
+    code_1: int
+    code_2: int
+    code_3: int
+    code_4: int
+    vdd_v: float
+    ref_roll_deg: float
+    ref_pitch_deg: float
+    ref_yaw_rate_dps: float
+    ref_height_m: float
+    x_m: float
+    y_m: float
+    z_m: float
+    roll_true_deg: float
+    pitch_true_deg: float
+    yaw_true_deg: float
+    omega_1_rad_s: float
+    omega_2_rad_s: float
+    omega_3_rad_s: float
+    omega_4_rad_s: float
+    # firmware view of the cycle
+    mode: int
+    flags: int
+    z_est_m: float
+    out_code_1: int               # what this cycle's control law produced ...
+    out_code_2: int
+    out_code_3: int
+    out_code_4: int
+    t_pwm_applied_s: float        # ... and when it reached the motors
+    latency_pwm_ms: float         # frame start -> new codes in force
+    latency_pc_ms: float          # frame start -> last telemetry byte on the line
+    rc_valid: int
+    imu_status: int
+    sonar_status: int
+    ir_status: int
+
+
+ROW_FIELDS = tuple(f.name for f in fields(FlightRow))
+
+
+class Emulation:
+    def __init__(self, params=None, effects=None, seed: int = 0, mclk_hz: int = 32_000_000,
+                 initial: str = "ground", initial_height_m: float = 0.0, sticks=None, references=None,
+                 wind=None, disturbance=None, *, plant_dt_s: float = DEFAULT_PLANT_DT_S,
+                 imu_phase_s: float = DEFAULT_IMU_PHASE_S, config: TaskConfig | None = None,
+                 controller: Controller | None = None, trace_bytes: bool = False,
+                 pc_baud: int | None = None, imu_device=None, pc_device=None, rc_device=None) -> None:
+        from plant.effects import Effects
+        from plant.model import ground_state, hover_state, make_stepper
+        from plant.params import load_params
+
+        if initial not in ("ground", "hover"):
+            raise InputError(f"initial must be 'ground' or 'hover', got {initial!r}")
+        if sticks is not None and references is not None:
+            raise InputError("give sticks or references, not both")
+        self.params = P = params if params is not None else load_params()
+        self.effects = fx = effects if effects is not None else Effects()
+        self.seed = seed
+        if pc_baud is None:
+            pc_baud = _pclink_baud()
+        self.board = b = Board(mclk_hz, controller, config, pc_baud=pc_baud, trace_bytes=trace_bytes)
+        tb = b.tb
+        self.tb = tb
+        if initial == "hover":
+            state = hover_state(P, initial_height_m if initial_height_m > 0 else 0.5)
+        else:
+            state = ground_state(P)
+            if initial_height_m:
+                state[2] = initial_height_m
+        dt_cycles = tb.cycles(plant_dt_s)
+        if dt_cycles <= 0:
+            raise InputError(f"plant_dt_s must be > 0, got {plant_dt_s!r}")
+        self.plant = LazyPlant(make_stepper(P, fx), state, dt_cycles, mclk_hz, float(P.VDD), b.sched,
+                               _callable(wind, "force_n"), _callable(disturbance, "torque_nm"))
+        seeds = np.random.SeedSequence(seed).spawn(8)
+        rng = [np.random.default_rng(s) for s in seeds]
+        # --- devices ---
+        from peripherals.sharp_ir import SharpGP2D12
+        from peripherals.srf08 import SRF08
+        from peripherals.xsens_mtig import MTiG
+
+        self.imu = imu_device if imu_device is not None else MTiG(self.plant, rng[0], timebase=tb,
+                                                                   phase_s=imu_phase_s, effects=fx)
+        b.attach_imu(self.imu)
+        self.sonar = SRF08(self.plant, rng[1], timebase=tb)
+        b.attach_sonar(self.sonar)
+        self.ir = SharpGP2D12(self.plant, rng[2], timebase=tb)
+        b.attach_ir(self.ir)
+        if pc_device is not None:
+            b.attach_pc(pc_device)
+        self.rc = None
+        if sticks is not None or rc_device is not None:
+            self.rc = rc_device if rc_device is not None else _make_rc(sticks, rng[3], tb)
+            for i in range(5):
+                b.attach_rc(i + 1, self.rc.channel(i + 1) if hasattr(self.rc, "channel") else self.rc[i])
+        if references is not None:
+            b.firmware.references = _callable(references, "at")
+        self.power_boards = _attach_power_boards(b, P, self.plant, rng[4:8], tb)
+        b.firmware.pc_link = _make_pclink(b)
+        b.firmware.on_pwm = self._on_pwm
+        b.firmware.on_cycle = self._on_cycle
+        self._pwm_hist: deque[tuple[int, tuple]] = deque([(0, (0, 0, 0, 0))], maxlen=16)
+        self._records: list[CycleRecord] = []
+        self._rows: list[FlightRow] = []
+        self._pending: deque[CycleRecord] = deque()
+        self._last_angles = (0.0, 0.0, 0.0)
+        self._sonar_samples: deque[tuple[int, float]] = deque()
+        self.vdd_v = float(P.VDD)
+        self.sample_offset = b.uart["UART0"].line_byte_cycles
+
+    # ------------------------------------------------------------------ hooks
+    def _on_pwm(self, t_apply: int, codes: tuple) -> None:
+        vdd = self.vdd_v
+        self.plant.set_volts(t_apply, (vdd * codes[0] / 255.0, vdd * codes[1] / 255.0,
+                                       vdd * codes[2] / 255.0, vdd * codes[3] / 255.0))
+        self._pwm_hist.append((t_apply, codes))
+
+    def _on_cycle(self, rec: CycleRecord) -> None:
+        self._pending.append(rec)
+        if rec.sonar_status == ST_NEW and rec.t_sonar_ping >= 0:
+            self._sonar_samples.append((rec.t_sonar_ping, rec.sonar_cm / 100.0))
+        # the row's codes are those in force at its midpoint, t_row + 5 ms: the previous
+        # cycle's, applied ~2 ms after t_row, long known when this cycle's telemetry ends
+        half = self.board.firmware.period // 2
+        while self._pending:
+            r = self._pending.popleft()
+            self._rows.append(self._row(r, self._row_time(r), half))
+
+    def _row_time(self, r: CycleRecord) -> int:
+        return r.t_frame_start + self.sample_offset if r.imu_status == ST_NEW else r.t_frame_start
+
+    def _codes_at(self, t: int) -> tuple:
+        codes = self._pwm_hist[0][1]
+        for ta, c in self._pwm_hist:
+            if ta <= t:
+                codes = c
+            else:
+                break
+        return codes
+
+    def _row(self, r: CycleRecord, t_row: int, half: int) -> FlightRow:
+        hz = self.tb.mclk_hz
+        tel = r.telemetry
+        from firmware.controller import OUT_INDEX as O
+
+        if r.imu_status == ST_NEW:
+            self._last_angles = (r.roll_q20 / 1048576.0, r.pitch_q20 / 1048576.0, r.yaw_q20 / 1048576.0)
+        roll, pitch, yaw = self._last_angles
+        s = self.plant.state_at(t_row)
+        codes = self._codes_at(t_row + half)
+        ir_m = math.nan
+        if r.ir_status == ST_NEW:
+            mm = ir_code_to_mm(r.ir_code)
+            ir_m = mm / 1000.0 if mm > 0 else math.nan
+        ref_roll = tel[O["ref_roll_q20"]] / 1048576.0 if tel else 0.0
+        ref_pitch = tel[O["ref_pitch_q20"]] / 1048576.0 if tel else 0.0
+        ref_rate = tel[O["ref_yawrate_q16"]] / 65536.0 if tel else 0.0
+        ref_z = tel[O["ref_z_q16"]] / 65536.0 if tel else 0.0
+        return FlightRow(
+            t_s=t_row / hz, k=r.k, roll_deg=roll, pitch_deg=pitch, yaw_deg=yaw,
+            imu_new=1 if r.imu_status == ST_NEW else 0,
+            height_sonar_m=math.nan, height_ir_m=ir_m,
+            code_1=codes[0], code_2=codes[1], code_3=codes[2], code_4=codes[3], vdd_v=self.vdd_v,
+            ref_roll_deg=ref_roll, ref_pitch_deg=ref_pitch, ref_yaw_rate_dps=ref_rate, ref_height_m=ref_z,
+            x_m=s[0], y_m=s[1], z_m=s[2], roll_true_deg=s[6] * DEG, pitch_true_deg=s[7] * DEG,
+            yaw_true_deg=s[8] * DEG, omega_1_rad_s=s[12], omega_2_rad_s=s[13], omega_3_rad_s=s[14],
+            omega_4_rad_s=s[15],
+            mode=tel[O["mode"]] if tel else 0, flags=tel[O["flags"]] if tel else 0,
+            z_est_m=tel[O["z_q16"]] / 65536.0 if tel else 0.0,
+            out_code_1=r.codes[0], out_code_2=r.codes[1], out_code_3=r.codes[2], out_code_4=r.codes[3],
+            t_pwm_applied_s=r.t_pwm_applied / hz,
+            latency_pwm_ms=(r.t_pwm_applied - r.t_frame_start) * 1000.0 / hz,
+            latency_pc_ms=(r.t_pc_end - r.t_frame_start) * 1000.0 / hz,
+            rc_valid=1 if r.rc_status == ST_NEW else 0, imu_status=r.imu_status,
+            sonar_status=r.sonar_status, ir_status=r.ir_status)
+
+    def _place_sonar(self, rows: list[FlightRow]) -> None:
+        """Put each SONAR reading in the row whose interval holds its ping instant."""
+        if not rows:
+            return
+        hz = self.tb.mclk_hz
+        times = [r.t_s for r in rows]
+        while self._sonar_samples:
+            t_ping, d = self._sonar_samples[0]
+            ts = t_ping / hz
+            if ts > times[-1] + 0.0101:
+                break
+            self._sonar_samples.popleft()
+            i = int(np.searchsorted(times, ts, side="right")) - 1
+            if 0 <= i < len(rows):
+                rows[i].height_sonar_m = d if d > 0 else math.nan
+
+    # ------------------------------------------------------------------ running
+    def run(self, duration_s: float, progress=None) -> list[FlightRow]:
+        """Advance the whole machine by duration_s; returns the rows of every cycle completed so
+        far (all of them, from the start). progress(t_done_s, t_total_s) is called every 1 s."""
+        if not (duration_s >= 0 and math.isfinite(duration_s)):
+            raise InputError(f"duration must be a non-negative number of seconds, got {duration_s!r}")
+        b = self.board
+        t_end = b.now + self.tb.cycles(duration_s)
+        chunk = self.tb.mclk_hz
+        t = b.now
+        while t < t_end:
+            t = min(t + chunk, t_end)
+            b.run_until(t)
+            if progress is not None:
+                progress((t / self.tb.mclk_hz), t_end / self.tb.mclk_hz)
+        self._place_sonar(self._rows)
+        return self._rows
+
+    @property
+    def rows(self) -> list[FlightRow]:
+        return self._rows
+
+    @property
+    def trace(self):
+        return self.board.trace
+
+    @property
+    def uart_log(self):
+        return self.board.uart_log
+
+    def summary_counters(self) -> dict[str, int]:
+        c = self.board.counters()
+        c["plant_steps"] = self.plant.steps
+        c["rows"] = len(self._rows)
+        return c
+
+    def columns(self, rows: list[FlightRow] | None = None) -> dict[str, np.ndarray]:
+        """The rows as flight-CSV columns (docs/flight-csv.md names, plus the extras)."""
+        rows = self._rows if rows is None else rows
+        return {name: np.array([getattr(r, name) for r in rows]) for name in ROW_FIELDS}
+
+
+# ---------------------------------------------------------------------- helpers
+def _callable(obj, method: str):
+    if obj is None:
+        return None
+    if hasattr(obj, method):
+        return getattr(obj, method)
+    if callable(obj):
+        return obj
+    raise InputError(f"{type(obj).__name__} is neither callable nor has .{method}()")
+
+
+def _pclink_baud() -> int:
+    try:
+        from firmware import pclink
+    except ImportError:
+        return 115_200
+    return int(getattr(pclink, "PC_BAUD", getattr(pclink, "BAUD", 115_200)))
+
+
+def _make_pclink(board):
+    try:
+        from firmware.pclink_task import PcLinkTask
+    except ImportError:
+        return None
+    return PcLinkTask(board)
+
+
+def _make_rc(sticks, rng, tb):
+    try:
+        from peripherals.rc_receiver import RcReceiver
+    except ImportError as exc:
+        raise InputError("sticks need peripherals/rc_receiver.py, which is not in this build") from exc
+    return RcReceiver(sticks, rng, timebase=tb)
+
+
+def _attach_power_boards(board, P, plant, rngs, tb):
+    try:
+        from peripherals.power_board import PowerBoard
+    except ImportError:
+        return None
+    return None
