@@ -1,0 +1,217 @@
+"""Motor power board (thesis ch. 8): TD310 driver + RFP25N05 MOSFET, shunt, current sense.
+
+One board per motor. It is fed by a PWM output (bus.PwmSink), drives the motor with the mean
+voltage v = VDD * code / 255 (thesis eq. 6.56; `mean_voltage(t)` is what the plant integration
+applies), and gives the MCU two signals: the filtered current on an ADC pin (bus.AnalogDevice,
+`board.current_sense`) and the TD310's alarm on a digital pin (bus.PinSource, `board.alarm`).
+
+Facts (facts.md "Motor power boards"): 0.1 ohm shunt; Sallen-Key low pass, gain 10, 100 Hz,
+Butterworth; 5.1 V zener before the ADC; the TD310 trips on over-current and raises an alarm.
+
+Our modelling choices (docs/peripherals.md):
+- motor current from the thesis motor (eq. 3.33 at the mean voltage, inductance neglected as
+  the thesis does): i = (v - K_E N omega_P) / R, omega_P the propeller speed of the truth, and
+  never negative (the low-side MOSFET with its freewheel diode cannot drive current back);
+- the shunt sits in the MOSFET's source: it carries the motor current only during the on-time,
+  so its mean current is a * i (a = code / 255, as in the battery_sag effect of effects.md); the
+  100 Hz filter removes the PWM ripple, so the filter input is 10 * 0.1 ohm * a * i (1 V per A);
+- the filter, H(s) = K w0^2 / (s^2 + 2 zeta w0 s + w0^2), zeta = 1/sqrt(2), is integrated
+  EXACTLY between calls on the integer time base (closed-form matrix exponential of its 2x2
+  state matrix, input held since the previous call: a zero-order hold on the call instants);
+- the zener clamps the pin to [-0.6 V, 5.1 V] (forward drop below, zener voltage above);
+- over-current trip (TD310 current-limit comparator): when the on-time current exceeds
+  TRIP_A = 12 A without a break for TRIP_BLANK_S = 50 ms, the driver latches off (v = 0) and
+  the alarm pin goes high. 12 A is above a healthy motor's spin-up current once it has turned
+  for ~10-25 ms (the thesis motor starts at v / R = 18 A and falls as it spins up, mechanical
+  time constant ~45 ms), and below the 18 A of a stalled motor at full code; the 50 ms blanking
+  lets a normal start through and catches a stall. Reset: the latch and the alarm clear at the
+  first set_duty(t, 0) after the trip (the firmware commands zero to re-arm it).
+"""
+
+from __future__ import annotations
+
+import math
+
+from peripherals.bus import TruthSource
+from quadhil.timebase import DEFAULT_TIMEBASE, TimeBase
+
+SHUNT_OHM = 0.1             # thesis ch. 8
+AMP_GAIN = 10.0             # Sallen-Key gain, thesis ch. 8
+FILTER_FC_HZ = 100.0        # thesis ch. 8
+FILTER_ZETA = 1 / math.sqrt(2)   # Butterworth
+ZENER_V = 5.1               # thesis ch. 8
+ZENER_FORWARD_V = -0.6      # silicon forward drop when the signal goes negative
+TRIP_A = 12.0               # our choice (see the module docstring)
+TRIP_BLANK_S = 0.050        # our choice
+CODE_MAX = 255              # thesis eq. 6.56
+
+
+class CurrentSenseFilter:
+    """The x10 Sallen-Key 2nd-order Butterworth low pass, exact between calls.
+
+    State x = (y, dy/dt); dx/dt = A x + B u with A = [[0, 1], [-w0^2, -2 zeta w0]]; for an input
+    u held over h seconds x(h) = x_ss + e^(A h) (x(0) - x_ss), x_ss = (K u, 0), with
+    e^(A h) = e^(s h) [cos(wd h) I + sin(wd h) / wd (A - s I)], s = -zeta w0, wd = w0 sqrt(1-zeta^2)
+    (Cayley-Hamilton for a 2x2 matrix with complex eigenvalues s +/- j wd)."""
+
+    def __init__(self, gain: float = AMP_GAIN, fc_hz: float = FILTER_FC_HZ, zeta: float = FILTER_ZETA):
+        self.k = gain
+        self.w0 = 2 * math.pi * fc_hz
+        self.zeta = zeta
+        self.s = -zeta * self.w0
+        self.wd = self.w0 * math.sqrt(1 - zeta * zeta)
+        self.y = 0.0
+        self.dy = 0.0
+
+    def advance(self, h_s: float, u: float) -> None:
+        if h_s <= 0:
+            return
+        yss = self.k * u
+        e0, e1 = self.y - yss, self.dy
+        es = math.exp(self.s * h_s)
+        c, sn = math.cos(self.wd * h_s), math.sin(self.wd * h_s) / self.wd
+        a00, a01 = -self.s, 1.0                           # A - s I
+        a10, a11 = -self.w0 ** 2, -2 * self.zeta * self.w0 - self.s
+        self.y = yss + es * (c * e0 + sn * (a00 * e0 + a01 * e1))
+        self.dy = es * (c * e1 + sn * (a10 * e0 + a11 * e1))
+
+    def step_response(self, t_s: float) -> float:
+        """Analytic unit-step response of K w0^2/(s^2+2 zeta w0 s+w0^2) (for the tests)."""
+        z = self.zeta
+        return self.k * (1 - math.exp(self.s * t_s) * (math.cos(self.wd * t_s) + z / math.sqrt(1 - z * z) * math.sin(self.wd * t_s)))
+
+
+class PowerBoard:
+    """One motor's power board: bus.PwmSink, with `current_sense` and `alarm` pins."""
+
+    def __init__(
+        self,
+        truth: TruthSource,
+        motor: int,
+        params=None,
+        *,
+        timebase: TimeBase = DEFAULT_TIMEBASE,
+        vdd_v: float | None = None,
+        trip_a: float = TRIP_A,
+        trip_blank_s: float = TRIP_BLANK_S,
+    ) -> None:
+        if motor not in (1, 2, 3, 4):
+            raise ValueError(f"motor must be 1..4 (thesis numbering), got {motor!r}")
+        if params is None:
+            from plant.params import load_params
+
+            params = load_params()
+        self.truth = truth
+        self.motor = motor
+        self.tb = timebase
+        self.K_E, self.N, self.R = float(params.K_E), float(params.N), float(params.R)
+        self.vdd_v = float(params.VDD if vdd_v is None else vdd_v)
+        self.trip_a = trip_a
+        self.trip_blank = timebase.cycles(trip_blank_s)
+        self.code = 0
+        self.tripped_at: int | None = None    # latch set time
+        self.alarm_edges: list[tuple[int, int]] = []   # (time, level) history of the alarm pin
+        self.filter = CurrentSenseFilter()
+        self._t = 0
+        self._u = 0.0                          # filter input held since self._t (V)
+        self._i = 0.0                          # motor current at self._t (A)
+        self._over_since: int | None = None
+        self.current_sense = _CurrentSensePin(self)
+        self.alarm = _AlarmPin(self)
+
+    # --- bus.PwmSink ---
+    def set_duty(self, t: int, code: int) -> None:
+        if not isinstance(code, int) or not 0 <= code <= CODE_MAX:
+            raise ValueError(f"PWM code must be an int 0..255, got {code!r}")
+        self._advance(t)
+        self.code = code
+        if code == 0 and self.tripped_at is not None:
+            self.tripped_at = None                 # the re-arm rule
+            self._over_since = None
+            self.alarm_edges.append((t, 0))
+        self._sample(t)
+
+    # --- for the plant integration ---
+    def mean_voltage(self, t: int) -> float:
+        """Mean motor voltage (V) from t on: VDD * code / 255 (eq. 6.56), 0 while tripped."""
+        self._advance(t)
+        self._sample(t)
+        return 0.0 if self.tripped_at is not None else self.vdd_v * self.code / CODE_MAX
+
+    def motor_current_a(self, t: int) -> float:
+        self._advance(t)
+        self._sample(t)
+        return self._i
+
+    @property
+    def tripped(self) -> bool:
+        return self.tripped_at is not None
+
+    # --- bus.TimedDevice: the trip instant ---
+    def next_event_time(self) -> int | None:
+        if self._over_since is not None and self.tripped_at is None:
+            return self._over_since + self.trip_blank
+        return None
+
+    def tick(self, t: int) -> None:
+        self._advance(t)
+        self._sample(t)
+
+    # --- inside ---
+    def _advance(self, t: int) -> None:
+        if t < self._t:
+            raise ValueError(f"PowerBoard: time went back from {self._t} to {t}")
+        self.filter.advance(self.tb.seconds(t - self._t), self._u)
+        self._t = t
+
+    def _sample(self, t: int) -> None:
+        """Motor and shunt currents at t, held until the next call; the trip comparator."""
+        v = 0.0 if self.tripped_at is not None else self.vdd_v * self.code / CODE_MAX
+        omega = self.truth.at(t).omega_rad_s[self.motor - 1]
+        i = max(0.0, (v - self.K_E * self.N * omega) / self.R)
+        self._i = i
+        duty = self.code / CODE_MAX if self.tripped_at is None else 0.0
+        self._u = SHUNT_OHM * duty * i            # mean shunt voltage; the filter adds x10
+        if self.tripped_at is None and duty > 0 and i > self.trip_a:
+            if self._over_since is None:
+                self._over_since = t
+            elif t - self._over_since >= self.trip_blank:
+                self.tripped_at = t
+                self.alarm_edges.append((t, 1))
+                self._i = 0.0
+                self._u = 0.0
+        else:
+            self._over_since = None
+
+
+class _CurrentSensePin:
+    """The ADC pin of the current sense (bus.AnalogDevice): filter output through the zener."""
+
+    def __init__(self, board: PowerBoard) -> None:
+        self.board = board
+
+    def voltage(self, t: int) -> float:
+        b = self.board
+        b._advance(t)
+        b._sample(t)
+        return min(max(b.filter.y, ZENER_FORWARD_V), ZENER_V)
+
+
+class _AlarmPin:
+    """The TD310 alarm output (bus.PinSource): 1 while the over-current latch is set."""
+
+    def __init__(self, board: PowerBoard) -> None:
+        self.board = board
+
+    def level(self, t: int) -> int:
+        lvl = 0
+        for when, l in self.board.alarm_edges:
+            if when <= t:
+                lvl = l
+        return lvl
+
+    def next_edge(self, after: int) -> tuple[int, int] | None:
+        for when, l in self.board.alarm_edges:
+            if when > after:
+                return when, l
+        return None                            # a future trip is not known until it happens
