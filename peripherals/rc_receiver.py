@@ -11,6 +11,8 @@ Our modelling choices:
 - width = 1500 us + 500 us * stick, stick in -1 .. 1 (throttle -1 = 1.0 ms = idle; mode
   switch -1 / +1 = 1.0 / 2.0 ms), rounded to the nearest MCLK cycle; a frame's widths are the
   sticks at the frame start;
+- with a numpy Generator, each pulse width gets N(0, 1 us) jitter (a hobby receiver's);
+  without one the widths are exact;
 - signal loss: for frames starting inside a loss window [t0, t1) every pin stays low (no
   pulses at all; what the firmware does about it is the firmware's business).
 
@@ -40,6 +42,7 @@ NEUTRAL = {"throttle": -1.0, "roll": 0.0, "pitch": 0.0, "yaw_rate": 0.0, "mode":
 FRAME_PERIOD_S = 0.020
 CENTRE_US = 1500.0
 HALF_RANGE_US = 500.0
+JITTER_US = 1.0             # our choice: pulse-width jitter (1 sigma) when a Generator is given
 
 
 def stick_to_us(stick: float) -> float:
@@ -142,12 +145,20 @@ class RcReceiver:
     def __init__(
         self,
         sticks: StickSource,
+        rng: np.random.Generator | None = None,
         *,
         timebase: TimeBase = DEFAULT_TIMEBASE,
         phase_s: float = 0.0,
         loss: list[tuple[float, float]] = (),
+        jitter_us: float = JITTER_US,
     ) -> None:
+        # any object with sticks_at(t_s) or at(t_s), or a plain callable of t_s
+        self._sticks_at = getattr(sticks, "sticks_at", None) or getattr(sticks, "at", None) or sticks
+        if not callable(self._sticks_at):
+            raise TypeError("sticks must have sticks_at(t_s) or at(t_s), or be callable")
         self.sticks = sticks
+        self.rng = rng
+        self.jitter_us = jitter_us if rng is not None else 0.0
         self.tb = timebase
         self.period = timebase.cycles(FRAME_PERIOD_S)
         self.phase = timebase.cycles(phase_s)
@@ -158,8 +169,13 @@ class RcReceiver:
         self._frames: dict[int, tuple[int, ...] | None] = {}
         self.pins = tuple(RcChannelPin(self, i) for i in range(len(CHANNELS)))
 
-    def channel(self, name: str) -> "RcChannelPin":
-        return self.pins[CHANNELS.index(name)]
+    def channel(self, which: str | int) -> "RcChannelPin":
+        """A channel's pin by name (CHANNELS) or by number 1..5."""
+        if isinstance(which, int):
+            if not 1 <= which <= len(CHANNELS):
+                raise ValueError(f"RC channel number must be 1..5, got {which}")
+            return self.pins[which - 1]
+        return self.pins[CHANNELS.index(which)]
 
     def frame_start(self, f: int) -> int:
         return self.phase + f * self.period
@@ -182,7 +198,10 @@ class RcReceiver:
             e = None
         else:
             s = self.frame_start(f)
-            widths = [self.tb.cycles_us(stick_to_us(v)) for v in self.sticks.sticks_at(self.tb.seconds(s))]
+            us = [stick_to_us(v) for v in self._sticks_at(self.tb.seconds(s))]
+            if self.jitter_us > 0:
+                us = list(self._jitter(f, us))
+            widths = [self.tb.cycles_us(w) for w in us]
             e = [s]
             for w in widths:
                 e.append(e[-1] + w)
@@ -193,6 +212,18 @@ class RcReceiver:
         if len(self._frames) > 8:          # only the frames around "now" are ever asked again
             del self._frames[min(self._frames)]
         return e
+
+    def _jitter(self, f: int, us: list[float]):
+        # one draw per frame, seeded by the frame index so a lookahead and the final
+        # computation of a frame agree (no dependence on how often a frame is asked about)
+        g = np.random.default_rng([int(self._seed), f])
+        return [w + g.normal(0.0, self.jitter_us) for w in us]
+
+    @property
+    def _seed(self) -> int:
+        if not hasattr(self, "_seed_value"):
+            self._seed_value = int(self.rng.integers(0, 2**62))
+        return self._seed_value
 
     def frame_of(self, t: int) -> int:
         return (t - self.phase) // self.period if t >= self.phase else -1

@@ -94,3 +94,22 @@ def test_bad_stick_scripts_name_the_line_and_column(tmp_path, text, where):
     p.write_text(text)
     with pytest.raises(InputError, match=where):
         StickScript.load(p)
+
+
+def test_channels_by_number_any_stick_source_and_seeded_jitter():
+    import numpy as np
+
+    class AtSource:
+        def at(self, t_s):
+            return (0.0, 1.0, 0.0, 0.0, -1.0)
+
+    rx = RcReceiver(AtSource())
+    assert rx.channel(2) is rx.channel("roll")
+    assert {w for _, w in pulses(rx.channel(2), TB.cycles(0.1))} == {TB.cycles_us(2000)}
+    a = RcReceiver(lambda t: (0.0,) * 5, np.random.default_rng(1))
+    b = RcReceiver(lambda t: (0.0,) * 5, np.random.default_rng(1))
+    wa = [w for _, w in pulses(a.channel(3), TB.cycles(1.0))]
+    wb = [w for _, w in pulses(b.channel(3), TB.cycles(1.0))]
+    assert wa == wb and len(set(wa)) > 5
+    assert abs(np.mean(wa) - TB.cycles_us(1500)) < TB.cycles_us(0.5)
+    assert np.std(wa) == __import__("pytest").approx(TB.cycles_us(1.0), rel=0.3)
