@@ -202,7 +202,8 @@ class Emulation:
                  wind=None, disturbance=None, *, plant_dt_s: float = DEFAULT_PLANT_DT_S,
                  imu_phase_s: float = DEFAULT_IMU_PHASE_S, config: TaskConfig | None = None,
                  controller: Controller | None = None, trace_bytes: bool = False,
-                 pc_baud: int | None = None, imu_device=None, pc_device=None, rc_device=None) -> None:
+                 pc_baud: int | None = None, imu_device=None, pc_device=None, rc_device=None,
+                 rc_loss: list[tuple[float, float]] = ()) -> None:
         from plant.effects import Effects
         from plant.model import ground_state, hover_state, make_stepper
         from plant.params import load_params
@@ -248,7 +249,7 @@ class Emulation:
             b.attach_pc(pc_device)
         self.rc = None
         if sticks is not None or rc_device is not None:
-            self.rc = rc_device if rc_device is not None else _make_rc(sticks, rng[3], tb)
+            self.rc = rc_device if rc_device is not None else _make_rc(sticks, rng[3], tb, rc_loss)
             for i in range(5):
                 b.attach_rc(i + 1, self.rc.channel(i + 1) if hasattr(self.rc, "channel") else self.rc[i])
         if references is not None:
@@ -268,9 +269,13 @@ class Emulation:
 
     # ------------------------------------------------------------------ hooks
     def _on_pwm(self, t_apply: int, codes: tuple) -> None:
+        """New compare values take effect at t_apply: the plant sees v = VDD code / 255 (eq. 6.56),
+        0 V on a motor whose TD310 has tripped (the latch is looked at here, at each PWM update:
+        a trip between updates reaches the plant at the next one, <= 10 ms later)."""
         vdd = self.vdd_v
-        self.plant.set_volts(t_apply, (vdd * codes[0] / 255.0, vdd * codes[1] / 255.0,
-                                       vdd * codes[2] / 255.0, vdd * codes[3] / 255.0))
+        pbs = self.power_boards
+        volts = tuple(0.0 if (pbs is not None and pbs[i].tripped) else vdd * codes[i] / 255.0 for i in range(4))
+        self.plant.set_volts(t_apply, volts)
         self._pwm_hist.append((t_apply, codes))
 
     def _on_cycle(self, rec: CycleRecord) -> None:
@@ -417,17 +422,22 @@ def _make_pclink(board):
     return PcLinkTask(board)
 
 
-def _make_rc(sticks, rng, tb):
-    try:
-        from peripherals.rc_receiver import RcReceiver
-    except ImportError as exc:
-        raise InputError("sticks need peripherals/rc_receiver.py, which is not in this build") from exc
-    return RcReceiver(sticks, rng, timebase=tb)
+def _make_rc(sticks, rng, tb, loss):
+    from peripherals.rc_receiver import RcReceiver
+
+    return RcReceiver(sticks, rng, timebase=tb, loss=list(loss))
 
 
 def _attach_power_boards(board, P, plant, rngs, tb):
-    try:
-        from peripherals.power_board import PowerBoard
-    except ImportError:
-        return None
-    return None
+    """The four motor power boards: PWM sinks on TIM6..9, current sense on ADC 1..4, the TD310
+    alarms on the OC pins. (They take no randomness; rngs are reserved for them.)"""
+    from peripherals.power_board import PowerBoard
+
+    boards = []
+    for i in range(1, 5):
+        pb = PowerBoard(plant, i, P, timebase=tb)
+        board.attach_motor(i, pb)
+        board.attach_current_sense(i, pb.current_sense)
+        board.attach_oc_alarm(i, pb.alarm.level)
+        boards.append(pb)
+    return boards

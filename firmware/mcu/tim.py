@@ -120,10 +120,15 @@ class Tim:
         p = self.period_cycles
         k = -(-(t - self.t_start) // p)
         t_apply = self.t_start + k * p
-        self.applied_code = ocar
         if self.sink is not None:
-            self.sink.set_duty(t_apply, ocar)
+            self.sched.at(t_apply, self._apply, ocar)
+        else:
+            self.applied_code = ocar
         return t_apply
+
+    def _apply(self, t: int, ocar: int) -> None:
+        self.applied_code = ocar
+        self.sink.set_duty(t, ocar)
 
     def duty(self) -> float:
         return min(self.regs.values["OCAR"], self.regs.values["OCBR"] + 1) / (self.regs.values["OCBR"] + 1)
