@@ -3,6 +3,7 @@ identification.
 
     step_batch(states (N,16), volts (N,4), params, effects, dt) -> (N,16)   one RK4 step
     advance_batch(states, volts, params, effects, dt, n_steps) -> (N,16)     n steps, volts held
+    BatchPlant(params, effects, states, dt).advance(volts, seconds)           stateful, buffers kept
     derivatives_batch(states, volts, params, effects) -> (N,16)             the right-hand side
 
 `effects` is an Effects, or a mapping {name: {key: value}} whose values may be scalars or
@@ -324,8 +325,8 @@ def _rk4_t(X, ws: Workspace, h: float, K: list[np.ndarray], S: np.ndarray, out: 
         k1[:12, rest] = 0.0
     hh = 0.5 * h
     for k_in, k_out, c in ((k1, k2, hh), (k2, k3, hh), (k3, k4, h)):
-        np.multiply(k_in, c, out=S)
-        S += X
+        np.multiply(k_in[2:], c, out=S[2:])  # stage state; x and y are never read by _deriv_t
+        S[2:] += X[2:]
         _deriv_t(S, ws, k_out)
         if any_rest:
             k_out[:12, rest] = 0.0
@@ -363,12 +364,60 @@ def advance_batch(states, volts, params: Params, effects=None, dt: float = 1e-3,
     """n_steps RK4 steps of dt with the inputs held (buffers and layout paid once)."""
     X, ws, n = _prepare(states, volts, params, effects, ext_force_n, ext_torque_nm, vdd_v)
     K = [np.empty_like(X) for _ in range(4)]
-    S = np.empty_like(X)
+    S = np.zeros_like(X)
     A, B = np.empty_like(X), np.empty_like(X)
     for _ in range(int(n_steps)):
         X = _rk4_t(X, ws, float(dt), K, S, A)
         A, B = B, A
     return X.T.copy()
+
+
+class BatchPlant:
+    """N vehicles stepped together, keeping the (16, N) layout and the buffers between calls
+    (for Monte-Carlo loops that change the inputs every control period).
+
+        fleet = BatchPlant(P, effects, states0)        # states0 (N, 16)
+        fleet.advance(volts (N, 4), 0.01)               # ceil(0.01 / dt) equal steps
+        fleet.states                                    # (N, 16) copy
+    """
+
+    def __init__(self, params: Params, effects=None, states=None, dt: float = 1e-3):
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        S = np.asarray(states, dtype=np.float64)
+        if S.ndim != 2 or S.shape[1] != STATE_SIZE:
+            raise ValueError(f"states must have shape (N, {STATE_SIZE}), got {S.shape}")
+        self.params, self.effects, self.dt = params, effects, float(dt)
+        self.n = S.shape[0]
+        self.C = BatchCoeffs(params, effects, self.n)
+        self._X = np.ascontiguousarray(S.T)
+        self._K = [np.empty_like(self._X) for _ in range(4)]
+        self._S = np.zeros_like(self._X)
+        self._B = np.empty_like(self._X)
+        self.t_s = 0.0
+
+    @property
+    def states(self) -> np.ndarray:
+        return self._X.T.copy()
+
+    def advance(self, volts, seconds: float, ext_force_n=None, ext_torque_nm=None, vdd_v=None) -> None:
+        if seconds <= 0:
+            if seconds == 0:
+                return
+            raise ValueError(f"seconds must be >= 0, got {seconds!r}")
+        V = np.asarray(volts, dtype=np.float64)
+        if V.shape == (4,):
+            V = np.broadcast_to(V, (self.n, 4))
+        if V.shape != (self.n, 4):
+            raise ValueError(f"volts must have shape ({self.n}, 4) or (4,), got {V.shape}")
+        ws = Workspace(self.C, np.ascontiguousarray(V.T), _vdd(vdd_v, self.params, self.n),
+                       _ext(ext_force_n, ext_torque_nm, self.n), self.n)
+        n = max(1, int(np.ceil(seconds / self.dt - 1e-9)))
+        h = seconds / n
+        for _ in range(n):
+            out = _rk4_t(self._X, ws, h, self._K, self._S, self._B)
+            self._X, self._B = out, self._X
+        self.t_s += n * h
 
 
 def derivatives_batch(states, volts, params: Params, effects=None, ext_force_n=None, ext_torque_nm=None,

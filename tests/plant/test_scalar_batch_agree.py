@@ -109,3 +109,29 @@ def test_out_of_range_effect_array_is_an_input_error(P, D):
     S, V, F, T, vdd = _random_case(D, 5, 6)
     with pytest.raises(InputError, match=r"weak_motor.motor\[2\]"):
         step_batch(S, V, P, {"weak_motor": {"motor": np.array([1, 2, 7, 1, 1]), "loss": 0.1}})
+
+
+def test_batch_plant_matches_advance_batch_and_the_scalar_plant(P, D):
+    from plant.batch import BatchPlant
+
+    S, V, F, T, vdd = _random_case(D, 30, 8)
+    S[:, 6:8] *= 0.3
+    fleet = BatchPlant(P, ALL, S, dt=2.5e-3)
+    for _ in range(20):
+        fleet.advance(V, 0.01, F, T, vdd_v=vdd)
+    ref = advance_batch(S, V, P, ALL, 2.5e-3, 80, F, T, vdd_v=vdd)
+    assert np.array_equal(fleet.states, ref)
+    assert fleet.t_s == pytest.approx(0.2)
+    plant = Plant(P, ALL, dt=2.5e-3)
+    plant.reset(S[3])
+    plant.advance(V[3], 0.2, F[3], T[3], vdd_v=vdd[3])
+    assert _close(plant.state, fleet.states[3]) < 1e-12
+
+
+def test_derivatives_batch_holds_resting_rows(P, D):
+    S, V, F, T, vdd = _random_case(D, 40, 9)
+    K = derivatives_batch(S, V * 0.0, P)  # rotors unpowered: nothing lifts
+    on_ground = (S[:, 2] <= 0) & (S[:, 5] <= 0)
+    assert on_ground.sum() == 10
+    assert np.all(K[on_ground, :12] == 0.0)
+    assert np.all(K[~on_ground, 5] != 0.0)
