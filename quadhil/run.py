@@ -81,9 +81,55 @@ def make_emulation(scenario: Scenario, *, params=None, effects=None, seed: int =
     return Emulation(**kw)
 
 
-def flight_columns(records: Sequence[Any], scenario: Scenario) -> dict[str, np.ndarray]:
-    """The per-cycle records of Emulation.run as flight-CSV columns (docs/run-output.md)."""
-    raise NotImplementedError("waiting for quadhil/emulation.py's record layout")
+# The flight CSV's own columns first (docs/flight-csv.md), then the extras of docs/run-output.md.
+FIRST_COLUMNS = (
+    "t_s", "roll_deg", "pitch_deg", "yaw_deg", "height_sonar_m", "height_ir_m",
+    "code_1", "code_2", "code_3", "code_4", "vdd_v",
+    "ref_roll_deg", "ref_pitch_deg", "ref_yaw_rate_dps", "ref_height_m",
+    "x_m", "y_m", "z_m", "roll_true_deg", "pitch_true_deg", "yaw_true_deg",
+    "omega_1_rad_s", "omega_2_rad_s", "omega_3_rad_s", "omega_4_rad_s",
+    "ref_yaw_deg", "height_est_m", "mode", "segment",
+)
+
+
+class YawTaskTap:
+    """Keeps the firmware's yaw task (telemetry ref_yaw_q20) of every cycle, by cycle number.
+
+    Chained in front of the firmware's on_cycle hook, which Emulation uses for its rows."""
+
+    def __init__(self, firmware: Any):
+        from firmware.controller import OUT_INDEX
+
+        self._i = OUT_INDEX["ref_yaw_q20"]
+        self.by_cycle: dict[int, float] = {}
+        self._next = firmware.on_cycle
+        firmware.on_cycle = self
+
+    def __call__(self, rec: Any) -> None:
+        tel = rec.telemetry
+        if tel:
+            self.by_cycle[rec.k] = tel[self._i] / 1048576.0  # deg Q20 -> deg
+        if self._next is not None:
+            self._next(rec)
+
+
+def flight_columns(emu: Any, rows: Sequence[Any], scenario: Scenario, yaw_task: YawTaskTap | None = None,
+                   duration_s: float | None = None) -> dict[str, np.ndarray]:
+    """Emulation rows (quadhil.emulation.FlightRow) as flight-CSV columns (docs/run-output.md),
+    cut to the rows whose instant lies inside the flown duration."""
+    cols = emu.columns(list(rows))
+    if "z_est_m" in cols:
+        cols["height_est_m"] = cols.pop("z_est_m")
+    k = cols["k"].astype(np.int64)
+    if yaw_task is not None:
+        cols["ref_yaw_deg"] = np.array([yaw_task.by_cycle.get(int(c), np.nan) for c in k])
+    cols["segment"] = scenario.segment_of(cols["t_s"]).astype(np.float64)
+    if duration_s is not None:
+        keep = cols["t_s"] < duration_s
+        cols = {name: v[keep] for name, v in cols.items()}
+    ordered = {name: cols[name] for name in FIRST_COLUMNS if name in cols}
+    ordered.update({name: v for name, v in cols.items() if name not in ordered})
+    return ordered
 
 
 def fly(
@@ -94,18 +140,103 @@ def fly(
     params=None,
     effects=None,
     progress: Callable[[float, float], None] | None = None,
+    live: "LiveHooks | None" = None,
     **extra,
 ) -> Flight:
-    """Run the scenario in the emulation and collect the flight. No files are written."""
+    """Run the scenario in the emulation and collect the flight. No files are written.
+
+    `live` (pacing against the wall clock, a MAVLink bridge) makes the emulation run in short
+    steps so the outside world sees it as it flies; without it, one call does the whole flight."""
     duration_s = scenario.duration_s if duration_s is None else float(duration_s)
     emu = make_emulation(scenario, params=params, effects=effects, seed=seed, **extra)
+    tap = YawTaskTap(emu.board.firmware)
     t0 = time.perf_counter()
-    records = emu.run(duration_s, progress=progress)
-    records = list(records)
+    if live is None:
+        rows = emu.run(duration_s, progress=progress)
+    else:
+        rows = live.run(emu, duration_s, progress)
     wall = time.perf_counter() - t0
-    cols = flight_columns(records, scenario)
+    cols = flight_columns(emu, rows, scenario, tap, duration_s)
     counters = dict(emu.summary_counters())
+    if live is not None:
+        counters.update(live.counters())
     return Flight(scenario, seed, duration_s, cols, wall, counters, emu)
+
+
+class LiveHooks:
+    """--speed (hil/pacing.py) and --mavlink (hil/mavlink.py): the run seen from outside.
+
+    The emulation runs in steps of `step_s` of virtual time; after each, the pacer holds the
+    run until the wall clock has caught up (speed > 0), and the MAVLink bridge publishes the
+    latest cycle and serves the ground station (parameter sets become PC-link commands when the
+    firmware has a PC-link parameter queue, else they are answered read-only)."""
+
+    def __init__(self, speed: float | None, mavlink: str | None, step_s: float = 0.02):
+        self.step_s = step_s
+        self.pacer = None
+        self.bridge = None
+        if mavlink:
+            from hil.mavlink import MavlinkBridge
+
+            self.bridge = MavlinkBridge(mavlink)
+        if speed is None:
+            speed = 1.0 if mavlink else 0.0   # a ground station watches in real time
+        if speed > 0:
+            from hil.pacing import Pacer
+
+            self.pacer = Pacer(speed=speed)
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> "LiveHooks | None":
+        if args.mavlink is None and not args.speed:
+            return None
+        return cls(args.speed, args.mavlink)
+
+    def run(self, emu: Any, duration_s: float, progress) -> list:
+        n = max(1, int(math.ceil(duration_s / self.step_s - 1e-9)))
+        done = 0.0
+        rows: list = []
+        if self.pacer is not None:
+            self.pacer.start(0.0)
+        last_report = 0.0
+        for i in range(n):
+            step = min(self.step_s, duration_s - done)
+            rows = emu.run(step)
+            done += step
+            if self.bridge is not None and rows:
+                self.bridge.update(self._snapshot(rows[-1]))
+                self.bridge.poll()
+            if self.pacer is not None:
+                self.pacer.wait_until(done)
+            if progress is not None and (done - last_report >= 1.0 or i == n - 1):
+                progress(done, duration_s)
+                last_report = done
+        return rows
+
+    @staticmethod
+    def _snapshot(row: Any):
+        from hil.mavlink import Snapshot
+
+        rad = math.pi / 180.0
+        return Snapshot(
+            t_s=row.t_s, roll_rad=row.roll_deg * rad, pitch_rad=row.pitch_deg * rad, yaw_rad=row.yaw_deg * rad,
+            codes=(row.code_1, row.code_2, row.code_3, row.code_4),
+            sonar_m=None if math.isnan(row.height_sonar_m) else row.height_sonar_m,
+            ir_m=None if math.isnan(row.height_ir_m) else row.height_ir_m,
+            vdd_v=row.vdd_v, armed=row.mode != 0,
+        )
+
+    def counters(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.pacer is not None:
+            out["pacing"] = self.pacer.stats()
+        if self.bridge is not None:
+            out["mavlink"] = dict(self.bridge.stats)
+        return out
+
+    def close(self) -> None:
+        if self.bridge is not None:
+            self.bridge.close()
 
 
 # ---------------------------------------------------------------- capture
@@ -128,7 +259,7 @@ def write_capture(emu: Any, path: str | Path) -> None:
     in time order across streams so that the file reads like a logic-analyser capture."""
     from hil.capture import FROM_BOARD, TO_BOARD, CaptureWriter, CLOCK_MCLK
 
-    mclk_hz = int(emu.mclk_hz)
+    mclk_hz = int(getattr(emu, "mclk_hz", 0) or emu.tb.mclk_hz)
     gap = int(CHUNK_GAP_S * mclk_hz)
     names = uart_streams()
     chunks: list[tuple[int, int, str, int, bytes, np.ndarray]] = []
@@ -226,7 +357,7 @@ def write_run(flight: Flight, out: Path, *, scenario_text: str, effects, params_
     emu.trace.write_csv(out / "trace.csv")
     (out / "scenario.toml").write_text(scenario_text, encoding="utf-8")
     effects.dump(out / "effects.toml")
-    mclk_hz = int(getattr(emu, "mclk_hz", 0) or emu.trace.mclk_hz)
+    mclk_hz = int(emu.trace.mclk_hz)
     summary = summarize(
         flight.columns, flight.scenario,
         counters=flight.counters,
@@ -282,13 +413,14 @@ def run_main(argv: list[str]) -> int:
     effects = build_effects(scenario, args.effect, args.effects_file)
     out = fresh_dir(args.out, scenario.name, args.seed)
     prog = Progress("run", unit="s sim", enabled=not args.quiet)
-    extra = live_hooks(args)
+    live = LiveHooks.from_args(args)
     try:
         flight = fly(scenario, duration_s=args.duration, seed=args.seed, params=params, effects=effects,
-                     progress=prog.update, **extra)
+                     progress=prog.update, live=live)
     finally:
         prog.done()
-        close_hooks(extra)
+        if live is not None:
+            live.close()
     summary = write_run(flight, out, scenario_text=scenario_text, effects=effects, params_path=args.params,
                         plots=not args.no_plots, argv=argv)
     print(out)

@@ -100,25 +100,25 @@ def _window(tab, t0, t1):
 
 def test_positive_roll_reference_rolls_right_side_down_and_drifts_right(default_run):
     tab = default_run[2]
-    m = _window(tab, 14.5, 16.0)   # "roll +2 deg"
+    m = _window(tab, 10.5, 12.0)   # "roll +2 deg" (9-12 s)
     assert np.mean(tab["roll_true_deg"][m]) == pytest.approx(2.0, abs=0.5)
     vy = np.gradient(tab["y_m"], tab["t_s"])
-    assert np.mean(vy[_window(tab, 15.0, 16.0)]) < np.mean(vy[_window(tab, 12.0, 13.0)]) - 0.1
+    assert np.mean(vy[_window(tab, 11.0, 12.0)]) < np.mean(vy[_window(tab, 7.0, 8.0)]) - 0.1
 
 
 def test_positive_pitch_reference_noses_down_and_drifts_forward(default_run):
     tab = default_run[2]
-    m = _window(tab, 23.5, 25.0)   # "pitch +2 deg"
+    m = _window(tab, 22.5, 24.0)   # "pitch +2 deg" (21-24 s)
     assert np.mean(tab["pitch_true_deg"][m]) == pytest.approx(2.0, abs=0.5)
     vx = np.gradient(tab["x_m"], tab["t_s"])
-    assert np.mean(vx[_window(tab, 24.0, 25.0)]) > np.mean(vx[_window(tab, 21.0, 22.0)]) + 0.1
+    assert np.mean(vx[_window(tab, 23.0, 24.0)]) > np.mean(vx[_window(tab, 19.5, 20.5)]) + 0.1
 
 
 def test_positive_yaw_rate_turns_left_and_height_follows_the_reference(default_run):
     tab = default_run[2]
     yaw = np.unwrap(np.radians(tab["yaw_true_deg"]))
-    i0, i1 = np.searchsorted(tab["t_s"], [31.0, 36.0])
+    i0, i1 = np.searchsorted(tab["t_s"], [33.0, 38.0])
     assert np.degrees(yaw[i1] - yaw[i0]) == pytest.approx(60.0, abs=6.0)   # +15 deg/s for 4 s
-    assert np.mean(tab["z_m"][_window(tab, 10.0, 13.0)]) == pytest.approx(0.5, abs=0.03)
-    assert np.mean(tab["z_m"][_window(tab, 52.0, 56.0)]) == pytest.approx(0.10, abs=0.02)
+    assert np.mean(tab["z_m"][_window(tab, 6.5, 9.0)]) == pytest.approx(0.5, abs=0.03)
+    assert np.mean(tab["z_m"][_window(tab, 52.0, 57.0)]) == pytest.approx(0.10, abs=0.02)
     assert tab["z_m"][0] == 0.0 and tab["z_m"][-1] < 0.02                   # from and back to the ground

@@ -65,13 +65,13 @@ def test_roll_error_is_task_minus_sensor_and_only_static_windows_count():
     f["roll_deg"] = f["roll_deg"] - 0.6
     # A 9 deg excursion during take-off (transient) and 0.5 s after the roll +2 step (settling):
     f["roll_deg"][(t > 2.0) & (t < 3.0)] += 9.0
-    f["roll_deg"][(t >= 13.0) & (t < 13.5)] -= 9.0
+    f["roll_deg"][(t >= 9.0) & (t < 9.5)] -= 9.0
     s = summarize(f, sc)
     fig = s["thesis_figures"]["roll_static_deg"]
     assert fig["value"] == pytest.approx(0.6, abs=1e-9)
     assert s["axes"]["roll"]["static"]["sensor"]["mean"] == pytest.approx(0.6, abs=1e-9)
-    # The same excursion 1 s after the step is inside the window (settle_s = 1.5 s ends at 14.5).
-    f["roll_deg"][(t >= 14.6) & (t < 14.7)] -= 0.7
+    # An excursion 1.6 s after the step is inside the window (settle_s = 1.5 s ends at 10.5).
+    f["roll_deg"][(t >= 10.6) & (t < 10.7)] -= 0.7
     s = summarize(f, sc)
     assert s["thesis_figures"]["roll_static_deg"]["value"] == pytest.approx(1.3, abs=1e-9)
     assert s["thesis_figures"]["roll_static_deg"]["pass"] is False
@@ -97,9 +97,9 @@ def test_yaw_task_is_the_integral_of_the_rate_reference():
     f.pop("ref_yaw_deg", None)
     task = yaw_task_deg(f)
     t = f["t_s"]
-    # default: +15 deg/s for 4 s from t = 31, hold, -15 deg/s for 4 s from t = 38
-    assert task[np.searchsorted(t, 36.0)] == pytest.approx(60.0, abs=0.2)
-    assert task[np.searchsorted(t, 44.0)] == pytest.approx(0.0, abs=0.2)
+    # default: +15 deg/s for 4 s from t = 33, hold, -15 deg/s for 4 s from t = 39.5
+    assert task[np.searchsorted(t, 38.0)] == pytest.approx(60.0, abs=0.2)
+    assert task[np.searchsorted(t, 45.0)] == pytest.approx(0.0, abs=0.2)
 
 
 def test_height_figure_only_counts_low_static_hover():
@@ -112,7 +112,7 @@ def test_height_figure_only_counts_low_static_hover():
     assert s["thesis_figures"]["height_low_static_m"]["value"] == pytest.approx(0.0, abs=1e-9)
     assert s["axes"]["height"]["static"]["sensor"]["max_abs"] == pytest.approx(0.03, abs=1e-9)
     # sensor reading 1.5 cm high while holding 0.10 m: error -1.5 cm, figure 1.5 cm
-    f["height_est_m"][(t >= 50.0) & (t < 51.0)] += 0.015
+    f["height_est_m"][(t >= 51.0) & (t < 52.0)] += 0.015
     s = summarize(f, sc)
     fig = s["thesis_figures"]["height_low_static_m"]
     assert fig["value"] == pytest.approx(0.015, abs=1e-9)
