@@ -45,7 +45,8 @@ MOTOR_PWM_OCBR = 254        # period 255 ticks: duty = OCAR / 255 = code / 255 (
 class Board:
     def __init__(self, mclk_hz: int = DEFAULT_MCLK_HZ, controller: Controller | None = None,
                  config: TaskConfig | None = None, *, imu_baud: int = 115_200, pc_baud: int = 115_200,
-                 eic_latency_cycles: int = 40, trace_bytes: bool = False, i2c_hz: int = 100_000) -> None:
+                 eic_latency_cycles: int = 40, trace_bytes: bool = False, i2c_hz: int = 100_000,
+                 start_firmware: bool = True) -> None:
         self.tb = TimeBase(mclk_hz)
         self.sched = Scheduler()
         self.trace = Trace(mclk_hz, bytes=trace_bytes)
@@ -72,7 +73,8 @@ class Board:
         self.firmware = FlightFirmware(self, controller, config)
         self.i2c.cycle_of = self._cycle_of
         self.adc.cycle_of = self._cycle_of
-        self.firmware.start(0)
+        if start_firmware:       # False: the blocks alone, for a test or a tool driving them directly
+            self.firmware.start(0)
 
     def _cycle_of(self) -> int:
         a = self.firmware._acq

@@ -169,8 +169,9 @@ class Tim:
                 sr |= SR_ICFB
                 self.capture_t = te
                 self.captures += 1
-        if self._last_rise is not None and (now // div - self._last_rise // div) > 0xFFFF:
-            sr |= SR_TOF
+        ref = self._last_rise if self._last_rise is not None else self.t_start
+        if (now // div - ref // div) > 0xFFFF:
+            sr |= SR_TOF                   # the counter wrapped with no rising edge to reset it
         self.regs.values["SR"] = sr
         return self.regs.values["ICAR"], self.regs.values["ICBR"]
 

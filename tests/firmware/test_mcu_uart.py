@@ -1,0 +1,102 @@
+"""UART timing: the sender's byte time on RX (86.8 us at 115200), the MCU's own TX byte time
+from the baud divisor, the 16-byte FIFO overrun, the baud-mismatch frame error."""
+
+import numpy as np
+import pytest
+
+from firmware.board import Board
+from firmware.mcu.eic import IRQ_CHANNELS, Eic
+from firmware.mcu.uart import Uart
+from firmware.scheduler import Scheduler
+from peripherals.xsens_mtig import MTiG
+from peripherals.xsens_protocol import MID, build_message
+from tests.firmware._devices import ConstTruth, ScriptedUart
+
+MCLK = 32_000_000
+
+
+def test_rx_byte_time_at_115200_is_86_8_us_read_off_the_trace():
+    """The MTi-G answers a request back to back at its line rate: consecutive bytes of the
+    reply complete one byte time apart, the sender's pacing."""
+    b = Board(trace_bytes=True)
+    imu = MTiG(ConstTruth(), np.random.default_rng(0), start_in_config=True)
+    b.attach_imu(imu)
+    b.uart["UART0"].write(0, build_message(MID["ReqDID"]))
+    b.run_until(MCLK // 100)
+    rx = [t for t, e, _, v in b.trace if e == "uart_rx" and v >> 8 == 0]
+    assert len(rx) >= 9                      # DeviceID reply: FA FF 01 04 + 4 data + checksum
+    gaps = np.diff(rx)
+    assert set(gaps.tolist()) == {round(10 * MCLK / 115200)}
+    assert gaps[0] * 1e6 / MCLK == pytest.approx(86.8, abs=0.05)
+
+
+def test_mcu_tx_byte_time_comes_from_the_divisor():
+    b = Board(trace_bytes=True)
+    u = b.uart["UART1"]
+    assert u.regs.read("BR") == 17                      # round(32e6 / (16 * 115200))
+    assert u.baud == pytest.approx(117647.06, abs=0.01)  # +2.1 % from the nominal 115200
+    t_end = u.write(1000, b"\x01\x02\x03\x04")
+    tx = [t for t, e, _, v in b.trace if e == "uart_tx" and v >> 8 == 1]
+    assert np.diff(tx).tolist() == [2720, 2720, 2720]    # 160 x BR cycles = 85.0 us
+    assert tx[0] == 1000 + 2720 and t_end == 1000 + 4 * 2720
+    assert u.log.tx_bytes == bytearray(b"\x01\x02\x03\x04")
+
+
+def test_a_second_write_queues_behind_the_first():
+    b = Board()
+    u = b.uart["UART1"]
+    t1 = u.write(0, b"ab")
+    t2 = u.write(100, b"c")
+    assert t2 == t1 + u.byte_cycles
+
+
+def make_uart(sched, eic_latency=40, prio=10):
+    e = Eic(eic_latency)
+    e.enable_irq()
+    e.configure(IRQ_CHANNELS["UART0"], prio)
+    u = Uart("UART0", 0, sched, e, IRQ_CHANNELS["UART0"], MCLK)
+    u.configure(115200)
+    return u, e
+
+
+def test_rx_fifo_overruns_when_the_isr_cannot_run():
+    s = Scheduler()
+    u, e = make_uart(s)
+    e.configure(IRQ_CHANNELS["UART0"], 10, enable=False)   # the firmware masked the channel
+    dev = ScriptedUart()
+    dev.add(1000, bytes(range(40)), 2778)
+    u.attach(dev)
+    got = []
+    u.rx_handler = lambda t, en, ex, b: got.append(b) or False
+    s.run_until(10 * MCLK // 100)
+    assert u.overruns == 40 - 16
+    assert u.regs.read("SR") & 0x20                       # OverrunError
+    assert got == []
+
+
+def test_bytes_reach_the_handler_at_their_own_times_in_one_batch():
+    s = Scheduler()
+    u, e = make_uart(s)
+    dev = ScriptedUart()
+    dev.add(5000, b"hello", 2778)
+    u.attach(dev)
+    seen = []
+    u.rx_handler = lambda t, en, ex, b: seen.append((t, en, ex, b)) or False
+    s.run_until(MCLK)
+    assert [x[0] for x in seen] == [5000 + i * 2778 for i in range(5)]
+    assert all(en == t + 40 and ex == en + u.rx_isr_cycles for t, en, ex, _ in seen)
+    assert bytes(x[3] for x in seen) == b"hello"
+    assert s.events_run == 1                               # one event for the whole burst
+    assert list(u.log.rx_t) == [x[0] for x in seen]
+
+
+def test_a_sender_at_the_wrong_baud_gives_frame_errors_not_bytes():
+    s = Scheduler()
+    u, _ = make_uart(s)
+    dev = ScriptedUart(baud=9600)
+    dev.add(0, b"xyz", 10 * MCLK // 9600)
+    u.attach(dev)
+    got = []
+    u.rx_handler = lambda t, en, ex, b: got.append(b) or False
+    s.run_until(MCLK)
+    assert u.frame_errors == 3 and got == []

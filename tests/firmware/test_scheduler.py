@@ -1,0 +1,62 @@
+"""The scheduler: integer time, events in time order, ties in posting order, nothing polled."""
+
+import pytest
+
+from firmware.scheduler import Scheduler
+
+
+def test_events_run_in_time_order_and_ties_in_posting_order():
+    s = Scheduler()
+    seen = []
+    s.at(30, lambda t, a: seen.append((t, a)), "c")
+    s.at(10, lambda t, a: seen.append((t, a)), "a")
+    s.at(30, lambda t, a: seen.append((t, a)), "d")
+    s.at(20, lambda t, a: seen.append((t, a)), "b")
+    s.run_until(100)
+    assert seen == [(10, "a"), (20, "b"), (30, "c"), (30, "d")]
+    assert s.now == 100
+
+
+def test_now_is_the_event_time_inside_a_callback_and_an_event_may_post_at_now():
+    s = Scheduler()
+    seen = []
+
+    def first(t, _):
+        assert s.now == t == 5
+        s.at(t, lambda tt, _: seen.append(("same", tt)))
+        s.after(3, lambda tt, _: seen.append(("later", tt)))
+
+    s.at(5, first)
+    s.run_until(7)
+    assert seen == [("same", 5)]
+    s.run_until(8)
+    assert seen == [("same", 5), ("later", 8)]
+
+
+def test_run_until_stops_at_its_end_inclusive():
+    s = Scheduler()
+    seen = []
+    s.at(10, lambda t, a: seen.append(t))
+    s.at(11, lambda t, a: seen.append(t))
+    s.run_until(10)
+    assert seen == [10] and s.now == 10
+    assert s.horizon() == 11
+
+
+def test_cancelled_events_do_not_run_and_past_events_are_refused():
+    s = Scheduler()
+    seen = []
+    h = s.at(10, lambda t, a: seen.append(t))
+    s.at(12, lambda t, a: seen.append(t))
+    s.cancel(h)
+    assert s.next_time() == 12
+    s.run_until(20)
+    assert seen == [12]
+    with pytest.raises(ValueError):
+        s.at(19, lambda t, a: None)
+
+
+def test_horizon_is_the_run_end_plus_one_when_nothing_is_pending():
+    s = Scheduler()
+    s.run_until(50)
+    assert s.horizon() == 51
