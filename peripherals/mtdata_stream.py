@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -47,9 +48,9 @@ _EULER = struct.Struct(">iii")
 _F = MTDATA_FRAME_LEN
 
 
-@dataclass(frozen=True, slots=True)
-class Frame:
-    """One valid MTData frame: offset = absolute byte offset of its preamble in the stream."""
+class Frame(NamedTuple):
+    """One valid MTData frame: offset = absolute byte offset of its preamble in the stream.
+    (A NamedTuple: a decoder makes up to a million of these a second.)"""
 
     offset: int
     roll_deg: float
@@ -250,6 +251,7 @@ class MTDataStreamDecoder:
     """
 
     name = "mtdata"
+    csv_columns = ("offset", "roll_deg", "pitch_deg", "yaw_deg")
 
     def __init__(self) -> None:
         self._buf = bytearray()
@@ -273,8 +275,13 @@ class MTDataStreamDecoder:
         self._done = True
         return frames
 
+    # buffers at least this long go through the vectorised pass (same decisions, see _run_fast)
+    fast_threshold = 1024
+
     def _run(self, final: bool) -> list[Frame]:
         buf = self._buf
+        if len(buf) >= self.fast_threshold:
+            return self._run_fast(final)
         out: list = []
         pos = self._sc.scan(buf, self._base, 0, len(buf), final, out, _valid_scalar(buf))
         del buf[:pos]
@@ -282,6 +289,52 @@ class MTDataStreamDecoder:
         self._frames += len(out)
         s = SCALE_1220
         return [Frame(o, r / s, p / s, y / s) for o, r, p, y in out]
+
+    def _run_fast(self, final: bool) -> list[Frame]:
+        """The scalar rules, with the frames found by the vector pass. Frames starting within
+        _LOOKAHEAD + 30 bytes of the end are left to a later call (unless final), so that
+        every overlap decision taken here has the bytes it needs, exactly like the scalar."""
+        raw = self._buf                          # no copy: the view `a` is dropped before the buffer shrinks
+        a = np.frombuffer(raw, dtype=np.uint8)
+        n = a.size
+        valid = _valid_positions(a)
+        acc = _greedy(valid, n, final)
+        if not final:
+            acc = acc[acc < n - (_LOOKAHEAD + 30)]
+        valid_at = _valid_scalar(raw)           # the scalar asks rarely: exact and cheap
+
+        sc = self._sc
+        out: list = []
+        pos = 0
+        stopped = False
+        if acc.size:
+            prev_end = np.concatenate(([0], acc[:-1] + _F))
+            for k in np.flatnonzero(acc > prev_end).tolist():   # only the gaps need the scalar
+                if k > 0:
+                    sc.blame_end = 0                 # an accepted frame precedes this gap
+                start = int(acc[k])
+                pos = sc.scan(raw, self._base, int(prev_end[k]), start, final, out, valid_at)
+                if pos < start:                      # the scalar needs more bytes: stop here
+                    acc = acc[:k]
+                    stopped = True
+                    break
+            if not stopped:
+                pos = int(acc[-1]) + _F
+                sc.blame_end = 0
+        if out:
+            raise AssertionError(f"scalar pass accepted frames the vector pass did not: {out[:3]}")
+        if not stopped and pos < n:
+            pos = sc.scan(raw, self._base, pos, n, final, out, valid_at)
+        frames: list = []
+        if acc.size:
+            codes = a[acc[:, None] + np.arange(4, 16)].copy().view(">i4").reshape(-1, 3) / SCALE_1220
+            frames = list(map(Frame._make, zip((acc + self._base).tolist(), *codes.T.tolist())))
+        frames += [Frame(o, r / SCALE_1220, p / SCALE_1220, y / SCALE_1220) for o, r, p, y in out]
+        del a, valid_at
+        del self._buf[:pos]
+        self._base += pos
+        self._frames += len(frames)
+        return frames
 
     @property
     def stats(self) -> dict:
@@ -301,8 +354,7 @@ class DecodedBuffer:
         return self.codes.astype(np.float64) / SCALE_1220
 
     def frames(self) -> list[Frame]:
-        d = self.degrees
-        return [Frame(int(o), float(r), float(p), float(y)) for o, (r, p, y) in zip(self.offsets, d)]
+        return list(map(Frame, self.offsets.tolist(), *self.degrees.T.tolist())) if self.offsets.size else []
 
 
 def _valid_positions(a: np.ndarray) -> np.ndarray:
@@ -322,7 +374,7 @@ def _valid_positions(a: np.ndarray) -> np.ndarray:
     return idx[ok].astype(np.int64)
 
 
-def _greedy(v: np.ndarray, n: int) -> np.ndarray:
+def _greedy(v: np.ndarray, n: int, final: bool = True) -> np.ndarray:
     """Accept valid starts left to right, skipping any inside an accepted frame and applying
     the overlap rule (_rival) exactly as the scalar scanner does; n = stream length."""
     if v.size < 2:
@@ -346,7 +398,7 @@ def _greedy(v: np.ndarray, n: int) -> np.ndarray:
         end = -1
         for m in range(i0, i1 + 1):          # isolated starts outside clusters are all accepted
             x = int(v[m])
-            if x < end or _rival(x, n, True, valid_at) is not None:
+            if x < end or _rival(x, n, final, valid_at) is not None:
                 keep[m] = False
                 continue
             end = x + _F

@@ -86,8 +86,16 @@ def _build(segments, damages):
     return data, intact
 
 
-def _stream(data: bytes, cuts: list[float]):
-    dec = MTDataStreamDecoder()
+class _Scalar(MTDataStreamDecoder):
+    fast_threshold = 10**12          # never the vector pass
+
+
+class _Vector(MTDataStreamDecoder):
+    fast_threshold = 0               # always the vector pass
+
+
+def _stream(data: bytes, cuts: list[float], cls=MTDataStreamDecoder):
+    dec = cls()
     frames = []
     points = sorted({int(c * len(data)) for c in cuts})
     last = 0
@@ -106,7 +114,9 @@ def _stream(data: bytes, cuts: list[float]):
 )
 def test_damaged_stream_keeps_every_intact_frame_and_accounts_for_every_byte(segments, damages, cuts):
     data, intact = _build(segments, damages)
-    frames, stats = _stream(data, cuts)
+    frames, stats = _stream(data, cuts, _Scalar)
+    # the streaming decoder's vector pass takes the same decisions, whatever the chunking
+    assert _stream(data, cuts, _Vector) == (frames, stats)
 
     found = {f.offset: f for f in frames}
     for off in intact.values():
@@ -131,6 +141,7 @@ def test_damaged_stream_keeps_every_intact_frame_and_accounts_for_every_byte(seg
 @settings(max_examples=100, deadline=None)
 @given(st.binary(max_size=300), st.lists(st.floats(0, 1), max_size=5))
 def test_random_bytes_never_raise_and_agree(data, cuts):
-    frames, stats = _stream(data, cuts)
+    frames, stats = _stream(data, cuts, _Scalar)
+    assert _stream(data, cuts, _Vector) == (frames, stats)
     assert 17 * stats["frames"] + sum(stats["discarded"].values()) == len(data)
     assert decode_buffer(data).frames() == frames

@@ -1,0 +1,145 @@
+"""`quadhil decode FILE.bin [--csv OUT.csv] [--json] [--stream mtdata|pc]`: decode a raw capture.
+
+A raw capture is the bytes of one serial line as `cat /dev/ttyUSB0 > FILE.bin` records them.
+Decoders come from a small registry (STREAMS: name -> "module:Class", imported only when
+used); every decoder has the same interface as peripherals.mtdata_stream.MTDataStreamDecoder:
+
+    dec.feed(chunk) -> list[Frame]   dec.finish() -> list[Frame]   dec.stats -> dict
+
+where each Frame has .offset (absolute byte offset of its first byte) and its fields, and stats
+holds frames, bytes, discarded {reason: count} and first_error_offset. A decoder class may name
+its CSV columns in `csv_columns` (else the Frame's dataclass fields are used). Adding a stream
+is one line in STREAMS; timestamped capture files (hil/capture.py) would add a reader in front
+of the same decoders.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import json
+import sys
+from pathlib import Path
+
+from quadhil.errors import InputError
+
+STREAMS: dict[str, str] = {
+    "mtdata": "peripherals.mtdata_stream:MTDataStreamDecoder",   # Xsens MTi-G MTData (17-byte Euler 12.20)
+    "pc": "firmware.pclink:PcLinkStreamDecoder",                  # the board's PC-link telemetry
+}
+CHUNK_BYTES = 1 << 20
+SUMMARY_KEYS = ("frames", "bytes", "discarded", "first_error_offset")
+
+
+def decoder_class(name: str):
+    """The decoder class registered as `name` (InputError if unknown or not built)."""
+    if name not in STREAMS:
+        raise InputError(f"unknown stream {name!r}; known: {', '.join(STREAMS)}", where="--stream")
+    module, cls = STREAMS[name].split(":")
+    try:
+        return getattr(importlib.import_module(module), cls)
+    except (ImportError, AttributeError):
+        raise InputError(f"the {name!r} decoder ({STREAMS[name]}) is not in this build", where="--stream") from None
+
+
+def _columns(dec_cls, frame) -> list[str]:
+    cols = getattr(dec_cls, "csv_columns", None)
+    if cols:
+        return list(cols)
+    if dataclasses.is_dataclass(frame):
+        return [f.name for f in dataclasses.fields(frame)]
+    return ["offset"]
+
+
+def _cell(v) -> str:
+    if isinstance(v, float):
+        return repr(v)           # shortest exact repr: a 12.20 angle prints exactly
+    if isinstance(v, (bytes, bytearray)):
+        return v.hex()
+    return str(v)
+
+
+def decode_file(path: str | Path, stream: str = "mtdata", on_frames=None) -> dict:
+    """Decode a raw capture file; calls on_frames(list) as frames come; returns the stats."""
+    path = Path(path)
+    dec = decoder_class(stream)()
+    try:
+        fh = path.open("rb")
+    except IsADirectoryError:
+        raise InputError("is a directory, expected a capture file", where=str(path)) from None
+    except OSError as exc:
+        raise InputError(f"cannot open: {exc.strerror}", where=str(path)) from None
+    with fh:
+        while True:
+            try:
+                chunk = fh.read(CHUNK_BYTES)
+            except OSError as exc:
+                raise InputError(f"cannot read: {exc.strerror}", where=str(path)) from None
+            if not chunk:
+                break
+            frames = dec.feed(chunk)
+            if on_frames and frames:
+                on_frames(frames)
+    frames = dec.finish()
+    if on_frames and frames:
+        on_frames(frames)
+    return dict(dec.stats)
+
+
+def decode_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(
+        prog="quadhil decode",
+        description="Decode a raw serial capture: one CSV row per valid frame, and a summary of "
+        "every byte (frames, and discarded bytes by reason).",
+    )
+    ap.add_argument("file", help="raw capture (e.g. made with: cat /dev/ttyUSB0 > FILE.bin)")
+    ap.add_argument("--csv", metavar="OUT.csv", help="write one row per valid frame (offset and fields)")
+    ap.add_argument("--json", action="store_true", help="print the summary as JSON on standard output")
+    ap.add_argument("--stream", default="mtdata", choices=sorted(STREAMS), help="what the line carries (default mtdata)")
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:       # argparse already printed its one-line usage error
+        return int(exc.code or 0)
+
+    dec_cls = decoder_class(args.stream)
+    out = None
+    if args.csv:
+        try:
+            out = open(args.csv, "w", newline="", encoding="utf-8")
+        except OSError as exc:
+            raise InputError(f"cannot write: {exc.strerror}", where=args.csv) from None
+    header_done = False
+
+    def write(frames) -> None:
+        nonlocal header_done
+        if out is None:
+            return
+        if not header_done:
+            cols = _columns(dec_cls, frames[0])
+            out.write(",".join(cols) + "\n")
+            write.cols = cols
+            header_done = True
+        cols = write.cols
+        out.write("".join(",".join(_cell(getattr(f, c)) for c in cols) + "\n" for f in frames))
+
+    try:
+        stats = decode_file(args.file, args.stream, write)
+        if out is not None and not header_done:
+            cols = getattr(dec_cls, "csv_columns", None) or ["offset"]
+            out.write(",".join(cols) + "\n")
+    finally:
+        if out is not None:
+            out.close()
+    summary = {k: stats.get(k) for k in SUMMARY_KEYS}
+    if args.json:
+        json.dump({"file": str(args.file), "stream": args.stream, **summary,
+                   **{k: v for k, v in stats.items() if k not in SUMMARY_KEYS and k != "pending"}},
+                  sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        bad = {k: v for k, v in stats["discarded"].items() if v}
+        print(f"{args.file}: {stats['frames']} frames in {stats['bytes']} bytes; discarded "
+              + (", ".join(f"{k} {v}" for k, v in bad.items()) if bad else "none")
+              + (f"; first error at byte {stats['first_error_offset']}" if stats.get("first_error_offset") is not None else ""))
+    return 0
