@@ -24,8 +24,8 @@ from quadhil.errors import InputError
 from quadhil.tables import read_flight_csv
 
 ROW_S = 0.01            # nominal row period (docs/flight-csv.md)
-LAG_ANGLE = 6           # rows: second-difference lag for roll/pitch/yaw (60 ms)
-LAG_HEIGHT = 12         # rows: for the height (120 ms; SONAR 70 ms, IR 40 ms samples)
+LAG_ANGLE = 12          # rows: second-difference lag for roll/pitch/yaw (120 ms)
+LAG_HEIGHT = 25         # rows: for the height (250 ms; SONAR 70 ms, IR 40 ms samples)
 SMOOTH = 4              # rows: half-window of the quadratic smoother for states (angles, rates)
 SETTLE_S = 0.5          # s dropped at the start: the rotor-speed reconstruction starts at steady state
 MIN_FLIGHT_S = 8.0      # s of usable rows needed to fit and hold out (5 folds of >= 1.6 s)

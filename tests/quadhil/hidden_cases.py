@@ -104,7 +104,7 @@ def draw_flight_effect(rng: np.random.Generator, cause: str) -> dict[str, float]
     if cause == "thrust_scale":
         return {"scale": float(rng.choice([-1, 1]) * rng.uniform(0.08, 0.2) + 1.0)}
     if cause == "rotational_damping":
-        return {"k_rot_nms": float(rng.uniform(4e-3, 1.2e-2))}
+        return {"k_rot_nms": float(rng.uniform(5e-3, 1.5e-2))}
     if cause == "motor_deadzone":
         return {"deadzone_v": float(rng.uniform(0.3, 1.2))}
     raise ValueError(cause)
@@ -127,8 +127,8 @@ def _references(rng: np.random.Generator, n: int):
     low = np.zeros(n, bool)
     i, high = 0, True
     while i < n:
-        dur = int(rng.uniform(2.0, 3.5) / ROW_S) if high else int(rng.uniform(1.8, 2.8) / ROW_S)
-        z_ref[i:i + dur] = rng.uniform(0.5, 1.2) if high else rng.uniform(0.10, 0.15)
+        dur = int(rng.uniform(1.5, 3.0) / ROW_S) if high else int(rng.uniform(2.5, 4.0) / ROW_S)
+        z_ref[i:i + dur] = rng.uniform(0.5, 1.2) if high else rng.uniform(0.09, 0.13)
         low[i:i + dur] = not high
         i += dur
         high = not high

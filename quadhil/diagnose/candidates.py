@@ -1,0 +1,319 @@
+"""The flight candidates of docs/effects.md, fitted and scored in acceleration space.
+
+For every candidate parameter value (a "lane") the model's accelerations are evaluated at the
+measured states with plant.batch.derivatives_batch (so the equations and the effect terms are
+exactly the plant's), triangle-filtered like the measured second differences (flight.py), and
+subtracted from the measurements. Each candidate is then one of three kinds:
+  linear     thrust_scale, com_offset, rotational_damping: the accelerations are linear in the
+             parameters at given rotor speeds, so two lanes give the exact residual for any
+             value and the fit is weighted linear least squares;
+  grid       ground_effect, battery_sag, motor_deadzone, weak_motor (per motor): lanes on a
+             grid, the training loss minimised by a parabola through the best three grid
+             values, the residual there interpolated quadratically between them;
+  discrete   imu_delay: whole rows of delay, the best training loss.
+Every fit only sees its training folds (scoring.heldout); docs/diagnose.md has the method.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from plant.batch import derivatives_batch
+from plant.params import Params
+from quadhil.diagnose import flight as fl
+from quadhil.diagnose import rotors, scoring
+
+CAUSES = ("none", "ground_effect", "imu_delay", "battery_sag", "com_offset", "weak_motor",
+          "thrust_scale", "rotational_damping", "motor_deadzone")
+GRID = {
+    "ground_effect": np.array([0, 0.04, 0.07, 0.10, 0.12, 0.14, 0.16, 0.18, 0.20, 0.22, 0.25, 0.28,
+                               0.32, 0.36, 0.40, 0.45, 0.50]),                # rotor_radius_m
+    "battery_sag": np.round(np.arange(0, 0.801, 0.05), 3),                      # ohm
+    "motor_deadzone": np.round(np.arange(0, 2.001, 0.1), 3),                    # V
+    "weak_motor": np.round(np.arange(0, 0.501, 0.05), 3),                       # loss
+    "imu_delay": np.arange(0, 9),                                               # rows
+}
+UNIT_STEP = {"thrust_scale": ("scale", 1.0, 0.1), "rotational_damping": ("k_rot_nms", 0.0, 0.01),
+             "com_offset_x": ("dx_m", 0.0, 0.01), "com_offset_y": ("dy_m", 0.0, 0.01)}
+
+
+@dataclass
+class Prepared:
+    """Everything the fits need: residuals of every lane, the rows they may use, the noise."""
+
+    residuals: dict[str, list[np.ndarray]]   # cause -> one (n, 4) residual per lane
+    valid: np.ndarray                        # (n,) rows usable by every lane
+    sigma: np.ndarray                        # (4,) noise floor per channel
+    channels_used: np.ndarray                # (4,) bool: channel has data
+    block: np.ndarray                        # (n,) block index, -1 outside valid
+    fold: np.ndarray
+    meas0: fl.Measured
+    rotor_speeds: np.ndarray                 # (n, 4) base-model rotor speeds, rad/s
+
+
+def model_acc(meas: fl.Measured, W: np.ndarray, volts: np.ndarray, vdd: np.ndarray, P: Params,
+              effects, raw: bool = False) -> np.ndarray:
+    """Model accelerations (Euler roll, pitch, yaw; vertical) at the measured states,
+    triangle-filtered as the measured second differences are."""
+    n = W.shape[0]
+    X = np.zeros((n, 16))
+    X[:, 2] = np.where(np.isfinite(meas.z), meas.z, 1.0)
+    X[:, 6:9] = np.nan_to_num(meas.ang)
+    X[:, 9:12] = np.nan_to_num(meas.body)
+    X[:, 12:16] = W
+    K = derivatives_batch(X, volts, P, effects, vdd_v=vdd, contact=False)
+    eul = fl.body_to_euler_acc(X[:, 6:9], np.nan_to_num(meas.rates_e), X[:, 9:12], K[:, 9:12])
+    out = np.empty((n, 4))
+    if raw:
+        out[:, :3], out[:, 3] = eul, K[:, 5]
+        return out
+    out[:, :3] = fl.triangle(eul, fl.LAG_ANGLE)
+    out[:, 3] = fl.triangle(K[:, 5], fl.LAG_HEIGHT)
+    return out
+
+
+HF_LAG = 6  # rows: the short lag at which the height residual is mostly sensor noise
+
+
+def noise_floor(flt: fl.Flight, meas: fl.Measured, raw_model_vert: np.ndarray) -> np.ndarray:
+    """Per-channel noise sigma of the measured accelerations, from the data alone.
+
+    Angles: the 4th difference of white noise has variance 70 sigma^2, and the attitude moves too
+    smoothly for it at 100 Hz; a lag-m second difference multiplies sigma by sqrt(6) / (m dt)^2.
+    Height: the samples are sparse and the motion is fast on their scale, so a per-sample noise
+    estimate is biased high. Instead the base-model residual at the short lag HF_LAG (where noise
+    is (LAG_HEIGHT / HF_LAG)^2 ~ 17x larger and any model error is the same) gives the noise at
+    that lag, and a fixed-seed Monte-Carlo of the same interpolation carries it to LAG_HEIGHT."""
+    raw = flt.angles_raw
+    d4 = np.diff(raw, 4, axis=0)
+    s_ang = 1.4826 * np.median(np.abs(d4 - np.median(d4, axis=0)), axis=0) / math.sqrt(70)
+    s_ang = np.maximum(s_ang, math.radians(2.0**-20))   # the 12.20 quantum, never below
+    sig = np.empty(4)
+    sig[:3] = s_ang * math.sqrt(6) / (fl.LAG_ANGLE * fl.ROW_S) ** 2
+    hz = fl.heights(flt, np.nan_to_num(meas.ang))
+    ok_long = np.isfinite(meas.acc[:, 3])
+    if hz.sample_t.size > 20 and ok_long.sum() > 50:
+        short = fl.second_difference(meas.z, HF_LAG) - fl.triangle(raw_model_vert, HF_LAG)
+        ok = ok_long & np.isfinite(short)
+        rms_short = 1.4826 * float(np.median(np.abs(short[ok] - np.median(short[ok]))))
+        rng = np.random.default_rng(12345)
+        a_s, a_l = [], []
+        for _ in range(3):
+            zn = np.interp(flt.t, hz.sample_t, rng.normal(0, 1, hz.sample_t.size) * hz.sample_sigma)
+            a_s.append(fl.second_difference(zn, HF_LAG)[ok])
+            a_l.append(fl.second_difference(zn, fl.LAG_HEIGHT)[ok])
+        ratio = float(np.sqrt(np.mean(np.concatenate(a_l) ** 2) / np.mean(np.concatenate(a_s) ** 2)))
+        sig[3] = rms_short * ratio
+    else:
+        sig[3] = 1.0
+    return sig
+
+
+def prepare(flt: fl.Flight, P: Params, progress: Callable[[str], None] | None = None) -> Prepared:
+    say = progress or (lambda s: None)
+    n = flt.n
+    volts = flt.codes * flt.vdd[:, None] / 255
+    meas = {0: fl.measure(flt, 0)}
+    say("rotor speeds from the codes (eq. 3.47), every motor-side lane")
+    gw, gd, gs = GRID["weak_motor"][1:], GRID["motor_deadzone"][1:], GRID["battery_sag"][1:]
+    loss = np.zeros((1 + 4 * gw.size + gd.size, 4))
+    for m in range(4):
+        loss[1 + m * gw.size: 1 + (m + 1) * gw.size, m] = gw
+    dz = np.zeros(loss.shape[0])
+    dz[1 + 4 * gw.size:] = gd
+    W_ric = rotors.reconstruct(flt.t, flt.codes, flt.vdd, P, loss=loss, deadzone_v=dz)
+    W_sag = rotors.reconstruct(flt.t, flt.codes, flt.vdd, P, r_int_ohm=gs)
+    W0 = W_ric[0]
+    say("model accelerations for every candidate lane")
+    res: dict[str, list[np.ndarray]] = {}
+    m0 = meas[0]
+
+    def resid(W, fx, mm=m0):
+        return mm.acc - model_acc(mm, W, volts, flt.vdd, P, fx)
+
+    res["none"] = [resid(W0, None)]
+    for key, (pk, neutral, step) in UNIT_STEP.items():
+        name = "com_offset" if key.startswith("com_offset") else key
+        fx = {name: ({"dx_m": 0.0, "dy_m": 0.0} | {pk: step}) if name == "com_offset" else {pk: neutral + step}}
+        res[key] = [resid(W0, fx)]
+    res["ground_effect"] = [res["none"][0]] + [resid(W0, {"ground_effect": {"rotor_radius_m": r}})
+                                               for r in GRID["ground_effect"][1:]]
+    for m in range(4):
+        res[f"weak_motor_{m + 1}"] = [res["none"][0]] + [
+            resid(W_ric[1 + m * gw.size + j], {"weak_motor": {"motor": m + 1, "loss": float(l)}})
+            for j, l in enumerate(gw)]
+    res["motor_deadzone"] = [res["none"][0]] + [resid(W_ric[1 + 4 * gw.size + j], None) for j in range(gd.size)]
+    res["battery_sag"] = [res["none"][0]] + [resid(W_sag[j], None) for j in range(gs.size)]
+    say("imu_delay lanes: the angles read 1..8 rows later")
+    res["imu_delay"] = [res["none"][0]]
+    for d in GRID["imu_delay"][1:]:
+        meas[int(d)] = fl.measure(flt, int(d))
+        res["imu_delay"].append(resid(W0, None, meas[int(d)]))
+    # rows every lane can use: the flight mask, after the rotor reconstruction has settled
+    valid = np.ones(n, bool)
+    valid &= flt.t - flt.t[0] >= fl.SETTLE_S
+    ang_ok = np.all(np.isfinite(m0.acc[:, :3]), axis=1)
+    for lanes in res.values():
+        for r in lanes:
+            ang_ok &= np.all(np.isfinite(r[:, :3]), axis=1)
+    valid &= ang_ok
+    # rows near the ground may be resting on it (contact is not in the acceleration model)
+    if np.isfinite(m0.z).any():
+        low = ~(np.nan_to_num(m0.z, nan=1.0) >= fl.GROUND_Z_M)
+        valid &= fl.window_all(~low, max(fl.LAG_HEIGHT, fl.LAG_ANGLE))
+    idle = np.mean(flt.codes, axis=1) < 20       # motors idle: on the ground, whatever heights say
+    valid &= fl.window_all(~idle, fl.LAG_ANGLE)
+    # gaps in time (a dropped row breaks the second differences)
+    gap = np.concatenate([[False], np.diff(flt.t) > 1.5 * fl.ROW_S])
+    valid &= fl.window_all(~gap, max(fl.LAG_HEIGHT, fl.LAG_ANGLE) + 1)
+    for lanes in res.values():
+        for r in lanes:
+            r[~valid] = np.nan
+    sigma = noise_floor(flt, m0, model_acc(m0, W0, volts, flt.vdd, P, None, raw=True)[:, 3])
+    used = np.array([np.isfinite(res["none"][0][:, c]).sum() > 50 for c in range(4)])
+    block = np.where(valid, ((flt.t - flt.t[0]) // fl.BLOCK_S).astype(np.int64), -1)
+    fold = scoring.interleaved_folds(block)
+    return Prepared(res, valid, sigma, used, block, fold, m0, W0)
+
+
+# ---- fitting ------------------------------------------------------------------------------
+
+def _weighted(r: np.ndarray, sigma: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """(n,) per-row sum of squared normalised residuals over the used channels (NaN -> 0)."""
+    z = r[:, used] / sigma[used]
+    return np.nansum(z * z, axis=1)
+
+
+class Linear:
+    """Residual linear in the parameters: r(theta) = r0 + sum_j S_j (theta_j - neutral_j)."""
+
+    def __init__(self, r0, lanes, keys, neutral, steps, sigma, used):
+        self.r0 = r0
+        self.S = [(r - r0) / s for r, s in zip(lanes, steps)]
+        self.keys, self.neutral = keys, neutral
+        self.sigma, self.used = sigma, used
+
+    def fit(self, rows: np.ndarray) -> dict[str, float]:
+        w = 1.0 / self.sigma[self.used] ** 2
+        y = np.nan_to_num(self.r0[rows][:, self.used])
+        cols = [np.nan_to_num(S[rows][:, self.used]) for S in self.S]
+        A = np.array([[np.sum(ci * cj * w) for cj in cols] for ci in cols])
+        b = np.array([-np.sum(ci * y * w) for ci in cols])
+        x = np.linalg.lstsq(A, b, rcond=None)[0]
+        return {k: float(n0 + xi) for k, n0, xi in zip(self.keys, self.neutral, x)}
+
+    def residual(self, p: dict[str, float]) -> np.ndarray:
+        r = self.r0.copy()
+        for S, k, n0 in zip(self.S, self.keys, self.neutral):
+            r = r + S * (p[k] - n0)
+        return r
+
+
+class Grid:
+    """A 1-D parameter on a grid of lanes; parabolic refinement between the best three."""
+
+    def __init__(self, key, values, lanes, sigma, used, lo=0.0):
+        self.key, self.values, self.lanes = key, np.asarray(values, float), lanes
+        self.L = np.stack([_weighted(r, sigma, used) for r in lanes])   # (G, n)
+        self.lo = lo
+
+    def _bracket(self, x: float) -> np.ndarray:
+        i = int(np.clip(np.searchsorted(self.values, x) - 1, 0, len(self.values) - 3))
+        j = np.arange(i, i + 3)
+        if abs(self.values[j[0]] - x) > abs(self.values[min(j[2] + 1, len(self.values) - 1)] - x) and j[2] + 1 < len(self.values):
+            j = j + 1
+        return j
+
+    def loss(self, rows: np.ndarray) -> tuple[float, float]:
+        """(best parameter, its training loss)."""
+        Lg = self.L[:, rows].sum(axis=1)
+        g = int(np.argmin(Lg))
+        j = np.clip(np.array([g - 1, g, g + 1]), 0, len(self.values) - 1)
+        if g == 0:
+            j = np.array([0, 1, 2])
+        elif g == len(self.values) - 1:
+            j = j - 1
+        x, y = self.values[j], Lg[j]
+        # the parabola through the three points (exact, no fit): y = a u^2 + b u + c, u = x - x1
+        u0, u2 = x[0] - x[1], x[2] - x[1]
+        s0, s2 = (y[0] - y[1]) / u0, (y[2] - y[1]) / u2
+        a = (s2 - s0) / (u2 - u0)
+        b = s0 - a * u0
+        if a > 0:
+            us = float(np.clip(-b / (2 * a), u0, u2))
+            xs, ls = x[1] + us, float(y[1] + b * us + a * us * us)
+        else:
+            xs, ls = float(self.values[g]), float(Lg[g])
+        if xs < self.lo:
+            xs, ls = self.lo, float(Lg[0])
+        return float(xs), ls
+
+    def fit(self, rows):
+        return {self.key: self.loss(rows)[0]}
+
+    def residual(self, p):
+        x = p[self.key]
+        j = self._bracket(x)
+        xs = self.values[j]
+        out = 0.0
+        for a in range(3):   # quadratic Lagrange interpolation between the three lanes
+            la = 1.0
+            for b_ in range(3):
+                if b_ != a:
+                    la *= (x - xs[b_]) / (xs[a] - xs[b_])
+            out = out + la * self.lanes[j[a]]
+        return out
+
+
+class Discrete:
+    """imu_delay: whole rows; the best training loss."""
+
+    def __init__(self, values, lanes, sigma, used):
+        self.values, self.lanes = values, lanes
+        self.L = np.stack([_weighted(r, sigma, used) for r in lanes])
+
+    def fit(self, rows):
+        g = int(np.argmin(self.L[:, rows].sum(axis=1)))
+        return {"delay_s": float(self.values[g]) * fl.ROW_S}
+
+    def residual(self, p):
+        return self.lanes[int(round(p["delay_s"] / fl.ROW_S))]
+
+    def profile(self) -> np.ndarray:
+        return self.L.sum(axis=1)
+
+
+class WeakMotor:
+    """Four grids, one per motor; the motor with the least training loss wins."""
+
+    def __init__(self, grids: list[Grid]):
+        self.grids = grids
+
+    def fit(self, rows):
+        best = min(range(4), key=lambda m: self.grids[m].loss(rows)[1])
+        return {"motor": float(best + 1), "loss": self.grids[best].loss(rows)[0]}
+
+    def residual(self, p):
+        return self.grids[int(p["motor"]) - 1].residual({"loss": p["loss"]})
+
+
+def models(prep: Prepared) -> dict[str, object]:
+    R, s, u = prep.residuals, prep.sigma, prep.channels_used
+    r0 = R["none"][0]
+    return {
+        "none": None,
+        "ground_effect": Grid("rotor_radius_m", GRID["ground_effect"], R["ground_effect"], s, u),
+        "imu_delay": Discrete(GRID["imu_delay"], R["imu_delay"], s, u),
+        "battery_sag": Grid("internal_resistance_ohm", GRID["battery_sag"], R["battery_sag"], s, u),
+        "com_offset": Linear(r0, [R["com_offset_x"][0], R["com_offset_y"][0]], ("dx_m", "dy_m"), (0.0, 0.0),
+                             (UNIT_STEP["com_offset_x"][2], UNIT_STEP["com_offset_y"][2]), s, u),
+        "weak_motor": WeakMotor([Grid("loss", GRID["weak_motor"], R[f"weak_motor_{m}"], s, u) for m in (1, 2, 3, 4)]),
+        "thrust_scale": Linear(r0, [R["thrust_scale"][0]], ("scale",), (1.0,), (UNIT_STEP["thrust_scale"][2],), s, u),
+        "rotational_damping": Linear(r0, [R["rotational_damping"][0]], ("k_rot_nms",), (0.0,),
+                                     (UNIT_STEP["rotational_damping"][2],), s, u),
+        "motor_deadzone": Grid("deadzone_v", GRID["motor_deadzone"], R["motor_deadzone"], s, u),
+    }

@@ -1,0 +1,99 @@
+"""Rotor speeds from the motor codes, as the base model (or an effect in the motor equation)
+would make them: thesis eq. 3.47 divided by J_TP,
+    w' = -A w - D_k w^2 + B v,   A = K_E K_M eta N^2 / (R J_TP), D_k = d_k / J_TP, B = K_M eta N / (R J_TP)
+with v = vdd * code / 255 held over each row (docs/flight-csv.md: a row's codes are in force
+from t_s to the next t_s).
+
+The flight CSV has no rotor speeds, so this is how the diagnosis knows the thrusts. Effects in
+the motor equation (weak_motor's drag term d_k = (1 - loss) d, battery_sag, motor_deadzone; exact
+definitions in docs/effects.md) act through this reconstruction, which is why it runs once per
+candidate parameter value ("lane"), all lanes at once.
+
+Why not plant.batch.advance_batch: one call per row costs ~1.2 ms of fixed overhead, 7 s for a
+60 s flight. With v constant over a row, eq. 3.47 is a Riccati equation with a closed-form
+solution, so a row costs a few array operations for every lane together. battery_sag couples
+the four rotors through VDD_eff(w), so its lanes take RK4 sub-steps instead. The tests hold this
+against plant.batch to 1e-6 rad/s (tests/quadhil/test_diagnose_rotors.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from plant.params import Params
+
+SAG_SUBSTEPS = 2  # RK4 steps per 10 ms row for battery_sag lanes (h = 5 ms, rotor pole ~22 s^-1)
+
+
+def motor_coeffs(P: Params) -> tuple[float, float, float]:
+    """A (1/s), D (1/rad) for the nominal drag d, B (rad s^-2 V^-1) of eq. 3.47 / J_TP."""
+    return (P.K_E * P.K_M * P.eta * P.N**2 / (P.R * P.J_TP), P.d / P.J_TP, P.K_M * P.eta * P.N / (P.R * P.J_TP))
+
+
+def steady_speed(P: Params, volts: np.ndarray, drag_scale: np.ndarray | float = 1.0) -> np.ndarray:
+    """The speed where eq. 3.47 balances: D w^2 + A w = B v (propeller side, rad/s)."""
+    a, d, b = motor_coeffs(P)
+    d = d * drag_scale
+    return (-a + np.sqrt(a * a + 4 * d * b * np.maximum(volts, 0))) / (2 * d)
+
+
+def _riccati_step(w0: np.ndarray, v: np.ndarray, a: float, d: np.ndarray, b: float, h: float) -> np.ndarray:
+    """Exact solution of w' = -a w - d w^2 + b v over h with v held (roots w+ >= 0 > w-)."""
+    s = np.sqrt(a * a + 4 * d * b * v)
+    wp = (-a + s) / (2 * d)
+    wm = (-a - s) / (2 * d)
+    rho = (w0 - wp) / (w0 - wm) * np.exp(-s * h)
+    return (wp - rho * wm) / (1 - rho)
+
+
+def reconstruct(t: np.ndarray, codes: np.ndarray, vdd: np.ndarray, P: Params, *,
+                loss: np.ndarray | None = None, deadzone_v: np.ndarray | None = None,
+                r_int_ohm: np.ndarray | None = None) -> np.ndarray:
+    """Rotor speeds at every row start, shape (G, n, 4), for G lanes of motor-side effect
+    parameters: loss (G, 4) drag factor loss per rotor (weak_motor), deadzone_v (G,), r_int_ohm
+    (G,) (battery_sag). Starts at the steady speed of the first row's codes."""
+    n = t.size
+    sizes = [x.shape[0] for x in (loss, deadzone_v, r_int_ohm) if x is not None]
+    g = sizes[0] if sizes else 1
+    loss = np.zeros((g, 4)) if loss is None else np.asarray(loss, float)
+    dz = np.zeros((g, 1)) if deadzone_v is None else np.asarray(deadzone_v, float).reshape(g, 1)
+    rint = np.zeros(g) if r_int_ohm is None else np.asarray(r_int_ohm, float)
+    a, d0, b = motor_coeffs(P)
+    d = d0 * (1.0 - loss)                               # (G, 4)
+    sag = rint > 0
+    sag_r = (rint / P.R)[:, None]                       # R_int / R of the battery_sag formula
+    ken = P.K_E * P.N
+    dts = np.diff(t, append=t[-1] + 0.01)
+    duty_all = codes / 255.0
+    w = steady_speed(P, np.maximum(codes[0] * vdd[0] / 255 - dz, 0), 1.0 - loss)
+    out = np.empty((g, n, 4))
+    ns = np.flatnonzero(~sag)
+    ys = np.flatnonzero(sag)
+    for k in range(n):
+        out[:, k] = w
+        duty = duty_all[k]
+        vk = vdd[k]
+        h = float(dts[k])
+        if ns.size:
+            v = np.maximum(duty * vk - dz[ns], 0.0)
+            w[ns] = _riccati_step(w[ns], v, a, d[ns], b, h)
+        if ys.size:
+            ws = w[ys]
+            dd, dzz, sr = d[ys], dz[ys], sag_r[ys]
+            den = 1.0 + sr * float(duty @ duty)
+            hh = h / SAG_SUBSTEPS
+
+            def f(x):
+                veff = (vk + sr * ken * (np.maximum(x, 0.0) @ duty)[:, None]) / den
+                v = np.maximum(duty * veff - dzz, 0.0)
+                xx = np.maximum(x, 0.0)
+                return -a * xx - dd * xx * xx + b * v
+
+            for _ in range(SAG_SUBSTEPS):
+                k1 = f(ws)
+                k2 = f(ws + 0.5 * hh * k1)
+                k3 = f(ws + 0.5 * hh * k2)
+                k4 = f(ws + hh * k3)
+                ws = np.maximum(ws + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4), 0.0)
+            w[ys] = ws
+    return out
