@@ -101,7 +101,8 @@ def _window(tab, t0, t1):
 def test_positive_roll_reference_rolls_right_side_down_and_drifts_right(default_run):
     tab = default_run[2]
     m = _window(tab, 10.5, 12.0)   # "roll +2 deg" (9-12 s)
-    assert np.mean(tab["roll_true_deg"][m]) == pytest.approx(2.0, abs=0.5)
+    assert np.mean(tab["roll_deg"][m]) == pytest.approx(2.0, abs=0.3)       # as the IMU sees it
+    assert np.mean(tab["roll_true_deg"][m]) == pytest.approx(2.0, abs=1.0)  # + the IMU's bias
     vy = np.gradient(tab["y_m"], tab["t_s"])
     assert np.mean(vy[_window(tab, 11.0, 12.0)]) < np.mean(vy[_window(tab, 7.0, 8.0)]) - 0.1
 
@@ -109,7 +110,8 @@ def test_positive_roll_reference_rolls_right_side_down_and_drifts_right(default_
 def test_positive_pitch_reference_noses_down_and_drifts_forward(default_run):
     tab = default_run[2]
     m = _window(tab, 22.5, 24.0)   # "pitch +2 deg" (21-24 s)
-    assert np.mean(tab["pitch_true_deg"][m]) == pytest.approx(2.0, abs=0.5)
+    assert np.mean(tab["pitch_deg"][m]) == pytest.approx(2.0, abs=0.3)
+    assert np.mean(tab["pitch_true_deg"][m]) == pytest.approx(2.0, abs=1.0)
     vx = np.gradient(tab["x_m"], tab["t_s"])
     assert np.mean(vx[_window(tab, 23.0, 24.0)]) > np.mean(vx[_window(tab, 19.5, 20.5)]) + 0.1
 
