@@ -42,11 +42,22 @@ MOTOR_PWM_CC = 7            # TIM6..9 prescaler: 32 MHz / 8 = 4 MHz
 MOTOR_PWM_OCBR = 254        # period 255 ticks: duty = OCAR / 255 = code / 255 (thesis eq. 6.56)
 
 
+def _pclink():
+    try:
+        from firmware import pclink
+    except ImportError:          # a build without the PC link: no telemetry, the PC phase is empty
+        return None
+    return pclink
+
+
 class Board:
     def __init__(self, mclk_hz: int = DEFAULT_MCLK_HZ, controller: Controller | None = None,
-                 config: TaskConfig | None = None, *, imu_baud: int = 115_200, pc_baud: int = 115_200,
+                 config: TaskConfig | None = None, *, imu_baud: int = 115_200, pc_baud: int | None = None,
                  eic_latency_cycles: int = 40, trace_bytes: bool = False, i2c_hz: int = 100_000,
                  start_firmware: bool = True) -> None:
+        pclink = _pclink()
+        if pc_baud is None:      # the PC link's own choice (firmware/pclink.py: 500 kbaud, BR = 4)
+            pc_baud = getattr(pclink, "PC_BAUD", 115_200) if pclink is not None else 115_200
         self.tb = TimeBase(mclk_hz)
         self.sched = Scheduler()
         self.trace = Trace(mclk_hz, bytes=trace_bytes)
@@ -71,6 +82,8 @@ class Board:
             self.tim[name].setup_pwm(MOTOR_PWM_CC, MOTOR_PWM_OCBR)
         self.oc_alarms: list = [None, None, None, None]
         self.firmware = FlightFirmware(self, controller, config)
+        if pclink is not None:
+            self.firmware.pc_link = pclink.PcLink()
         self.i2c.cycle_of = self._cycle_of
         self.adc.cycle_of = self._cycle_of
         if start_firmware:       # False: the blocks alone, for a test or a tool driving them directly

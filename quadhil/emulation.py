@@ -215,8 +215,6 @@ class Emulation:
         self.params = P = params if params is not None else load_params()
         self.effects = fx = effects if effects is not None else Effects()
         self.seed = seed
-        if pc_baud is None:
-            pc_baud = _pclink_baud()
         self.board = b = Board(mclk_hz, controller, config, pc_baud=pc_baud, trace_bytes=trace_bytes)
         tb = b.tb
         self.tb = tb
@@ -255,7 +253,6 @@ class Emulation:
         if references is not None:
             b.firmware.references = _callable(references, "at")
         self.power_boards = _attach_power_boards(b, P, self.plant, rng[4:8], tb)
-        b.firmware.pc_link = _make_pclink(b)
         b.firmware.on_pwm = self._on_pwm
         b.firmware.on_cycle = self._on_cycle
         self._pwm_hist: deque[tuple[int, tuple]] = deque([(0, (0, 0, 0, 0))], maxlen=16)
@@ -404,22 +401,6 @@ def _callable(obj, method: str):
     if callable(obj):
         return obj
     raise InputError(f"{type(obj).__name__} is neither callable nor has .{method}()")
-
-
-def _pclink_baud() -> int:
-    try:
-        from firmware import pclink
-    except ImportError:
-        return 115_200
-    return int(getattr(pclink, "PC_BAUD", getattr(pclink, "BAUD", 115_200)))
-
-
-def _make_pclink(board):
-    try:
-        from firmware.pclink_task import PcLinkTask
-    except ImportError:
-        return None
-    return PcLinkTask(board)
 
 
 def _make_rc(sticks, rng, tb, loss):

@@ -155,6 +155,11 @@ class Eic:
         self._busy.append((start, exit_))
         return entry, exit_
 
+    def account(self, t: int, cycles: int) -> None:
+        """CPU time of a short low-priority ISR booked for thread-time accounting only (the
+        UART TX refill), without entering the nesting model: it may lie in the future."""
+        self._busy.append((t, t + self.latency_cycles + cycles))
+
     def busy_between(self, a: int, b: int) -> int:
         """CPU cycles spent in ISRs (latency included) within [a, b). Callers (the thread-level
         tasks) ask with non-decreasing `a`; intervals that ended before it are forgotten."""

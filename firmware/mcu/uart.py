@@ -276,19 +276,21 @@ class Uart:
         dev = self.device
         taps = self.taps
         trace = self.trace if (self.trace is not None and self.trace.bytes) else None
-        tk = start
-        for k, b in enumerate(data):
-            tk += bc
-            log.tx_t.append(tk)
-            if dev is not None:
-                dev.rx(tk, b)
-            if taps:
+        n = len(data)
+        tk = start + n * bc
+        log.tx_t.extend(range(start + bc, tk + 1, bc))
+        # the TX half-empty ISR refills the FIFO every 8 bytes: CPU time taken from the thread
+        for k in range(7, n - 1, 8):
+            self.eic.account(start + (k + 1) * bc, self.tx_isr_cycles)
+        if dev is not None or taps or trace is not None:
+            for k, b in enumerate(data):
+                tb = start + (k + 1) * bc
+                if dev is not None:
+                    dev.rx(tb, b)
                 for tap in taps:
-                    tap(tk, self.name, "tx", b)
-            if trace is not None:
-                trace.add(tk, "uart_tx", -1, (self.index << 8) | b)
-            if k % 8 == 7 and k + 1 < len(data):
-                self.eic.irq(tk, self.irq_channel, self.tx_isr_cycles)
+                    tap(tb, self.name, "tx", b)
+                if trace is not None:
+                    trace.add(tb, "uart_tx", -1, (self.index << 8) | b)
         log.tx_bytes.extend(data)
         self.tx_count += len(data)
         self.tx_busy_until = tk

@@ -31,7 +31,7 @@ def test_rx_byte_time_at_115200_is_86_8_us_read_off_the_trace():
 
 
 def test_mcu_tx_byte_time_comes_from_the_divisor():
-    b = Board(trace_bytes=True)
+    b = Board(trace_bytes=True, pc_baud=115200, start_firmware=False)
     u = b.uart["UART1"]
     assert u.regs.read("BR") == 17                      # round(32e6 / (16 * 115200))
     assert u.baud == pytest.approx(117647.06, abs=0.01)  # +2.1 % from the nominal 115200
@@ -42,8 +42,14 @@ def test_mcu_tx_byte_time_comes_from_the_divisor():
     assert u.log.tx_bytes == bytearray(b"\x01\x02\x03\x04")
 
 
+def test_pc_link_runs_at_500_kbaud_with_an_exact_divisor():
+    b = Board(start_firmware=False)
+    u = b.uart["UART1"]
+    assert u.regs.read("BR") == 4 and u.baud == 500_000 and u.byte_cycles == 640   # 20 us a byte
+
+
 def test_a_second_write_queues_behind_the_first():
-    b = Board()
+    b = Board(start_firmware=False)
     u = b.uart["UART1"]
     t1 = u.write(0, b"ab")
     t2 = u.write(100, b"c")
