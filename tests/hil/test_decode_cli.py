@@ -1,0 +1,86 @@
+"""`quadhil decode`: CSV rows, JSON summary, and one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+
+from peripherals.xsens_protocol import build_message, build_mtdata
+from quadhil.cli import main
+
+
+def _capture(tmp_path):
+    angles = [(0.5 * k, -0.25 * k, -179.5 + 3 * k) for k in range(50)]
+    bad = bytearray(build_mtdata(1, 2, 3))
+    bad[9] ^= 0x10
+    data = b"\x13\x37" + b"".join(build_mtdata(*a) for a in angles[:20]) + bytes(bad) \
+        + build_message(0x31) + b"".join(build_mtdata(*a) for a in angles[20:]) + b"\xfa\xff\x32"
+    p = tmp_path / "imu.bin"
+    p.write_bytes(data)
+    return p, data, angles
+
+
+def test_csv_has_one_exact_row_per_frame_with_offsets(tmp_path, capsys):
+    p, data, angles = _capture(tmp_path)
+    out = tmp_path / "frames.csv"
+    assert main(["decode", str(p), "--csv", str(out)]) == 0
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == 50
+    assert list(rows[0]) == ["offset", "roll_deg", "pitch_deg", "yaw_deg"]
+    for row, a in zip(rows, angles):
+        off = int(row["offset"])
+        assert data[off:off + 4] == b"\xfa\xff\x32\x0c"
+        assert (float(row["roll_deg"]), float(row["pitch_deg"]), float(row["yaw_deg"])) == a
+    assert int(rows[0]["offset"]) == 2 and int(rows[20]["offset"]) == 2 + 20 * 17 + 17 + 5
+    assert "50 frames" in capsys.readouterr().out
+
+
+def test_json_summary_accounts_for_every_byte(tmp_path, capsys):
+    p, data, _ = _capture(tmp_path)
+    assert main(["decode", str(p), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["frames"] == 50 and s["bytes"] == len(data)
+    assert s["discarded"]["junk"] == 2 and s["discarded"]["bad_checksum"] == 17
+    assert s["discarded"]["truncated"] == 3 and s["discarded"]["other_message"] == 5
+    assert s["first_error_offset"] == 0
+    assert 17 * s["frames"] + sum(s["discarded"].values()) == len(data)
+
+
+def test_large_capture_matches_the_vector_decoder(tmp_path, capsys):
+    from peripherals.mtdata_stream import decode_buffer
+
+    rng = np.random.default_rng(0)
+    parts = []
+    for k in range(30000):
+        parts.append(build_mtdata(*rng.uniform(-90, 90, 3)))
+        if k % 997 == 0:
+            parts.append(rng.bytes(int(rng.integers(1, 30))))
+    data = b"".join(parts)
+    p = tmp_path / "long.bin"
+    p.write_bytes(data)
+    assert main(["decode", str(p), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    ref = decode_buffer(data).stats
+    assert s["frames"] == ref["frames"] and s["discarded"] == ref["discarded"]
+
+
+def test_empty_capture_gives_a_header_only_csv(tmp_path):
+    p = tmp_path / "empty.bin"
+    p.write_bytes(b"")
+    out = tmp_path / "o.csv"
+    assert main(["decode", str(p), "--csv", str(out)]) == 0
+    assert out.read_text() == "offset,roll_deg,pitch_deg,yaw_deg\n"
+
+
+def test_errors_are_one_line_and_exit_2(tmp_path, capsys):
+    assert main(["decode", str(tmp_path / "missing.bin")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "missing.bin" in err and "cannot open" in err
+    assert main(["decode", str(tmp_path)]) == 2
+    assert "directory" in capsys.readouterr().err
+    p, _, _ = _capture(tmp_path)
+    assert main(["decode", str(p), "--csv", str(tmp_path / "no" / "such" / "dir.csv")]) == 2
+    assert "cannot write" in capsys.readouterr().err
+    assert main(["decode", str(p), "--stream", "nonsense"]) == 2
