@@ -224,7 +224,26 @@ def make_stepper(P: Params, fx: Effects = NO_EFFECTS) -> Callable[..., list]:
             k4 = f(s, k3, h, v1, v2, v3, v4, vdd, fx_n, fy_n, fz_n, tx, ty, tz)
             touchdown = True
         h6 = h / 6.0
-        out = [a + h6 * (x1 + 2.0 * x2 + 2.0 * x3 + x4) for a, x1, x2, x3, x4 in zip(s, k1, k2, k3, k4)]
+        # s + h/6 (k1 + 2 k2 + 2 k3 + k4), written out: twice as fast as a zip comprehension,
+        # and summed in the order plant.batch uses
+        out = [
+            s[0] + h6 * (2.0 * (k2[0] + k3[0]) + k1[0] + k4[0]),
+            s[1] + h6 * (2.0 * (k2[1] + k3[1]) + k1[1] + k4[1]),
+            s[2] + h6 * (2.0 * (k2[2] + k3[2]) + k1[2] + k4[2]),
+            s[3] + h6 * (2.0 * (k2[3] + k3[3]) + k1[3] + k4[3]),
+            s[4] + h6 * (2.0 * (k2[4] + k3[4]) + k1[4] + k4[4]),
+            s[5] + h6 * (2.0 * (k2[5] + k3[5]) + k1[5] + k4[5]),
+            s[6] + h6 * (2.0 * (k2[6] + k3[6]) + k1[6] + k4[6]),
+            s[7] + h6 * (2.0 * (k2[7] + k3[7]) + k1[7] + k4[7]),
+            s[8] + h6 * (2.0 * (k2[8] + k3[8]) + k1[8] + k4[8]),
+            s[9] + h6 * (2.0 * (k2[9] + k3[9]) + k1[9] + k4[9]),
+            s[10] + h6 * (2.0 * (k2[10] + k3[10]) + k1[10] + k4[10]),
+            s[11] + h6 * (2.0 * (k2[11] + k3[11]) + k1[11] + k4[11]),
+            s[12] + h6 * (2.0 * (k2[12] + k3[12]) + k1[12] + k4[12]),
+            s[13] + h6 * (2.0 * (k2[13] + k3[13]) + k1[13] + k4[13]),
+            s[14] + h6 * (2.0 * (k2[14] + k3[14]) + k1[14] + k4[14]),
+            s[15] + h6 * (2.0 * (k2[15] + k3[15]) + k1[15] + k4[15]),
+        ]
         if touchdown and out[2] < 0.0:
             out[2] = out[3] = out[4] = out[5] = out[9] = out[10] = out[11] = 0.0
         for i in (12, 13, 14, 15):

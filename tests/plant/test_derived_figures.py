@@ -37,3 +37,8 @@ def test_hover_voltage_is_the_steady_state_of_the_motor_equation(P, D):
     assert D["hover_code"] == pytest.approx(v / P.VDD * 255, rel=1e-12)
     assert D["motor_speed_hover_rad_s"] == pytest.approx(P.N * w)
     assert math.isclose(D["hover_current_a"], (v - P.K_E * P.N * w) / P.R)
+
+
+def test_total_rotational_inertia_is_consistent_with_eq_3_48(P):
+    # J_TP = J_P + eta N^2 J_M (eq. 3.48): 72.2e-6 + 0.9 * 5.6^2 * 1.1e-6 = 103.3e-6 ~ 104e-6
+    assert P.J_P + P.eta * P.N**2 * P.J_M == pytest.approx(P.J_TP, rel=0.01)
