@@ -1,0 +1,69 @@
+"""Overruns and missed IMU frames are detected and counted, never hidden."""
+
+import numpy as np
+
+from firmware.board import Board
+from firmware.controller import ST_ERROR, ST_NEW, ST_NONE
+from firmware.tasks import TaskConfig
+from peripherals.xsens_mtig import MTiG
+from tests.firmware._devices import ConstTruth, ScriptedUart, mtdata_schedule
+
+MCLK = 32_000_000
+MS = MCLK // 1000
+T_BYTE = round(10 * MCLK / 115200)
+
+
+def records(b):
+    out = []
+    b.firmware.on_cycle = out.append
+    return out
+
+
+def test_missing_frames_are_counted_and_the_watchdog_keeps_the_cycle_at_10_ms():
+    starts = [MS + k * 10 * MS for k in (0, 1, 2, 5, 6)]          # frames 3 and 4 never come
+    b = Board()
+    b.attach_imu(ScriptedUart(mtdata_schedule(starts, T_BYTE, 8 * MS)))
+    recs = records(b)
+    b.run_until(80 * MS)
+    c = b.counters()
+    assert c["imu_missed_frames"] == 2
+    assert c["imu_timeouts"] == 3                  # 2 in the gap, 1 after the last frame (t = 76 ms)
+    status = [r.imu_status for r in recs]
+    assert status[:6] == [ST_NEW, ST_NEW, ST_NEW, ST_NONE, ST_NONE, ST_NEW]
+    # the watchdog runs the silent cycles 15 ms after the last preamble, then every 10 ms
+    wd = b.trace.times("imu_timeout")
+    t_pre2 = starts[2] + T_BYTE
+    assert wd[:2] == [t_pre2 + 15 * MS, t_pre2 + 25 * MS]
+    assert [t for t, e, c, v in b.trace if e == "imu_missed"] == [starts[3]]
+
+
+def test_a_bad_checksum_is_an_imu_error_of_that_cycle():
+    starts = [MS + k * 10 * MS for k in range(4)]
+    b = Board()
+    b.attach_imu(ScriptedUart(mtdata_schedule(starts, T_BYTE, 8 * MS, corrupt={1})))
+    recs = records(b)
+    b.run_until(50 * MS)
+    assert [r.imu_status for r in recs[:4]] == [ST_NEW, ST_ERROR, ST_NEW, ST_NEW]
+    assert b.counters()["imu_bad_frames"] == 1
+
+
+def test_a_control_law_slower_than_the_cycle_is_counted_as_overruns_and_missed_frames():
+    b = Board(config=TaskConfig(ctrl_cost_ms=14.0))
+    b.attach_imu(MTiG(ConstTruth(), np.random.default_rng(0), phase_s=0.001))
+    recs = records(b)
+    b.run_until(MCLK // 4)
+    c = b.counters()
+    assert c["overrun_ctrl"] >= 15
+    assert c["overrun_cycle"] >= 15
+    assert c["imu_missed_frames"] >= 5                 # waiting cycles replaced by newer frames
+    assert any(r.late for r in recs)
+    overruns = [v for t, e, k, v in b.trace if e == "overrun"]
+    assert overruns.count(1) == c["overrun_ctrl"] and overruns.count(3) == c["overrun_cycle"]
+
+
+def test_nominal_costs_give_no_overrun():
+    b = Board()
+    b.attach_imu(MTiG(ConstTruth(), np.random.default_rng(0), phase_s=0.001))
+    b.run_until(MCLK // 4)
+    c = b.counters()
+    assert (c["overrun_acq"], c["overrun_ctrl"], c["overrun_pc"], c["overrun_cycle"], c["imu_missed_frames"]) == (0,) * 5

@@ -1,0 +1,92 @@
+"""The ch. 9.3 main cycle read off the trace: IMU frame start -> new PWM codes ~12 ms, -> last
+telemetry byte, cycle period 10 ms, phases pipelined, the SONAR read on I2C every 70 ms."""
+
+import numpy as np
+import pytest
+
+from firmware.board import Board
+from peripherals.srf08 import SRF08
+from peripherals.xsens_mtig import MTiG
+from tests.firmware._devices import ConstTruth
+
+MCLK = 32_000_000
+MS = MCLK // 1000
+
+
+@pytest.fixture(scope="module")
+def run():
+    b = Board()
+    truth = ConstTruth(z=0.4)
+    b.attach_imu(MTiG(truth, np.random.default_rng(1), phase_s=0.001))
+    b.attach_sonar(SRF08(truth, np.random.default_rng(2)))
+    b.run_until(MCLK // 2)            # 0.5 s: 50 cycles
+    return b
+
+
+def per_cycle(b, event):
+    return b.trace.by_cycle(event)
+
+
+def test_cycle_period_is_10_ms_between_frame_starts(run):
+    fs = per_cycle(run, "imu_frame_start")
+    ks = sorted(fs)
+    assert len(ks) >= 49
+    assert set(np.diff([fs[k] for k in ks]).tolist()) == {10 * MS}
+    assert fs[ks[0]] == 1 * MS                      # the MTi-G's first preamble starts at its 1 ms phase
+
+
+def test_frame_start_to_new_pwm_codes_is_about_12_ms(run):
+    fs, pa, ce = per_cycle(run, "imu_frame_start"), per_cycle(run, "pwm_applied"), per_cycle(run, "ctrl_end")
+    lat = [(pa[k] - fs[k]) / MS for k in sorted(pa) if k in fs]
+    assert len(lat) >= 45
+    # 8 ms of frame + RX ISR + 4 ms control + ISR time stolen + wait for the PWM period start (<= 63.75 us)
+    assert all(12.0 < x < 12.0 + 0.2 for x in lat), lat
+    period = run.pwm_period_cycles()
+    assert all(0 <= pa[k] - ce[k] < period for k in pa)
+
+
+def test_frame_start_to_complete_telemetry_frame(run):
+    from firmware import pclink
+
+    fs, ce, pe = per_cycle(run, "imu_frame_start"), per_cycle(run, "ctrl_end"), per_cycle(run, "pc_end")
+    byte = run.uart["UART1"].byte_cycles
+    prep = run.firmware.pc_prep
+    for k in sorted(pe)[2:]:
+        n = [v for t, e, c, v in run.trace if e == "pc_end" and c == k][0]
+        assert n >= pclink.TELEMETRY_FRAME_LEN
+        assert pe[k] - ce[k] == prep + n * byte          # bytes back to back at the PC UART's rate
+        assert 15.0 < (pe[k] - fs[k]) / MS < 17.5
+
+
+def test_phases_are_pipelined_with_the_next_acquisition(run):
+    fs, cs, pe = per_cycle(run, "imu_frame_start"), per_cycle(run, "ctrl_start"), per_cycle(run, "pc_end")
+    for k in sorted(pe)[1:-2]:
+        assert fs[k] < fs[k + 1] < pe[k]                 # cycle k's PC phase overlaps acquisition k+1
+        assert cs[k] < fs[k + 1] < cs[k + 1]
+        assert pe[k] < cs[k + 2]
+
+
+def test_acquisition_ends_with_the_frame_and_control_lasts_4_ms_plus_isr_time(run):
+    acq = [v for t, e, c, v in run.trace if e == "acq_end"]
+    ctrl = [v for t, e, c, v in run.trace if e == "ctrl_end"]
+    assert all(7.9 * MS < v < 8.3 * MS for v in acq)
+    assert all(4 * MS <= v < 4.1 * MS for v in ctrl)
+    assert any(v > 4 * MS for v in ctrl)                 # the IMU RX ISRs do steal time
+    c = run.counters()
+    assert c["overrun_acq"] == c["overrun_ctrl"] == c["overrun_pc"] == c["overrun_cycle"] == 0
+
+
+def test_sonar_is_read_every_7_cycles_and_a_read_transaction_lasts_48_scl_periods(run):
+    starts = [(t, c) for t, e, c, v in run.trace if e == "i2c_start"]
+    ends = [t for t, e, c, v in run.trace if e == "i2c_end"]
+    cycles = sorted({c for _, c in starts})
+    assert cycles[:4] == [0, 7, 14, 21]
+    T = run.i2c.scl_period
+    gap = run.eic.latency_cycles + run.i2c.isr_cycles
+    durs = [e - s for (s, _), e in zip(starts, ends)]
+    # cycle 0: only the ranging command (S addr reg cmd P = 29 T, 4 gaps); later: read (48 T,
+    # 7 gaps) then the next command
+    assert durs[0] == 29 * T + 4 * gap
+    assert durs[1] == 48 * T + 7 * gap
+    assert durs[1] * 1e6 / MCLK == pytest.approx(521.6, abs=0.1)
+    assert run.counters()["sonar_nacks"] == 0
