@@ -442,6 +442,7 @@ class Window:
 
 
 AXIS_REF = {"roll": "roll_deg", "pitch": "pitch_deg", "yaw": "yaw_rate_dps", "height": "height_m"}
+AXIS_STICK = {"roll": "stick_roll", "pitch": "stick_pitch", "yaw": "stick_yaw", "height": "stick_throttle"}
 
 
 def windows(scenario: Scenario, duration_s: float | None = None) -> list[Window]:
@@ -452,17 +453,20 @@ def windows(scenario: Scenario, duration_s: float | None = None) -> list[Window]
     non-zero rate). The window starts settle_s after the segment start when that axis's task or
     its rate of change stepped there (a reference step or the start of a ramp), or when the
     segment is the first one or follows a transient (take-off), else at the segment start; it ends at the segment end (or at duration_s when the run is cut short).
-    Stick scenarios have no references to derive windows from: their windows come from the
-    references the firmware decoded (summary.py) and this returns [].
+    Stick scenarios are classified the same way from their sticks (the roll stick for roll, the
+    yaw stick for yaw, the throttle for height): the firmware maps each stick linearly onto its
+    reference, so a held stick is a held reference. Their `ref` is then the stick position;
+    summary.py replaces it with the reference the firmware decoded.
     """
-    if scenario.input != "references":
-        return []
+    sticks = scenario.input == "sticks"
     end_all = scenario.duration_s if duration_s is None else duration_s
     out: list[Window] = []
     prev: Segment | None = None
     for k, seg in enumerate(scenario.segments):
         for axis, key in AXIS_REF.items():
-            a, b = seg.refs[key]
+            table = seg.sticks if sticks else seg.refs
+            key = AXIS_STICK[axis] if sticks else key
+            a, b = table[key]
             if axis == "yaw":
                 tracking = not (a == 0.0 and b == 0.0)
             else:
@@ -470,7 +474,7 @@ def windows(scenario: Scenario, duration_s: float | None = None) -> list[Window]
             if prev is None or prev.transient:
                 stepped = True  # the start of the flight, or just off the ground: all settling
             else:
-                pa, pb = prev.refs[key]
+                pa, pb = (prev.sticks if sticks else prev.refs)[key]
                 prev_rate = (pb - pa) / prev.duration_s
                 rate = (b - a) / seg.duration_s
                 stepped = a != pb or not math.isclose(rate, prev_rate, abs_tol=1e-12)

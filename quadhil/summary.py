@@ -201,14 +201,24 @@ def windows_from_references(flight: Mapping[str, np.ndarray], settle_s: float = 
     return out
 
 
-def measured_windows(flight: Mapping[str, np.ndarray], scenario: Scenario) -> list[Window]:
-    """The windows the figures are taken over: the scenario's segments for a references
-    scenario, the recorded references for a stick scenario (docs/run-output.md)."""
+def measured_windows(flight: Mapping[str, np.ndarray], scenario: Scenario | None) -> list[Window]:
+    """The windows the figures are taken over (docs/run-output.md): the scenario's segments
+    (for a stick scenario, classified by its sticks, with the references the firmware decoded);
+    without a scenario (a flight CSV from elsewhere), the stretches of held recorded references."""
     t = np.asarray(flight["t_s"], dtype=np.float64)
-    if scenario.input == "references":
-        return windows(scenario, duration_s=float(t[-1]) + 0.01 if t.size else 0.0)
-    settle = scenario.segments[0].settle_s if scenario.segments else 1.5
-    return windows_from_references(flight, settle_s=settle)
+    if scenario is None:
+        return windows_from_references(flight)
+    wins = windows(scenario, duration_s=float(t[-1]) + 0.01 if t.size else 0.0)
+    if scenario.input == "sticks":
+        # the window's reference is what the firmware decoded from the held stick
+        cols = {"roll": "ref_roll_deg", "pitch": "ref_pitch_deg", "yaw": "ref_yaw_rate_dps", "height": "ref_height_m"}
+        out = []
+        for w in wins:
+            m = _mask(t, w)
+            ref = float(np.mean(flight[cols[w.axis]][m])) if m.any() else w.ref
+            out.append(Window(w.segment, w.label, w.axis, w.kind, w.t0_s, w.t1_s, ref))
+        wins = out
+    return wins
 
 
 def summarize(

@@ -130,3 +130,16 @@ def test_cli_reports_a_bad_scenario_in_one_line_with_exit_2(tmp_path, capsys):
     assert len(err) == 1 and f"{p} line 11" in err[0] and "duration_s" in err[0]
     assert main(["run", "no-such-scenario"]) == 2
     assert "unknown scenario" in capsys.readouterr().err
+
+
+def test_stick_scenarios_are_windowed_by_their_sticks():
+    sc = load_scenario("sticks-hover")
+    assert sc.input == "sticks"
+    assert sc.sticks_at(0.2)[4] == -1.0 and sc.sticks_at(1.0)[4] == 1.0    # mode switch off, then on
+    assert sc.sticks_at(3.5)[0] == pytest.approx(-0.5)                      # half-way up the throttle ramp
+    w = {(x.label, x.axis): x for x in windows(sc)}
+    assert w[("roll right stick (2 deg)", "roll")].kind == "static"
+    assert w[("roll right stick (2 deg)", "roll")].t0_s == pytest.approx(sc.segments[4].t0_s + 1.5)
+    assert w[("yaw stick (15 deg/s)", "yaw")].kind == "tracking"
+    assert w[("yaw released", "yaw")].kind == "static"
+    assert not any(seg.transient and (seg.label, "roll") in w for seg in sc.segments)
