@@ -1,0 +1,28 @@
+"""The default gains have the margins docs/controller.md claims, by the loop model of gains.py."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from firmware.control.gains import loop_margins, margins
+
+
+def test_margin_tool_on_a_loop_with_a_known_answer():
+    # L = KD s / s^2 = 1/s: crossover 1 rad/s, 90 deg; a delay T takes T rad off at 1 rad/s
+    m = margins(0.0, 0.0, 1.0, 0.0, delay_s=0.0, a=1e9)
+    assert m["crossover_rad_s"] == pytest.approx(1.0, rel=1e-3)
+    assert m["phase_margin_deg"] == pytest.approx(90.0, abs=0.1)
+    m = margins(0.0, 0.0, 1.0, 0.0, delay_s=0.2, a=1e9)
+    assert m["phase_margin_deg"] == pytest.approx(90.0 - math.degrees(0.2), abs=0.1)
+    # the phase reaches -180 deg at w = (pi/2)/T: gain 1/w there
+    assert m["gain_margin_db"] == pytest.approx(20 * math.log10(math.pi / 2 / 0.2), abs=0.05)
+
+
+def test_default_gains_have_45_deg_and_10_db_in_every_loop():
+    for loop, m in loop_margins().items():
+        assert m["phase_margin_deg"] > 45, loop
+        assert m["gain_margin_db"] > 10, loop
+    assert loop_margins()["roll"]["crossover_rad_s"] == pytest.approx(5.0, rel=0.02)
+    assert loop_margins()["z"]["crossover_rad_s"] == pytest.approx(3.0, rel=0.02)
