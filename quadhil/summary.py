@@ -223,7 +223,7 @@ def measured_windows(flight: Mapping[str, np.ndarray], scenario: Scenario | None
 
 def summarize(
     flight: Mapping[str, np.ndarray],
-    scenario: Scenario,
+    scenario: Scenario | None,
     *,
     counters: Mapping[str, Any] | None = None,
     timing: Mapping[str, Any] | None = None,
@@ -253,15 +253,16 @@ def summarize(
         "duration_s": float(t[-1] - t[0] + (dt[-1] if dt.size else 0.0)) if t.size else 0.0,
         "row_period_ms": stats(dt * 1e3) if dt.size else None,
     }
+    segments = scenario.segments if scenario is not None else ()
     out: dict[str, Any] = {
-        "scenario": scenario.name,
+        "scenario": scenario.name if scenario is not None else None,
         "thesis_figures": thesis_figures(entries),
         "axes": per_axis,
         "windows": entries,
         "segments": [
             {"index": k, "label": s.label, "t0_s": s.t0_s, "t1_s": s.t1_s,
              "kind": "transient" if s.transient else "flight", "settle_s": s.settle_s}
-            for k, s in enumerate(scenario.segments)
+            for k, s in enumerate(segments)
         ],
         "flight": rows,
     }

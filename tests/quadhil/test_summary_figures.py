@@ -184,3 +184,12 @@ def test_stick_flights_take_their_windows_from_the_recorded_references():
     assert [(x.kind, x.t0_s) for x in yaw] == [("static", 1.0), ("tracking", 7.0)]
     # the last yaw stretch (9.0 .. 10.0) is shorter than the settle time: dropped
     assert not [x for x in w if x.axis == "height"]
+
+
+def test_a_flight_without_a_scenario_is_measured_on_its_recorded_references():
+    sc = load_scenario("steps")
+    f = synthetic_flight(sc)
+    f["roll_deg"] = f["roll_deg"] + 0.3
+    s = summarize(f, None)
+    assert s["scenario"] is None and s["segments"] == []
+    assert s["thesis_figures"]["roll_static_deg"]["value"] == pytest.approx(0.3, abs=1e-9)
