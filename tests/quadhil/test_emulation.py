@@ -1,0 +1,130 @@
+"""The whole machine: firmware + devices + plant. Determinism, the flight-CSV timing convention
+of the rows, both reference paths (injected references, sticks through the RC receiver)."""
+
+import hashlib
+import math
+
+import numpy as np
+import pytest
+
+from quadhil.emulation import Emulation
+from quadhil.errors import InputError
+
+MCLK = 32_000_000
+
+
+def hover_refs(t):
+    return (0.0, 0.0, 0.0, 0.5 if t > 0.5 else 0.0)
+
+
+def digest(emu):
+    h = hashlib.sha256()
+    for name, log in sorted(emu.uart_log.items()):
+        h.update(name.encode())
+        h.update(bytes(log.rx_bytes))
+        h.update(log.rx_t.tobytes())
+        h.update(bytes(log.tx_bytes))
+        h.update(log.tx_t.tobytes())
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module")
+def flight():
+    emu = Emulation(references=hover_refs, initial="ground", seed=11)
+    rows = emu.run(6.0)
+    return emu, rows
+
+
+def test_same_seed_same_bytes_and_rows_different_seed_differs():
+    a = Emulation(references=hover_refs, seed=5)
+    b = Emulation(references=hover_refs, seed=5)
+    c = Emulation(references=hover_refs, seed=6)
+    ra, rb, rc = a.run(1.5), b.run(1.5), c.run(1.5)
+    assert digest(a) == digest(b) != digest(c)
+    assert [r.z_m for r in ra] == [r.z_m for r in rb]
+    assert a.trace.records == b.trace.records
+    assert [r.roll_deg for r in ra] != [r.roll_deg for r in rc]
+
+
+def test_the_firmware_takes_off_and_holds_the_reference_height(flight):
+    emu, rows = flight
+    late = [r for r in rows if r.t_s > 4.0]
+    assert late and all(abs(r.z_m - 0.5) < 0.06 for r in late)
+    assert all(abs(r.roll_true_deg) < 2.0 and abs(r.pitch_true_deg) < 2.0 for r in late)
+    c = emu.summary_counters()
+    assert c["overrun_ctrl"] == c["overrun_cycle"] == c["imu_missed_frames"] == 0
+
+
+def test_rows_follow_the_flight_csv_timing_convention(flight):
+    emu, rows = flight
+    hz = MCLK
+    ks = [r.k for r in rows]
+    assert ks == list(range(len(rows)))
+    dt = np.diff([r.t_s for r in rows])
+    assert np.allclose(dt, 0.01, atol=1e-9)
+    fs = emu.trace.by_cycle("imu_frame_start")
+    for r in rows[5:50]:
+        # t_s: the MTi-G samples the attitude at its preamble's completion
+        assert round(r.t_s * hz) == fs[r.k] + round(10 * hz / 115200)
+        # the codes in force over most of [t_s, t_s + 10 ms): the previous cycle's output,
+        # applied about 2 ms after t_s
+        prev = rows[r.k - 1]
+        assert (r.code_1, r.code_2, r.code_3, r.code_4) == (prev.out_code_1, prev.out_code_2, prev.out_code_3, prev.out_code_4)
+        assert r.t_s < prev.t_pwm_applied_s < r.t_s + 0.005
+        assert 12.0 < r.latency_pwm_ms < 12.2
+    # the truth is the plant at t_s; the IMU reports it with its bias and noise
+    err = np.array([r.roll_deg - r.roll_true_deg for r in rows[100:]])
+    assert abs(err.std()) < 0.2 and abs(err.mean()) < 1.0
+
+
+def test_height_samples_are_placed_in_the_rows_they_describe(flight):
+    emu, rows = flight
+    sonar = [r for r in rows if not math.isnan(r.height_sonar_m)]
+    ir = [r for r in rows if not math.isnan(r.height_ir_m)]
+    # SRF08 read every 70 ms (its sample is the ping instant), IR every 40 ms
+    assert 6.0 / 0.07 - 3 <= len(sonar) <= 6.0 / 0.07 + 1
+    assert 6.0 / 0.04 * 0.5 <= len(ir) <= 6.0 / 0.04 + 1
+    late = [r for r in sonar if r.t_s > 4.0]
+    assert all(abs(r.height_sonar_m - r.z_m) < 0.05 for r in late)
+
+
+def test_sticks_through_the_rc_receiver_fly_like_references():
+    from firmware import tunables
+
+    zmax = tunables.defaults()[25] / 65536
+
+    class Sticks:
+        def at(self, t):
+            return (-1.0 if t < 0.5 else 2 * 0.5 / zmax - 1, 0.0, 0.0, 0.0, 1.0)
+
+    emu = Emulation(sticks=Sticks(), seed=2)
+    rows = emu.run(5.0)
+    assert sum(r.rc_valid for r in rows[100:]) > 0.4 * len(rows[100:])    # 20 ms RC frames, 10 ms cycles
+    assert abs(rows[-1].ref_height_m - 0.5) < 0.01
+    assert abs(rows[-1].z_m - 0.5) < 0.08
+
+
+def test_rc_signal_loss_is_seen_by_the_firmware():
+    from firmware.controller import F_RC_LOST
+
+    class Sticks:
+        def at(self, t):
+            return (-1.0 if t < 0.5 else 0.0, 0.0, 0.0, 0.0, 1.0)
+
+    emu = Emulation(sticks=Sticks(), seed=2, rc_loss=[(2.0, 3.0)])
+    rows = emu.run(3.0)
+    from firmware.controller import DESCENT
+
+    assert not any(r.flags & F_RC_LOST for r in rows if 0.1 < r.t_s < 2.0)   # (no RC frame yet before 0.02 s)
+    first = min(r.t_s for r in rows if r.flags & F_RC_LOST and r.t_s > 1.0)
+    assert 2.05 < first < 2.2                  # the controller's > 100 ms rule, on the TIM captures
+    assert all(r.mode == DESCENT for r in rows if 2.3 < r.t_s < 3.0)
+
+
+def test_bad_arguments_are_input_errors():
+    with pytest.raises(InputError):
+        Emulation(initial="space")
+    with pytest.raises(InputError):
+        Emulation(references=hover_refs, sticks=hover_refs)
+    with pytest.raises(InputError):
+        Emulation().run(-1)
