@@ -31,6 +31,7 @@ Our modelling choices (docs/peripherals.md):
 from __future__ import annotations
 
 import math
+import operator
 
 from peripherals.bus import TruthSource
 from quadhil.timebase import DEFAULT_TIMEBASE, TimeBase
@@ -121,7 +122,11 @@ class PowerBoard:
 
     # --- bus.PwmSink ---
     def set_duty(self, t: int, code: int) -> None:
-        if not isinstance(code, int) or not 0 <= code <= CODE_MAX:
+        try:
+            code = operator.index(code)          # int or numpy integer; not a float or bool
+        except TypeError:
+            raise ValueError(f"PWM code must be an int 0..255, got {code!r}") from None
+        if isinstance(code, bool) or not 0 <= code <= CODE_MAX:
             raise ValueError(f"PWM code must be an int 0..255, got {code!r}")
         self._advance(t)
         self.code = code
@@ -132,10 +137,13 @@ class PowerBoard:
         self._sample(t)
 
     # --- for the plant integration ---
-    def mean_voltage(self, t: int) -> float:
-        """Mean motor voltage (V) from t on: VDD * code / 255 (eq. 6.56), 0 while tripped."""
+    def mean_voltage(self, t: int, omega_rad_s: float | None = None) -> float:
+        """Mean motor voltage (V) from t on: VDD * code / 255 (eq. 6.56), 0 while tripped.
+
+        A plant integration that calls this from inside its own step passes its propeller
+        speed, so that the board does not ask the TruthSource (the plant) for it."""
         self._advance(t)
-        self._sample(t)
+        self._sample(t, omega_rad_s)
         return 0.0 if self.tripped_at is not None else self.vdd_v * self.code / CODE_MAX
 
     def motor_current_a(self, t: int) -> float:
@@ -164,10 +172,11 @@ class PowerBoard:
         self.filter.advance(self.tb.seconds(t - self._t), self._u)
         self._t = t
 
-    def _sample(self, t: int) -> None:
+    def _sample(self, t: int, omega: float | None = None) -> None:
         """Motor and shunt currents at t, held until the next call; the trip comparator."""
         v = 0.0 if self.tripped_at is not None else self.vdd_v * self.code / CODE_MAX
-        omega = self.truth.at(t).omega_rad_s[self.motor - 1]
+        if omega is None:
+            omega = self.truth.at(t).omega_rad_s[self.motor - 1]
         i = max(0.0, (v - self.K_E * self.N * omega) / self.R)
         self._i = i
         duty = self.code / CODE_MAX if self.tripped_at is None else 0.0

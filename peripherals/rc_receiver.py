@@ -13,8 +13,9 @@ Our modelling choices:
   sticks at the frame start;
 - with a numpy Generator, each pulse width gets N(0, 1 us) jitter (a hobby receiver's);
   without one the widths are exact;
-- signal loss: for frames starting inside a loss window [t0, t1) every pin stays low (no
-  pulses at all; what the firmware does about it is the firmware's business).
+- signal loss: every frame whose pulses could touch a loss window [t0, t1) (frame start s with
+  [s, s + 10 ms) meeting it) is not sent: the pins stay low, no edge falls in the window
+  (what the firmware does about it is the firmware's business).
 
 Stick sources: `StickScript` (a CSV: t_s plus one column per channel, named throttle, roll,
 pitch, yaw_rate, mode in -1..1, or throttle_us, ... in microseconds 1000..2000; missing
@@ -162,6 +163,7 @@ class RcReceiver:
         self.tb = timebase
         self.period = timebase.cycles(FRAME_PERIOD_S)
         self.phase = timebase.cycles(phase_s)
+        self.span = timebase.cycles_us(len(CHANNELS) * (CENTRE_US + HALF_RANGE_US) + 10 * self.jitter_us)
         self.loss = [(timebase.cycles(a), timebase.cycles(b) if math.isfinite(b) else None) for a, b in loss]
         for a, b in loss:
             if not b > a:
@@ -181,8 +183,10 @@ class RcReceiver:
         return self.phase + f * self.period
 
     def lost(self, f: int) -> bool:
+        """A frame is lost when its pulses could touch a loss window: [s, s + 10 ms) (five
+        pulses of at most 2 ms) meets [t0, t1). So no edge ever falls inside a window."""
         s = self.frame_start(f)
-        return any(a <= s and (b is None or s < b) for a, b in self.loss)
+        return any(s + self.span > a and (b is None or s < b) for a, b in self.loss)
 
     def edges(self, f: int, now: int) -> tuple[int, ...] | None:
         """Rise times of channels 1..5 and the fall of channel 5 in frame f (6 values), or None
@@ -232,7 +236,7 @@ class RcReceiver:
         """First frame >= f that is not lost (None if a loss window never ends)."""
         while self.lost(f):
             s = self.frame_start(f)
-            ends = [b for a, b in self.loss if a <= s and (b is None or s < b)]
+            ends = [b for a, b in self.loss if s + self.span > a and (b is None or s < b)]
             if any(b is None for b in ends):
                 return None
             f = max(f + 1, self.frame_of(max(ends) - 1) + 1)

@@ -29,6 +29,16 @@ def test_mean_voltage_is_vdd_code_over_255():
         b.set_duty(TB.cycles(1), 256)
     with pytest.raises(ValueError):
         b.set_duty(TB.cycles(1), 12.5)
+    b.set_duty(TB.cycles(1), np.int64(100))                   # a numpy code from a register
+    assert b.mean_voltage(TB.cycles(1)) == pytest.approx(P.VDD * 100 / 255)
+
+
+def test_mean_voltage_can_take_the_plants_own_speed():
+    b = board(omega=lambda s: 0.0)                            # truth says stalled...
+    b.set_duty(0, 255)
+    for k in range(1, 100):                                   # ...but the plant says spinning
+        assert b.mean_voltage(TB.cycles(0.001 * k), omega_rad_s=290.0) == pytest.approx(P.VDD)
+    assert not b.tripped
 
 
 def test_hover_current_matches_the_thesis_motor():

@@ -51,6 +51,13 @@ def test_signal_loss_means_no_pulses_in_the_window():
     frames = sorted({(r - TB.cycles_us(1000)) // TB.cycles(0.02) for r in rises})
     assert frames == [0, 1, 2, 6, 7, 8, 9]          # frames starting at 60..100 ms are lost
     assert rx.channel("throttle").level(TB.cycles(0.0605)) == 0
+    # a window that starts inside a frame's pulses drops that whole frame: no edge inside
+    rx = RcReceiver(LiveSticks(roll=1.0, yaw_rate=1.0), loss=[(0.044, 0.061)])
+    for pin in rx.pins:
+        for rise, w in pulses(pin, TB.cycles(0.2)):
+            assert not (TB.cycles(0.044) <= rise < TB.cycles(0.061))
+            assert not (TB.cycles(0.044) <= rise + w < TB.cycles(0.061))
+    assert pulses(rx.channel("mode"), TB.cycles(0.1))[2][0] > TB.cycles(0.061)
 
 
 def test_live_sticks_change_the_next_frame():

@@ -169,3 +169,16 @@ def test_starts_in_config_when_asked_and_first_frame_at_phase():
     dev2 = ideal(ScriptedTruth(), phase_s=0.0043)
     assert dev2.next_tx_time() == TB.cycles(0.0043) + T_BYTE
     assert dev2.frame_start_times(3) == [TB.cycles(0.0043 + 0.01 * k) for k in range(3)]
+
+
+def test_imu_delay_from_the_plant_effects_catalogue():
+    from plant.effects import Effects
+
+    truth = ScriptedTruth(lambda s: dict(pitch_rad=math.radians(500 * s)))
+    fx = Effects.parse(["imu_delay:delay_s=0.02"])
+    dev = MTiG(truth, np.random.default_rng(0), effects=fx, bias_deg=(0, 0, 0), noise_deg=(0, 0, 0))
+    plain = ideal(truth)
+    a = decode_buffer(bytes(b for _, b in read_line(dev, TB.cycles(0.1)))).degrees[:, 1]
+    b = decode_buffer(bytes(b for _, b in read_line(plain, TB.cycles(0.1)))).degrees[:, 1]
+    assert np.array_equal(a[2:], b[:-2]) and not np.array_equal(a, b)
+    assert MTiG(truth, np.random.default_rng(0), effects=Effects()).delay_frames == 0
