@@ -103,7 +103,10 @@ def diagnose_flight(flt: fl.Flight, P: Params, progress: Callable[[str], None] |
         scoring.score_against(sub, c, sigma[used], [ch for ch, u in zip(fl.CHANNELS, used) if u],
                               held["none"][:, used], held[c.cause][:, used], prep.block)
         c.heldout_mse = full_mse
-    cause, ordered, tie = scoring.rank(list(cands.values()))
+    def separation(top, other):
+        return scoring.paired_t(held[other.cause][:, used], held[top.cause][:, used], sigma[used], prep.block)
+
+    cause, ordered, tie = scoring.rank(list(cands.values()), separation)
     notes = identifiability(flt, prep, P) + tie
     for c in ordered:
         for key, grid_key in (("rotor_radius_m", "ground_effect"), ("internal_resistance_ohm", "battery_sag"),
@@ -114,7 +117,7 @@ def diagnose_flight(flt: fl.Flight, P: Params, progress: Callable[[str], None] |
     return {
         "family": "flight", "channels": fl.CHANNELS, "channels_used": used, "sigma": sigma,
         "candidates": cands, "ranking": ordered, "cause": cause, "notes": notes, "heldout": held,
-        "prep": prep, "rows": flt.n, "usable_s": usable_s,
+        "prep": prep, "rows": flt.n, "usable_s": usable_s, "path": flt.path, "codes": flt.codes, "t": flt.t,
     }
 
 

@@ -162,9 +162,12 @@ def prepare(flt: fl.Flight, P: Params, progress: Callable[[str], None] | None = 
             ang_ok &= np.all(np.isfinite(r[:, :3]), axis=1)
     valid &= ang_ok
     # rows near the ground may be resting on it (contact is not in the acceleration model)
+    # (a row with no height sample near it may be resting too: a SONAR is blind below its minimum
+    # range, so a long gap is read as "cannot rule out contact" when the table has heights at all)
     if np.isfinite(m0.z).any():
-        low = ~(np.nan_to_num(m0.z, nan=1.0) >= fl.GROUND_Z_M)
-        valid &= fl.window_all(~low, max(fl.LAG_HEIGHT, fl.LAG_ANGLE))
+        hz = fl.heights(flt, np.nan_to_num(m0.ang))
+        airborne = (np.nan_to_num(m0.z, nan=0.0) >= fl.GROUND_Z_M) & hz.ok
+        valid &= fl.window_all(airborne, max(fl.LAG_HEIGHT, fl.LAG_ANGLE))
     idle = np.mean(flt.codes, axis=1) < 20       # motors idle: on the ground, whatever heights say
     valid &= fl.window_all(~idle, fl.LAG_ANGLE)
     # gaps in time (a dropped row breaks the second differences)

@@ -20,8 +20,9 @@ K_FOLDS = 5
 # errors. Chosen from the clean hidden cases (largest clean gain measured there, see the doc).
 GAIN_MIN = 0.10
 T_MIN = 2.5
-# Two significant causes whose gains differ by less than this are reported as not separated.
-TIE_GAIN = 0.03
+# A significant runner-up whose held-out residual the top cause does not beat by at least
+# T_SEPARATE standard errors (paired over blocks) is reported as "not separated".
+T_SEPARATE = 2.0
 
 
 @dataclass
@@ -118,8 +119,11 @@ def score_against(base: Candidate, cand: Candidate, sigma: np.ndarray, channels:
     cand.significant = bool(cand.gain >= GAIN_MIN and cand.t_stat >= T_MIN)
 
 
-def rank(cands: list[Candidate]) -> tuple[str, list[Candidate], list[str]]:
-    """Order by held-out score; name the best significant cause or 'none'; note near ties."""
+def rank(cands: list[Candidate], separation: Callable[[Candidate, Candidate], float] | None = None
+         ) -> tuple[str, list[Candidate], list[str]]:
+    """Order by held-out score; name the best significant cause or 'none'; say which significant
+    runners-up the data does not tell apart from it (separation(top, other) = paired t of the
+    top's held-out improvement over the other)."""
     ordered = sorted(cands, key=lambda c: c.score)
     sig = [c for c in ordered if c.significant and c.cause != "none"]
     notes = []
@@ -127,9 +131,13 @@ def rank(cands: list[Candidate]) -> tuple[str, list[Candidate], list[str]]:
         return "none", ordered, notes
     top = max(sig, key=lambda c: c.gain)
     for c in sig:
-        if c is not top and top.gain - c.gain < TIE_GAIN:
+        if c is top or separation is None:
+            continue
+        t = separation(top, c)
+        if t < T_SEPARATE:
             notes.append(
                 f"{top.cause} and {c.cause} explain the data almost equally well (held-out gains "
-                f"{top.gain:.3f} and {c.gain:.3f}): this data does not separate them"
+                f"{top.gain:.3f} and {c.gain:.3f}, paired t = {t:.1f} < {T_SEPARATE:g}): this data does not "
+                "separate them"
             )
     return top.cause, ordered, notes

@@ -1,0 +1,127 @@
+"""`quadhil diagnose DATA [--json REPORT.json] [--report DIR]` (issue 7, docs/diagnose.md)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+from quadhil.errors import InputError
+from quadhil.tables import FLIGHT_REQUIRED
+
+CAPTURE_MAGIC = b"\x89QCAP\r\n\x1a"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, as every bad input
+        raise InputError(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="quadhil diagnose",
+                description="Where the base thesis model disagrees with measured data, the cause, the "
+                            "extended model and its held-out gain. DATA: a flight CSV or a bench CSV "
+                            "(docs/flight-csv.md); the family is found from the columns.")
+    p.add_argument("data", help="flight or bench CSV")
+    p.add_argument("--json", metavar="REPORT.json", help="write the diagnosis as JSON")
+    p.add_argument("--report", metavar="DIR", help="write report.md, PNG plots and effects.toml into DIR")
+    p.add_argument("--effects-out", metavar="FILE",
+                   help="where to write the extended model (default: DIR/effects.toml, or next to --json)")
+    p.add_argument("--params", metavar="FILE", help="parameter set TOML (default plant/data/thesis.toml)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+def detect_family(path: Path) -> str:
+    """'flight' or 'bench' from the header; anything else is an InputError saying what is missing."""
+    try:
+        head = path.read_bytes()[:65536]
+    except OSError as exc:
+        raise InputError(f"cannot open: {exc.strerror}", where=str(path)) from None
+    if head.startswith(CAPTURE_MAGIC):
+        raise InputError("this is a quadhil capture (.qcap): diagnose reads flight or bench CSVs; turning a "
+                         "capture's IMU, sensor and code streams into a flight table is not available yet "
+                         "(see docs/diagnose.md)", where=str(path))
+    try:
+        first = head.decode("utf-8").splitlines()[0] if head else ""
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte offset {exc.start})", where=str(path)) from None
+    cols = {c.strip() for c in next(csv.reader([first]), [])} if first else set()
+    missing_flight = [c for c in FLIGHT_REQUIRED if c not in cols]
+    if not missing_flight:
+        return "flight"
+    from quadhil.diagnose import bench
+    if bench.is_bench(cols):
+        return "bench"
+    if not cols:
+        raise InputError("empty file: expected a flight or bench CSV header", where=str(path))
+    raise InputError(
+        "neither a flight CSV (missing " + ", ".join(missing_flight[:6]) + ("..." if len(missing_flight) > 6 else "")
+        + ") nor a bench CSV (needs current_a and code or duty; docs/flight-csv.md)", where=str(path))
+
+
+def run(path: Path, params_file: str | None = None, progress=None) -> dict:
+    """The whole diagnosis of one file: the result dict (report.to_json turns it into JSON)."""
+    from plant.params import load_params
+
+    P = load_params(params_file)
+    family = detect_family(path)
+    say = progress or (lambda s: None)
+    if family == "bench":
+        from quadhil.diagnose import bench
+        say("bench table: fitting the motor constants and the bench candidates")
+        result = bench.diagnose(bench.load(path), P.N, P.eta, say)
+    else:
+        from quadhil.diagnose import analysis
+        from quadhil.diagnose import flight as fl
+        say("reading the flight table")
+        result = analysis.diagnose_flight(fl.load(path), P, say)
+    result["params"] = P
+    result["baseline_error"] = result["candidates"]["none"].score
+    result["extended_error"] = result["candidates"][result["cause"]].score
+    from quadhil.diagnose import report
+    say("residual tests (whiteness, input cross-correlation)")
+    result["residual_tests"] = report.residual_tests(result)
+    return result
+
+
+def diagnose_main(argv: list[str]) -> int:
+    args = _parser().parse_args(argv)
+    t0 = time.monotonic()  # progress display only; nothing in the model reads it
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            print(f"diagnose [{time.monotonic() - t0:5.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    path = Path(args.data)
+    result = run(path, args.params, say)
+    from quadhil.diagnose import report
+
+    eff_path = args.effects_out
+    if eff_path is None and args.report:
+        eff_path = str(Path(args.report) / "effects.toml")
+    if eff_path is None and args.json:
+        eff_path = str(Path(args.json).with_suffix("")) + ".effects.toml"
+    doc = report.to_json(result, eff_path)
+    if eff_path:
+        Path(eff_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(eff_path).write_text(report.effects_text(result), encoding="utf-8")
+    if args.report:
+        out = Path(args.report)
+        out.mkdir(parents=True, exist_ok=True)
+        say("plots")
+        from quadhil.diagnose import plots
+        files = plots.flight_plots(result, out) if result["family"] == "flight" else plots.bench_plots(result, out)
+        (out / "report.md").write_text(report.markdown(doc, files), encoding="utf-8")
+        report.write_json(doc, out / "diagnosis.json")
+    if args.json:
+        report.write_json(doc, args.json)
+    ps = ", ".join(f"{k}={v:g}" for k, v in doc["parameters"].items())
+    print(f"{doc['family']}: cause {doc['cause']}" + (f" ({ps})" if ps else "")
+          + f"; held-out error {doc['baseline_error']:.3g} -> {doc['extended_error']:.3g} (1 = noise), gain {doc['gain']:.3f}")
+    for n in doc["identifiability"]:
+        print(f"  note: {n}")
+    say("done")
+    return 0
