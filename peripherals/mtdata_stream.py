@@ -45,6 +45,7 @@ from peripherals.xsens_protocol import (
 
 REASONS = ("junk", "bad_checksum", "bad_length", "unknown_mid", "truncated", "overlap", "other_message")
 _EULER = struct.Struct(">iii")
+MAX_EXT_DATA_LEN = 2048     # MT0101P: an extended-length message carries at most 2048 data bytes
 _F = MTDATA_FRAME_LEN
 
 
@@ -136,6 +137,11 @@ class _Scanner:
                     pos += 1
                     continue
                 dlen = (buf[pos + 4] << 8) | buf[pos + 5]
+                if dlen > MAX_EXT_DATA_LEN and mid != MID_MTDATA and mid in KNOWN_MIDS:
+                    # no MT message is that long: decide now rather than wait for 64 kB
+                    self.bad(base + pos, "bad_length", hdr + 1)
+                    pos += 1
+                    continue
             else:
                 dlen = ln
             total = hdr + dlen + 1

@@ -90,3 +90,12 @@ def test_feed_after_finish_is_an_error():
     dec.finish()
     with pytest.raises(RuntimeError):
         dec.feed(b"x")
+
+
+def test_an_absurd_extended_length_is_decided_at_once():
+    dec = MTDataStreamDecoder()
+    got = dec.feed(bytes([0xFA, 0xFF, 0x31, 0xFF, 0xF0, 0x00]) + A)   # claims 61440 data bytes
+    assert [f.offset for f in got] == [6]
+    assert dec.stats["discarded"]["bad_length"] == 6
+    frames, st = _both(bytes([0xFA, 0xFF, 0x31, 0xFF, 0x00, 0x02, 0x01, 0x02, 0xCC]) + A)
+    assert st["discarded"]["other_message"] == 9 and [f.offset for f in frames] == [9]
