@@ -75,24 +75,27 @@ class BatchCoeffs:
         if not isinstance(effects, Mapping):
             raise TypeError("effects must be an Effects or a mapping {name: {key: value}}")
         out = {}
-        scalars: dict[str, dict] = {}
         for name, given in effects.items():
             spec = FLIGHT_EFFECTS.get(name)
             if spec is None:
-                raise InputError(f"unknown effect {name!r}", where="effects")
+                raise InputError(f"unknown effect {name!r} (known: {', '.join(FLIGHT_EFFECTS)})", where="effects")
+            given = given or {}
             for key in given:
                 if key not in spec.keys:
                     raise InputError(f"effect {name!r} has no parameter {key!r}", where="effects")
             for ps in spec.params:
                 if ps.key not in given:
                     raise InputError(f"effect {name!r} needs parameter {ps.key!r}", where="effects")
+                where = f"effects {name}.{ps.key}"
                 v = np.asarray(given[ps.key], dtype=np.float64)
                 if v.ndim == 0:
-                    scalars.setdefault(name, {})[ps.key] = float(v)
-                    out[(name, ps.key)] = float(v)
+                    value = float(v)
+                    if not (name == "ground_effect" and value == 0.0):  # 0 = off, allowed here
+                        ps.check(value, where)
+                    out[(name, ps.key)] = value
                     continue
                 if v.shape != (n,):
-                    raise InputError(f"{name}.{ps.key} has shape {v.shape}, expected ({n},) or a scalar", where="effects")
+                    raise InputError(f"shape {v.shape}, expected ({n},) or a scalar", where=where)
                 lo_ok = (v > ps.lo) if ps.lo_open else (v >= ps.lo)
                 if name == "ground_effect":
                     lo_ok = v >= 0.0  # 0 = off for that vehicle
@@ -103,8 +106,6 @@ class BatchCoeffs:
                     i = int(np.flatnonzero(~ok)[0])
                     raise InputError(f"{name}.{ps.key}[{i}] = {v[i]:g} out of range", where="effects")
                 out[(name, ps.key)] = v
-        if scalars:  # validate scalar parameters with the catalogue's own checks
-            Effects.from_dict({k: v for k, v in scalars.items() if len(v) == len(FLIGHT_EFFECTS[k].params)})
         out.pop(("none",), None)
         return out
 
@@ -124,6 +125,12 @@ class Workspace:
         self.U = np.empty((6, n))  # U1/m, U2/Ixx, U3/Iyy, U4/Izz, gx Omega, gy Omega
         self.M = self._movement_matrix(C)
         self.bmV = C.bm * V if C.sag_r is None and C.dz is None else None  # constant over a step
+        if C.sag_r is not None:  # battery_sag: the duties and the denominator are constant over a step
+            self.duty = V / vdd
+            self.sag_num = C.sag_r * C.ken
+            self.sag_inv_den = 1.0 / (1.0 + C.sag_r * np.sum(self.duty * self.duty, axis=0))
+        self.V4 = np.empty((4, n))
+        self.dj = np.asarray(C.djk) if self.per_vehicle_rotor else np.asarray(C.djk)[:, None]  # (4, N) or (4, 1)
         self.t = [np.empty(n) for _ in range(8)]  # row temporaries
         self.T3 = np.empty((3, n))
         self.C3 = np.empty((3, n))
@@ -255,17 +262,22 @@ def _deriv_t(X: np.ndarray, ws: Workspace, out: np.ndarray) -> np.ndarray:
         bmV = ws.bmV
     else:
         V, vdd = ws.V, ws.vdd
-        if C.sag_r is not None:  # battery_sag, solved exactly
-            Ad = V / vdd
-            veff = (vdd + C.sag_r * C.ken * (Ad[0] * W[0] + Ad[1] * W[1] + Ad[2] * W[2] + Ad[3] * W[3])) / (
-                1.0 + C.sag_r * (Ad[0] * Ad[0] + Ad[1] * Ad[1] + Ad[2] * Ad[2] + Ad[3] * Ad[3])
-            )
-            V = Ad * veff
+        V4, tmp = ws.V4, t[5]
+        if C.sag_r is not None:  # battery_sag, solved exactly (docs/effects.md)
+            np.multiply(ws.duty, W, out=V4)
+            np.sum(V4, axis=0, out=tmp)  # sum_k a_k Omega_k
+            tmp *= ws.sag_num
+            tmp += vdd
+            tmp *= ws.sag_inv_den  # VDD_eff
+            np.multiply(ws.duty, tmp, out=V4)
+            V = V4
         if C.dz is not None:  # motor_deadzone
-            V = np.maximum(V - C.dz, 0.0)
-        bmV = C.bm * V
-    dj = np.asarray(C.djk) if ws.per_vehicle_rotor else np.asarray(C.djk)[:, None]
-    np.multiply(Q, dj, out=WD)
+            np.subtract(V, C.dz, out=V4)
+            np.maximum(V4, 0.0, out=V4)
+            V = V4
+        np.multiply(V, C.bm, out=V4)
+        bmV = V4
+    np.multiply(Q, ws.dj, out=WD)
     np.subtract(bmV, WD, out=WD)
     np.multiply(W, C.am, out=Q)
     WD -= Q

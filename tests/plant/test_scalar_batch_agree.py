@@ -135,3 +135,18 @@ def test_derivatives_batch_holds_resting_rows(P, D):
     assert on_ground.sum() == 10
     assert np.all(K[on_ground, :12] == 0.0)
     assert np.all(K[~on_ground, 5] != 0.0)
+
+
+@pytest.mark.parametrize("effects, what", [
+    ({"weak_motor": {"motor": np.array([1, 2, 3, 4, 1]), "loss": 1.5}}, "loss=1.5 out of range"),
+    ({"thrust_scale": {"scale": np.ones(4)}}, "shape (4,)"),
+    ({"thrust_scale": {"gain": 1.0}}, "no parameter 'gain'"),
+    ({"wind": {}}, "unknown effect"),
+])
+def test_bad_effect_mapping_is_an_input_error(P, D, effects, what):
+    from quadhil.errors import InputError
+
+    S, V, F, T, vdd = _random_case(D, 5, 6)
+    with pytest.raises(InputError) as e:
+        step_batch(S, V, P, effects)
+    assert what in str(e.value)
