@@ -182,3 +182,37 @@ def test_imu_delay_from_the_plant_effects_catalogue():
     b = decode_buffer(bytes(b for _, b in read_line(plain, TB.cycles(0.1)))).degrees[:, 1]
     assert np.array_equal(a[2:], b[:-2]) and not np.array_equal(a, b)
     assert MTiG(truth, np.random.default_rng(0), effects=Effects()).delay_frames == 0
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_REQ = st.one_of(
+    st.binary(max_size=12),                                               # line noise
+    st.sampled_from([build_message(m) for m in (0x30, 0x10, 0x00, 0xD0, 0xD2)]),
+    st.builds(lambda m, d: build_message(m, d), st.sampled_from([0xD0, 0xD2, 0x04, 0x77]), st.binary(max_size=5)),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, TB.cycles(0.05)), _REQ), max_size=8))
+def test_any_host_traffic_leaves_a_clean_well_paced_line(events):
+    """Whatever the host sends, the device never raises and its line carries only whole,
+    valid messages, never faster than 115200 8N1, MTData only on the 10 ms grid."""
+    dev = ideal(ScriptedTruth())
+    line, t = [], 0
+    for gap, msg in events:
+        t += gap
+        line += read_line(dev, t)
+        for i, b in enumerate(msg):
+            dev.rx(t + i * T_BYTE, b)
+        t += max(len(msg) - 1, 0) * T_BYTE
+    line += read_line(dev, t + TB.cycles(0.05))
+    times = [w for w, _ in line]
+    assert all(b - a >= T_BYTE for a, b in zip(times, times[1:]))
+    data = bytes(b for _, b in line)
+    dec = decode_buffer(data)               # the read window may end inside one frame: truncated
+    bad = {k: v for k, v in dec.stats["discarded"].items() if v and k not in ("other_message", "truncated")}
+    assert bad == {}
+    assert dec.stats["discarded"]["truncated"] <= 16
+    for off in dec.offsets.tolist():
+        assert (times[off] - T_BYTE) % TB.cycles(0.01) == 0
