@@ -257,12 +257,18 @@ def make_stepper(P: Params, fx: Effects = NO_EFFECTS) -> Callable[..., list]:
 def _vec3(v, name: str) -> tuple[float, float, float]:
     if v is None:
         return 0.0, 0.0, 0.0
-    a, b, c = v
+    try:
+        a, b, c = v
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be three numbers (x, y, z), got {v!r}") from None
     return float(a), float(b), float(c)
 
 
 class Plant:
-    """One vehicle, stepped by fixed-step RK4 of dt seconds (default 1 ms; docs/plant.md)."""
+    """One vehicle, stepped by fixed-step RK4 of dt seconds (default 1 ms; docs/plant.md).
+
+    Starts in hover_state(params, 1.0) until reset(). ext_force_n is an earth-frame force (N),
+    ext_torque_nm a body-frame torque (N m), both held over the call."""
 
     def __init__(self, params: Params, effects: Effects | None = None, dt: float = 1e-3):
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):

@@ -16,16 +16,22 @@ def _deriv(P, s, v, fx=Effects()):
     return np.array(make_derivative(P, fx)([float(x) for x in s], None, 0.0, *v, P.VDD, 0, 0, 0, 0, 0, 0))
 
 
-def test_hover_holds_for_ten_seconds(P, D):
+@pytest.mark.parametrize("mass_kg, yaw_rad", [(1.0, 0.0), (1.3, 1.0)])
+def test_hover_holds_for_ten_seconds(P, mass_kg, yaw_rad):
+    from plant.params import derived
+
+    P = P.replace(m=mass_kg)
+    vh = derived(P)["hover_voltage_v"]
     plant = Plant(P)
-    plant.reset(hover_state(P, 1.0))
-    vh = D["hover_voltage_v"]
+    s0 = hover_state(P, 1.0)
+    s0[IDX["psi"]] = yaw_rad
+    plant.reset(s0)
     worst_pos, worst_att = 0.0, 0.0
     for _ in range(100):  # 10 s in 0.1 s pieces, checking all along
         plant.advance([vh] * 4, 0.1)
         s = plant.state
         worst_pos = max(worst_pos, float(np.max(np.abs(s[0:3] - [0, 0, 1.0]))))
-        worst_att = max(worst_att, float(np.max(np.abs(np.degrees(s[6:9])))))
+        worst_att = max(worst_att, float(np.max(np.abs(np.degrees(s[6:9] - [0, 0, yaw_rad])))))
     assert plant.t_s == pytest.approx(10.0)
     assert worst_pos < 1e-3  # m
     assert worst_att < 0.01  # degree
