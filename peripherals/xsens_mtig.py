@@ -31,8 +31,11 @@ Configuration (MT0101P, a minimal but real subset; every request is answered):
   SetOutputMode(0x0004 orientation) / SetOutputSettings(0x00000104 Euler, 12.20, no counter) ->
   ack; anything else -> Error 0x42 (parameter invalid); with no data they report the current
   value; SetPeriod(1152 = 100 Hz in 1/115200 s ticks) -> ack, other periods -> Error (period
-  invalid); ReqDID -> DeviceID; any other message, or a Set* outside config mode -> Error
-  (message invalid). A message with a bad checksum is ignored, as the device does. Replies go
+  invalid); SetBaudrate(0x02 = 115200) -> ack, other rates -> Error (baudrate invalid); ReqDID
+  -> DeviceID; any other message, or a Set* outside config mode -> Error (message invalid).
+  With wakeup=True the device starts as at power-up: it sends WakeUp at t = 0; a WakeUpAck
+  within 500 ms keeps it in config mode, otherwise MTData starts at the first slot at or after
+  500 ms. A message with a bad checksum is ignored, as the device does. Replies go
   out REPLY_LATENCY_S after the request completes, back to back at line rate, never inside a
   frame (a reply that would not end before the next frame slot waits until that frame ends).
 """
@@ -70,6 +73,9 @@ BIAS_SIGMA_DEG = tuple(a / 2 for a in STATIC_ACCURACY_DEG)   # 2 sigma = stated 
 NOISE_SIGMA_DEG = (0.05, 0.05, 0.05)       # MTi-G angular resolution 0.05 deg
 PERIOD_TICKS_100HZ = 1152      # SetPeriod unit is 1/115200 s: 1152 ticks = 10 ms
 DEVICE_ID = 0x0140_0001        # our made-up serial number (DeviceID reply)
+WAKEUP_WINDOW_S = 0.5          # MT0101P: WakeUpAck must come within 500 ms of WakeUp
+BAUD_CODE = {0x80: 921600, 0x00: 460800, 0x01: 230400, 0x02: 115200, 0x03: 76800, 0x04: 57600,
+             0x05: 38400, 0x06: 28800, 0x07: 19200, 0x08: 14400, 0x09: 9600}   # MT0101P SetBaudrate
 
 
 def wrap_deg(a: float) -> float:
@@ -92,6 +98,7 @@ class MTiG:
         bias_deg: tuple[float, float, float] | None = None,
         noise_deg: tuple[float, float, float] = NOISE_SIGMA_DEG,
         start_in_config: bool = False,
+        wakeup: bool = False,
         keep_log: bool = False,
     ) -> None:
         self.truth = truth
@@ -126,6 +133,13 @@ class MTiG:
         self._line_free = 0              # completion time of the last scheduled byte
         self._replies: deque = deque()   # (ready time, bytes)
         self._rx = bytearray()
+        self._wakeup_until: int | None = None
+        if wakeup and not start_in_config:
+            # MT0101P power-up: the device sends WakeUp; a WakeUpAck within 500 ms keeps it in
+            # config mode, otherwise it starts measuring (at the first slot after the window)
+            self._replies.append((0, build_message(MID["WakeUp"])))
+            self._wakeup_until = timebase.cycles(WAKEUP_WINDOW_S)
+            self._mode_from = self._wakeup_until
 
     # --- timing the firmware needs --------------------------------------------------------
     def frame_start_time(self, k: int) -> int:
@@ -251,6 +265,19 @@ class MTiG:
 
     def _handle(self, t: int, mid: int, data: bytes) -> None:
         config = self.mode == "config"
+        if mid == MID["WakeUpAck"]:
+            if self._wakeup_until is not None and t < self._wakeup_until:
+                self.mode = "config"             # no reply: the ack is the host's answer
+                self._cancel_unsent_frame(t)
+            self._wakeup_until = None
+            return
+        if mid == MID["SetBaudrate"] and config and len(data) == 1:
+            # only the thesis's 115200 is modelled (the UART model's line rate is fixed)
+            if BAUD_CODE.get(data[0]) == BAUD:
+                self._reply(t, mid + 1)
+            else:
+                self._error(t, "baudrate_invalid")
+            return
         if mid == MID["GoToConfig"]:
             self.mode = "config"
             self._cancel_unsent_frame(t)

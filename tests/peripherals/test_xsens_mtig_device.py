@@ -216,3 +216,27 @@ def test_any_host_traffic_leaves_a_clean_well_paced_line(events):
     assert dec.stats["discarded"]["truncated"] <= 16
     for off in dec.offsets.tolist():
         assert (times[off] - T_BYTE) % TB.cycles(0.01) == 0
+
+
+def test_power_up_wakeup_handshake():
+    # no answer: WakeUp at power-up, then MTData from 500 ms
+    dev = ideal(ScriptedTruth(), wakeup=True)
+    msgs = _messages(read_line(dev, TB.cycles(0.55)))
+    assert msgs[0][0] == 0x3E and msgs[0][2] == T_BYTE
+    assert [m[0] for m in msgs[1:]] == [0x32] * 5
+    assert msgs[1][2] == TB.cycles(0.5) + T_BYTE
+    # WakeUpAck in time: config mode, nothing more
+    dev = ideal(ScriptedTruth(), wakeup=True)
+    line = read_line(dev, TB.cycles(0.1))
+    _talk(dev, TB.cycles(0.1), build_message(MID["WakeUpAck"]))
+    assert [m[0] for m in _messages(line + read_line(dev, TB.cycles(1.0)))] == [0x3E]
+    assert dev.mode == "config"
+
+
+def test_set_baudrate_accepts_only_115200():
+    dev = ideal(ScriptedTruth(), start_in_config=True)
+    _talk(dev, 0, build_message(MID["SetBaudrate"], b"\x02"))
+    assert [m[0] for m in _messages(read_line(dev, TB.cycles(0.05)))] == [0x19]
+    _talk(dev, TB.cycles(0.1), build_message(MID["SetBaudrate"], b"\x80"))
+    got = _messages(read_line(dev, TB.cycles(0.15)))
+    assert got[0][0] == 0x42 and got[0][1] == b"\x20"
