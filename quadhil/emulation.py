@@ -8,10 +8,13 @@
 How the plant is stepped (docs/mcu.md, "The plant inside the emulation"): the motor voltages
 change only when a new PWM compare takes effect (`pwm_applied`, about 12 ms after each IMU
 frame start). Between changes the plant advances by fixed RK4 steps of `plant_dt_s` (default
-5 ms, chosen from the plant's step-size study: see docs/mcu.md); a step never crosses a voltage
-change (the step before it is shortened to land on it). A device asking for the truth at t
-between two grid points gets the linear interpolation of the grid states on both sides (the
-step ahead is computed with the voltages in force, which cannot change before `now`).
+10 ms: the plant's step-size study gives 1.6e-5 deg of attitude error at 10 ms with codes held
+10 ms, docs/plant.md); a step never crosses a voltage change (the step before it is shortened
+to land on it), so about 2 RK4 steps run per 10 ms cycle. A device asking for the truth at t
+between two grid points gets a cubic Hermite interpolation of the grid states on both sides
+(`_interp`; the step ahead is computed with the voltages in force, which cannot change before
+`now`). Measured against a 0.1 ms reference (tests/quadhil/test_emulation_plant.py, docs/mcu.md):
+position 3e-6 m, attitude 5e-5 deg, rotor speed 6e-4 rad/s at 10 ms.
 
 Randomness: one numpy SeedSequence(seed) spawns a child per device (IMU, SONAR, IR, RC, power
 boards), so the same seed gives bit-identical bytes and rows.
@@ -38,7 +41,7 @@ from peripherals.bus import VehicleTruth
 from quadhil.errors import InputError
 
 DEG = 180.0 / math.pi
-DEFAULT_PLANT_DT_S = 0.005
+DEFAULT_PLANT_DT_S = 0.010
 DEFAULT_IMU_PHASE_S = 0.001       # first MTData frame starts 1 ms after power-on
 
 
@@ -46,10 +49,10 @@ class LazyPlant:
     """The plant as a bus.TruthSource: advanced on demand, voltages piecewise constant."""
 
     __slots__ = ("step", "s", "t_c", "dt", "hz", "v", "vdd", "changes", "ahead", "history",
-                 "wind", "disturbance", "steps", "_sched")
+                 "wind", "disturbance", "steps", "_sched", "motor")
 
     def __init__(self, stepper, state, dt_cycles: int, mclk_hz: int, vdd: float, sched,
-                 wind=None, disturbance=None) -> None:
+                 wind=None, disturbance=None, motor=None) -> None:
         self.step = stepper
         self.s = [float(x) for x in state]
         self.t_c = 0
@@ -59,12 +62,13 @@ class LazyPlant:
         self.vdd = vdd
         self.changes: deque[tuple[int, tuple]] = deque()     # (t_apply, volts) not yet reached
         self.ahead: tuple[int, list] | None = None           # (t_next, state): the step ahead
-        self.history: deque[tuple[int, list]] = deque(maxlen=64)
-        self.history.append((0, self.s))
+        self.history: deque[tuple[int, list, tuple]] = deque(maxlen=64)   # (t, state, volts of the step ending there)
+        self.history.append((0, self.s, self.v))
         self.wind = wind
         self.disturbance = disturbance
         self.steps = 0
         self._sched = sched
+        self.motor = motor        # (am, (d_k / J_TP) x 4, bm, deadzone_v) of eq. 3.47, for interpolation
 
     def set_volts(self, t: int, volts: tuple) -> None:
         """From t on (t >= now) the motors see `volts`."""
@@ -95,7 +99,7 @@ class LazyPlant:
         self.ahead = None
         self.s = s
         self.t_c = t_next
-        self.history.append((t_next, s))
+        self.history.append((t_next, s, self.v))
         while self.changes and self.changes[0][0] <= t_next:
             self.v = self.changes.popleft()[1]
 
@@ -114,9 +118,8 @@ class LazyPlant:
         ahead = self.ahead
         if ahead is None or ahead[0] != t_next:
             ahead = self.ahead = (t_next, self._step_to(t_next))
-        a = (t - self.t_c) / (t_next - self.t_c)
-        s0, s1 = self.s, ahead[1]
-        return [x + a * (y - x) for x, y in zip(s0, s1)]
+        return _interp(self.s, ahead[1], (t - self.t_c) / (t_next - self.t_c), (t_next - self.t_c) / self.hz,
+                       self.v, self.motor)
 
     def _past(self, t: int) -> list:
         hist = self.history
@@ -125,10 +128,11 @@ class LazyPlant:
             return list(prev[1])
         for item in hist:
             if item[0] >= t:
-                t0, s0 = prev
-                t1, s1 = item
-                a = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
-                return [x + a * (y - x) for x, y in zip(s0, s1)]
+                t0, s0 = prev[0], prev[1]
+                t1, s1, v = item
+                if t1 <= t0:
+                    return list(s1)
+                return _interp(s0, s1, (t - t0) / (t1 - t0), (t1 - t0) / self.hz, v, self.motor)
             prev = item
         return list(self.s)
 
@@ -136,6 +140,49 @@ class LazyPlant:
         s = self.state_at(t)
         return VehicleTruth(t, s[0], s[1], s[2], s[6], s[7], s[8], s[9], s[10], s[11],
                             (s[12], s[13], s[14], s[15]))
+
+
+def _euler_rates(s: list) -> tuple[float, float, float]:
+    """phi', theta', psi' from the body rates (thesis eq. A.16, T_Theta)."""
+    ph, th = s[6], s[7]
+    p, q, r = s[9], s[10], s[11]
+    sp, cp = math.sin(ph), math.cos(ph)
+    ct = math.cos(th)
+    if abs(ct) < 1e-6:
+        ct = 1e-6 if ct >= 0 else -1e-6
+    tt = math.sin(th) / ct
+    return (p + sp * tt * q + cp * tt * r, cp * q - sp * r, (sp * q + cp * r) / ct)
+
+
+def _interp(s0: list, s1: list, a: float, h: float, v=None, motor=None) -> list:
+    """The state at fraction a of a step of h seconds between grid states s0 and s1.
+
+    Cubic Hermite with the derivatives at both ends for position (velocity), attitude (Euler
+    rates from the body rates, eq. A.16) and, given `motor`, the rotor speeds (eq. 3.47 with the
+    step's voltages v: w' = -am w - (d_k/J_TP) w^2 + bm max(v - deadzone, 0); battery sag not
+    included), so a device sampling between grid points sees the trajectory, not a chord.
+    Velocities and body rates: linear."""
+    b = 1.0 - a
+    h00 = (1.0 + 2.0 * a) * b * b
+    h10 = a * b * b * h
+    h01 = a * a * (3.0 - 2.0 * a)
+    h11 = -a * a * b * h
+    out = [x + a * (y - x) for x, y in zip(s0, s1)]
+    for i in range(3):
+        out[i] = h00 * s0[i] + h10 * s0[3 + i] + h01 * s1[i] + h11 * s1[3 + i]
+    d0 = _euler_rates(s0)
+    d1 = _euler_rates(s1)
+    for j in range(3):
+        out[6 + j] = h00 * s0[6 + j] + h10 * d0[j] + h01 * s1[6 + j] + h11 * d1[j]
+    if motor is not None and v is not None:
+        am, djk, bm, dz = motor
+        for j in range(4):
+            u = v[j] - dz
+            u = bm * u if u > 0.0 else 0.0
+            w0, w1 = s0[12 + j], s1[12 + j]
+            out[12 + j] = (h00 * w0 + h10 * (u - am * w0 - djk[j] * w0 * w0)
+                           + h01 * w1 + h11 * (u - am * w1 - djk[j] * w1 * w1))
+    return out
 
 
 @dataclass(slots=True)
@@ -227,8 +274,12 @@ class Emulation:
         dt_cycles = tb.cycles(plant_dt_s)
         if dt_cycles <= 0:
             raise InputError(f"plant_dt_s must be > 0, got {plant_dt_s!r}")
+        from plant.model import Coeffs
+
+        co = Coeffs(P, fx)
         self.plant = LazyPlant(make_stepper(P, fx), state, dt_cycles, mclk_hz, float(P.VDD), b.sched,
-                               _callable(wind, "force_n"), _callable(disturbance, "torque_nm"))
+                               _callable(wind, "force_n"), _callable(disturbance, "torque_nm"),
+                               (co.am, co.djk, co.bm, co.dz))
         seeds = np.random.SeedSequence(seed).spawn(8)
         rng = [np.random.default_rng(s) for s in seeds]
         # --- devices ---

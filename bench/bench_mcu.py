@@ -1,0 +1,106 @@
+"""Speed of the STR730 model: MCLK cycles emulated per wall second and simulated seconds per wall
+second, for the MCU model with its devices on a constant truth (no plant), and for the whole
+emulation (quadhil.emulation: MCU + devices + plant). Run by hand:
+
+    python bench/bench_mcu.py [--seconds 60] [--profile]
+
+All figures come from this one run on this machine: ratios, not absolutes to compare across
+machines. --profile adds a cProfile top-15 of the whole emulation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from firmware.board import Board  # noqa: E402
+from firmware.controller import Controller, ControllerInputs  # noqa: E402
+from peripherals.bus import VehicleTruth  # noqa: E402
+from peripherals.sharp_ir import SharpGP2D12  # noqa: E402
+from peripherals.srf08 import SRF08  # noqa: E402
+from peripherals.xsens_mtig import MTiG  # noqa: E402
+from quadhil.emulation import Emulation  # noqa: E402
+
+
+class ConstTruth:
+    def __init__(self):
+        self.v = VehicleTruth(0, 0.0, 0.0, 0.5, 0.01, -0.01, 0.2, 0.0, 0.0, 0.0, (212.7,) * 4)
+
+    def at(self, t):
+        return self.v
+
+
+def mcu_only(seconds: float) -> tuple[float, dict]:
+    b = Board()
+    truth = ConstTruth()
+    b.attach_imu(MTiG(truth, np.random.default_rng(0), phase_s=0.001))
+    b.attach_sonar(SRF08(truth, np.random.default_rng(1)))
+    b.attach_ir(SharpGP2D12(truth, np.random.default_rng(2)))
+    t0 = time.perf_counter()
+    b.run_until(b.tb.cycles(seconds))
+    return time.perf_counter() - t0, b.counters()
+
+
+def whole(seconds: float) -> tuple[float, dict, Emulation]:
+    emu = Emulation(references=lambda t: (0.0, 0.0, 0.0, 0.5 if t > 0.5 else 0.0), seed=0)
+    t0 = time.perf_counter()
+    emu.run(seconds)
+    return time.perf_counter() - t0, emu.summary_counters(), emu
+
+
+def controller_alone(n: int) -> float:
+    c = Controller()
+    inp = ControllerInputs(imu_status=1, rc_status=1, rc5_us=2000, rc3_us=1500)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        c.step(inp)
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per case (default 60)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per case, best reported (default 3)")
+    ap.add_argument("--profile", action="store_true")
+    a = ap.parse_args(argv)
+    s = a.seconds
+    mclk = 32_000_000
+    # the machine is shared: each case runs `repeat` times, the best wall time is reported
+    runs_mcu = [mcu_only(s) for _ in range(a.repeat)]
+    runs_all = [whole(s) for _ in range(a.repeat)]
+    w_mcu, c_mcu = min(runs_mcu, key=lambda r: r[0])
+    w_all, c_all, emu = min(runs_all, key=lambda r: r[0])
+    w_ctl = min(controller_alone(c_mcu["cycles"]) for _ in range(a.repeat))
+    print(f"simulated {s:g} s per case, MCLK {mclk / 1e6:g} MHz, best of {a.repeat} "
+          f"(walls: no plant {[round(r[0], 3) for r in runs_mcu]}, whole {[round(r[0], 3) for r in runs_all]})")
+    print(f"{'case':34} {'wall s':>8} {'sim s / wall s':>15} {'MCLK cycles / wall s':>22} {'events':>8}")
+    for name, w, c in (("MCU model + devices (no plant)", w_mcu, c_mcu), ("whole emulation (with plant)", w_all, c_all)):
+        print(f"{name:34} {w:8.3f} {s / w:15.1f} {s * mclk / w:22.3e} {c['events']:8d}")
+    rx = len(emu.uart_log["UART0"].rx_bytes)
+    tx = len(emu.uart_log["UART1"].tx_bytes)
+    print(f"10 ms cycles: {c_all['cycles']}, IMU bytes in: {rx}, PC-link bytes out: {tx}, plant RK4 steps: {c_all['plant_steps']}")
+    print(f"controller alone ({c_mcu['cycles']} steps): {w_ctl:.3f} s = {w_ctl / w_mcu:.0%} of the no-plant case")
+    print(f"plant share of the whole emulation: {(w_all - w_mcu) / w_all:.0%} (difference of the two cases)")
+    print(f"target: >= 100x real time for the whole emulation; measured {s / w_all:.1f}x")
+    if a.profile:
+        pr = cProfile.Profile()
+        pr.enable()
+        whole(min(s, 20.0))
+        pr.disable()
+        out = io.StringIO()
+        pstats.Stats(pr, stream=out).sort_stats("tottime").print_stats(15)
+        print(out.getvalue())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
