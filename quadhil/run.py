@@ -163,6 +163,65 @@ def fly(
     return Flight(scenario, seed, duration_s, cols, wall, counters, emu)
 
 
+class PcTool:
+    """The PC tool's end of the PC link during a live run (a bus.UartDevice on the PC UART).
+
+    Parameter commands from the ground station go to the board as PC-link PARAM_SET frames,
+    through the emulated UART at its baud rate (so the capture holds them as `pc` to_board);
+    the board's frames coming back are decoded and its ACK/NACK answers handed to `on_reply`."""
+
+    def __init__(self, board: Any, on_reply: Callable[[Any], None]):
+        from firmware import pins
+        from firmware.pclink import PcLinkStreamDecoder
+
+        self.board = board
+        self.uart_name = pins.PC_UART
+        uart = board.uart[self.uart_name]
+        self.byte_cycles = uart.line_byte_cycles
+        self.baud = uart.nominal_baud
+        self.queue: list[tuple[int, int]] = []
+        self._head = 0
+        self._last_t = 0
+        self._seq = 0
+        self._rx = bytearray()
+        self.dec = PcLinkStreamDecoder()
+        self.on_reply = on_reply
+
+    def send_param(self, id_: int, raw: int) -> None:
+        from firmware.pclink import encode_param_set
+
+        frame = encode_param_set(self._seq, id_, raw)
+        self._seq = (self._seq + 1) & 0xFF
+        t = max(self.board.now, self._last_t)
+        for b in frame:
+            t += self.byte_cycles
+            self.queue.append((t, b))
+        self._last_t = t
+        self.board.poll_uart(self.uart_name)
+
+    # bus.UartDevice
+    def next_tx_time(self) -> int | None:
+        return self.queue[self._head][0] if self._head < len(self.queue) else None
+
+    def pop_tx(self, t: int) -> int:
+        b = self.queue[self._head][1]
+        self._head += 1
+        return b
+
+    def rx(self, t: int, byte: int) -> None:
+        self._rx.append(byte)
+
+    def drain(self) -> None:
+        """Decode what the board sent since the last call; pass on its answers."""
+        if not self._rx:
+            return
+        frames = self.dec.feed(bytes(self._rx))
+        self._rx.clear()
+        for f in frames:
+            if f.name in ("ACK", "NACK"):
+                self.on_reply(f)
+
+
 class LiveHooks:
     """--speed (hil/pacing.py) and --mavlink (hil/mavlink.py): the run seen from outside.
 
@@ -175,10 +234,11 @@ class LiveHooks:
         self.step_s = step_s
         self.pacer = None
         self.bridge = None
+        self.tool: PcTool | None = None
         if mavlink:
             from hil.mavlink import MavlinkBridge
 
-            self.bridge = MavlinkBridge(mavlink)
+            self.bridge = MavlinkBridge(mavlink, send_param=self._send_param)
         if speed is None:
             speed = 1.0 if mavlink else 0.0   # a ground station watches in real time
         if speed > 0:
@@ -192,7 +252,19 @@ class LiveHooks:
             return None
         return cls(args.speed, args.mavlink)
 
+    def _send_param(self, id_: int, raw: int) -> None:
+        if self.tool is not None:
+            self.tool.send_param(id_, raw)
+
+    def _reply(self, frame: Any) -> None:
+        if self.bridge is not None:
+            self.bridge.param_ack(frame.id, frame.value, frame.name == "ACK")
+
     def run(self, emu: Any, duration_s: float, progress) -> list:
+        if self.bridge is not None and self.tool is None:
+            # the ground station's parameter commands reach the firmware on its PC link
+            self.tool = PcTool(emu.board, self._reply)
+            emu.board.attach_pc(self.tool)
         n = max(1, int(math.ceil(duration_s / self.step_s - 1e-9)))
         done = 0.0
         rows: list = []
@@ -203,6 +275,8 @@ class LiveHooks:
             step = min(self.step_s, duration_s - done)
             rows = emu.run(step)
             done += step
+            if self.tool is not None:
+                self.tool.drain()
             if self.bridge is not None and rows:
                 self.bridge.update(self._snapshot(rows[-1]))
                 self.bridge.poll()
