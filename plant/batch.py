@@ -50,6 +50,7 @@ class BatchCoeffs:
         self.djk = [d / P.J_TP for d in dk]
         self.am = P.K_E * P.K_M * P.eta * P.N**2 / (P.R * P.J_TP)
         self.bm = P.K_M * P.eta * P.N / (P.R * P.J_TP)
+        self.inv_jtp = 1.0 / P.J_TP
         self.kx = (P.Iyy - P.Izz) / P.Ixx
         self.ky = (P.Izz - P.Ixx) / P.Iyy
         self.kz = (P.Ixx - P.Iyy) / P.Izz
@@ -122,7 +123,7 @@ class Workspace:
         self.per_vehicle_rotor = any(np.ndim(b) for b in C.bk)
         cols = 12 if self.per_vehicle_rotor else 8
         self.G = np.empty((cols, n))  # [Q = W^2 (or b_k W^2 and d_k W^2); W]
-        self.U = np.empty((6, n))  # U1/m, U2/Ixx, U3/Iyy, U4/Izz, gx Omega, gy Omega
+        self.U = np.empty((10, n))  # U1/m, U2/Ixx, U3/Iyy, U4/Izz, gx Omega, gy Omega, 4 motor terms
         self.M = self._movement_matrix(C)
         self.bmV = C.bm * V if C.sag_r is None and C.dz is None else None  # constant over a step
         if C.sag_r is not None:  # battery_sag: the duties and the denominator are constant over a step
@@ -130,7 +131,9 @@ class Workspace:
             self.sag_num = C.sag_r * C.ken
             self.sag_inv_den = 1.0 / (1.0 + C.sag_r * np.sum(self.duty * self.duty, axis=0))
         self.V4 = np.empty((4, n))
-        self.dj = np.asarray(C.djk) if self.per_vehicle_rotor else np.asarray(C.djk)[:, None]  # (4, N) or (4, 1)
+        if self.per_vehicle_rotor:
+            self.bk = np.array([np.broadcast_to(b, (n,)) for b in C.bk])  # (4, N)
+            self.dk = np.array([np.broadcast_to(d, (n,)) for d in C.dk])
         self.t = [np.empty(n) for _ in range(8)]  # row temporaries
         self.T3 = np.empty((3, n))
         self.C3 = np.empty((3, n))
@@ -139,15 +142,16 @@ class Workspace:
     @staticmethod
     def _movement_matrix(C: BatchCoeffs) -> np.ndarray:
         """eq. 3.21 as a matrix on [W^2; W], pre-divided by m and I (eq. 3.30) and with the
-        J_TP gyroscopic factors, so one matrix product gives every input of the rigid body."""
+        J_TP gyroscopic factors, so one matrix product gives every input of the rigid body;
+        rows 6..9 are the speed-dependent part of eq. 3.47 / J_TP, -A w_k - (d_k / J_TP) w_k^2."""
         sb = [1.0, 1.0, 1.0, 1.0] if any(np.ndim(b) for b in C.bk) else list(C.bk)
         sd = [1.0, 1.0, 1.0, 1.0] if any(np.ndim(b) for b in C.bk) else list(C.dk)
         if any(np.ndim(b) for b in C.bk):
             # columns: b_k W_k^2 (4), d_k W_k^2 (4), W (4)
-            M = np.zeros((6, 12))
+            M = np.zeros((10, 12))
             qb, qd, w = 0, 4, 8
         else:
-            M = np.zeros((6, 8))
+            M = np.zeros((10, 8))
             qb = qd = 0
             w = 4
         b1, b2, b3, b4 = sb
@@ -158,6 +162,9 @@ class Workspace:
         M[3, qd:qd + 4] = np.array([-d1, d2, -d3, d4]) * C.inv_izz
         M[4, w:w + 4] = np.array([-1.0, 1.0, -1.0, 1.0]) * C.gx
         M[5, w:w + 4] = np.array([-1.0, 1.0, -1.0, 1.0]) * C.gy
+        for i in range(4):
+            M[6 + i, qd + i] = -C.inv_jtp if qd else -C.djk[i]  # per vehicle: columns hold d_k W_k^2
+            M[6 + i, w + i] = -C.am
         return M
 
 
@@ -172,15 +179,15 @@ def _deriv_t(X: np.ndarray, ws: Workspace, out: np.ndarray) -> np.ndarray:
     nw = G.shape[0] - 4
     W = G[nw:]
     np.maximum(X[12:16], 0.0, out=W)  # rotor speeds never negative
-    Q = ws.W4
-    np.multiply(W, W, out=Q)
     if ws.per_vehicle_rotor:
-        np.multiply(Q, np.asarray(C.bk), out=G[0:4])
-        np.multiply(Q, np.asarray(C.dk), out=G[4:8])
+        Q = ws.W4
+        np.multiply(W, W, out=Q)
+        np.multiply(Q, ws.bk, out=G[0:4])
+        np.multiply(Q, ws.dk, out=G[4:8])
     else:
-        G[0:4] = Q
+        np.multiply(W, W, out=G[0:4])
     np.matmul(ws.M, G, out=U)
-    u1, u2, u3, u4, gom_x, gom_y = U  # U1/m, U2/Ixx, U3/Iyy, U4/Izz, gx Omega, gy Omega
+    u1, u2, u3, u4, gom_x, gom_y = U[:6]  # U1/m, U2/Ixx, U3/Iyy, U4/Izz, gx Omega, gy Omega
     if C.ge_r is not None:  # ground_effect: every rotor's thrust x k(z)
         k = t[0]
         np.maximum(X[2], GROUND_EFFECT_MIN_Z_M, out=k)
@@ -277,10 +284,7 @@ def _deriv_t(X: np.ndarray, ws: Workspace, out: np.ndarray) -> np.ndarray:
             V = V4
         np.multiply(V, C.bm, out=V4)
         bmV = V4
-    np.multiply(Q, ws.dj, out=WD)
-    np.subtract(bmV, WD, out=WD)
-    np.multiply(W, C.am, out=Q)
-    WD -= Q
+    np.add(U[6:10], bmV, out=WD)
     if X[12:16].min() <= 0.0:  # a stopped rotor: a decelerating torque cannot reverse it
         stopped = (W == 0.0) & (WD < 0.0)
         WD[stopped] = 0.0
