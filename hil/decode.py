@@ -8,7 +8,10 @@ used); every decoder has the same interface as peripherals.mtdata_stream.MTDataS
 
 where each Frame has .offset (absolute byte offset of its first byte) and its fields, and stats
 holds frames, bytes, discarded {reason: count} and first_error_offset. A decoder class may name
-its CSV columns in `csv_columns` (else the Frame's dataclass fields are used). Adding a stream
+fixed CSV columns in `csv_columns` (rows are then streamed); otherwise each row is the frame's
+offset, its type name (`.name`) and its fields (a `.fields` dict or the dataclass fields), and
+the header is the union over all frames, in order of first appearance (empty cell = the frame
+has no such field). Adding a stream
 is one line in STREAMS; timestamped capture files (hil/capture.py) would add a reader in front
 of the same decoders.
 """
@@ -43,13 +46,21 @@ def decoder_class(name: str):
         raise InputError(f"the {name!r} decoder ({STREAMS[name]}) is not in this build", where="--stream") from None
 
 
-def _columns(dec_cls, frame) -> list[str]:
-    cols = getattr(dec_cls, "csv_columns", None)
-    if cols:
-        return list(cols)
-    if dataclasses.is_dataclass(frame):
-        return [f.name for f in dataclasses.fields(frame)]
-    return ["offset"]
+def _row(frame) -> dict:
+    """A frame as CSV cells: offset, its type name if it has one, then its fields (a `fields`
+    dict, or the dataclass / NamedTuple fields)."""
+    row = {"offset": frame.offset}
+    name = getattr(frame, "name", None)
+    if isinstance(name, str):
+        row["type"] = name
+    fields = getattr(frame, "fields", None)
+    if isinstance(fields, dict):
+        row.update(fields)
+    elif dataclasses.is_dataclass(frame):
+        row.update({f.name: getattr(frame, f.name) for f in dataclasses.fields(frame)})
+    elif hasattr(frame, "_asdict"):
+        row.update(frame._asdict())
+    return row
 
 
 def _cell(v) -> str:
@@ -109,25 +120,28 @@ def decode_main(argv: list[str]) -> int:
             out = open(args.csv, "w", newline="", encoding="utf-8")
         except OSError as exc:
             raise InputError(f"cannot write: {exc.strerror}", where=args.csv) from None
-    header_done = False
+    fixed = getattr(dec_cls, "csv_columns", None)
+    rows: list[dict] = []              # frames of several types: the header is their union
 
     def write(frames) -> None:
-        nonlocal header_done
         if out is None:
             return
-        if not header_done:
-            cols = _columns(dec_cls, frames[0])
-            out.write(",".join(cols) + "\n")
-            write.cols = cols
-            header_done = True
-        cols = write.cols
-        out.write("".join(",".join(_cell(getattr(f, c)) for c in cols) + "\n" for f in frames))
+        if fixed:
+            out.write("".join(",".join(_cell(getattr(f, c)) for c in fixed) + "\n" for f in frames))
+        else:
+            rows.extend(_row(f) for f in frames)
 
     try:
+        if out is not None and fixed:
+            out.write(",".join(fixed) + "\n")
         stats = decode_file(args.file, args.stream, write)
-        if out is not None and not header_done:
-            cols = getattr(dec_cls, "csv_columns", None) or ["offset"]
+        if out is not None and not fixed:
+            cols: dict[str, None] = {"offset": None}
+            for r in rows:
+                cols.update(dict.fromkeys(r))
             out.write(",".join(cols) + "\n")
+            for r in rows:
+                out.write(",".join(_cell(r[c]) if c in r else "" for c in cols) + "\n")
     finally:
         if out is not None:
             out.close()

@@ -84,3 +84,60 @@ def test_errors_are_one_line_and_exit_2(tmp_path, capsys):
     assert main(["decode", str(p), "--csv", str(tmp_path / "no" / "such" / "dir.csv")]) == 2
     assert "cannot write" in capsys.readouterr().err
     assert main(["decode", str(p), "--stream", "nonsense"]) == 2
+
+
+def test_a_registered_stream_with_typed_frames_gets_a_union_header(tmp_path, monkeypatch, capsys):
+    import hil.decode as decode
+    import sys
+    import types
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class F:
+        offset: int
+        name: str
+        fields: dict
+
+    class Dec:                        # one frame per byte: 'a' has x, 'b' has y
+        def __init__(self):
+            self.n = 0
+            self.pos = 0
+
+        def feed(self, chunk):
+            out = []
+            for b in chunk:
+                out.append(F(self.pos, "A" if b == 0x61 else "B", {"x": 1} if b == 0x61 else {"y": 2.5}))
+                self.pos += 1
+            self.n += len(out)
+            return out
+
+        def finish(self):
+            return []
+
+        @property
+        def stats(self):
+            return {"frames": self.n, "bytes": self.pos, "discarded": {}, "first_error_offset": None}
+
+    mod = types.ModuleType("fake_stream_mod")
+    mod.Dec = Dec
+    monkeypatch.setitem(sys.modules, "fake_stream_mod", mod)
+    monkeypatch.setitem(decode.STREAMS, "fake", "fake_stream_mod:Dec")
+    p = tmp_path / "x.bin"
+    p.write_bytes(b"aba")
+    out = tmp_path / "x.csv"
+    assert main(["decode", str(p), "--stream", "fake", "--csv", str(out)]) == 0
+    assert out.read_text() == "offset,type,x,y\n0,A,1,\n1,B,,2.5\n2,A,1,\n"
+
+
+def test_pc_stream_plugs_in_when_built(tmp_path, capsys):
+    import pytest
+
+    pclink = pytest.importorskip("firmware.pclink")
+    p = tmp_path / "pc.bin"
+    p.write_bytes(b"\x00" + pclink.encode_param_set(1, 2, 300) + pclink.encode_ack(1, 2, 300, 77))
+    out = tmp_path / "pc.csv"
+    assert main(["decode", str(p), "--stream", "pc", "--csv", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["frames"] == 2 and s["stream"] == "pc"
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("offset,type") and lines[1].startswith("1,PARAM_SET")
