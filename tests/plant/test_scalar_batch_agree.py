@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from plant.batch import advance_batch, derivatives_batch, step_batch
 from plant.effects import Effects
@@ -150,3 +152,25 @@ def test_bad_effect_mapping_is_an_input_error(P, D, effects, what):
     with pytest.raises(InputError) as e:
         step_batch(S, V, P, effects)
     assert what in str(e.value)
+
+
+_f = st.floats
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    pos=st.tuples(_f(-10, 10), _f(-10, 10), _f(0, 3)),
+    vel=st.tuples(_f(-5, 5), _f(-5, 5), _f(-5, 5)),
+    ang=st.tuples(_f(-1.4, 1.4), _f(-1.4, 1.4), _f(-3.2, 3.2)),
+    rates=st.tuples(_f(-10, 10), _f(-10, 10), _f(-10, 10)),
+    rotors=st.tuples(*[_f(0, 400)] * 4),
+    volts=st.tuples(*[_f(0, 11.1)] * 4),
+    dt=st.sampled_from([1e-3, 2.5e-3, 5e-3]),
+    fx=st.sampled_from([Effects(), ALL, Effects.parse(["ground_effect:rotor_radius_m=0.2"])]),
+)
+def test_property_scalar_equals_batch(P, pos, vel, ang, rates, rotors, volts, dt, fx):
+    s = list(pos + vel + ang + rates + rotors)
+    one = np.array(make_stepper(P, fx)(s, dt, *volts, P.VDD))
+    many = step_batch(np.array([s, s]), np.array([volts, volts]), P, fx, dt)
+    assert _close(one, many[0]) < 1e-12 and np.array_equal(many[0], many[1])
+    assert np.all(one[12:16] >= 0.0) and one[2] >= 0.0
