@@ -75,47 +75,86 @@ def load_track(path: Path) -> dict[str, np.ndarray]:
     return {"t": tab["t_s"], "pos": pos, "ang": np.radians(ang)}
 
 
-class _Scene:
-    """The artists of one frame: cross, four circles (front red), path, axes, the xy square."""
+FOLLOW_SPAN_M = 1.2   # half-width of the view that follows the vehicle when its path is long
+FIXED_MAX_SPAN_M = 3.0  # a path inside +-3 m is drawn in one fixed scene, as the thesis did
 
-    def __init__(self, ax, track: dict[str, np.ndarray]):
+
+class _Scene:
+    """The artists of one frame: cross, four circles (front red), path, axes, the xy square.
+
+    A flight that stays within a few metres is drawn in one fixed scene around the origin (the
+    thesis's view). A longer one (an attitude-only flight drifts: nothing holds the position)
+    is followed: the view is a cube of +-FOLLOW_SPAN_M around the vehicle (`follow=True`)."""
+
+    def __init__(self, ax, track: dict[str, np.ndarray], follow: bool | None = None, whole_path: bool = False):
         pos = track["pos"]
         self.ax = ax
         self.track = track
-        span = max(float(np.max(np.ptp(pos, axis=0))) / 2.0 + 2 * (ARM_M + PROP_R_M), 0.6)
-        centre = (pos.max(axis=0) + pos.min(axis=0)) / 2.0
-        centre[2] = max(centre[2], span * 0.5)
-        ax.set_xlim(centre[0] - span, centre[0] + span)
-        ax.set_ylim(centre[1] - span, centre[1] + span)
-        ax.set_zlim(0.0, 2 * span)
+        lo = np.minimum(pos.min(axis=0), 0.0)
+        hi = np.maximum(pos.max(axis=0), 0.0)
+        extent = float(np.max(hi - lo))
+        self.follow = (extent > 2 * FIXED_MAX_SPAN_M) if follow is None else follow
+        self.whole_path = whole_path
+        if self.follow:
+            self.span = FOLLOW_SPAN_M
+        else:
+            self.span = max(extent / 2.0 + ARM_M + PROP_R_M, 0.6)
+            centre = (hi + lo) / 2.0
+            self._fix(centre)
         ax.set_xlabel("x [m] (forward)")
         ax.set_ylabel("y [m] (left)")
         ax.set_zlabel("z [m] (up)")
         # The three axes from the origin, x red, y black, z green, and the square in the xy plane.
-        L = span * 0.6
+        L = 0.5 if self.follow else self.span * 0.6
         ax.plot([0, L], [0, 0], [0, 0], color="red", lw=1.5)
         ax.plot([0, 0], [0, L], [0, 0], color="black", lw=1.5)
         ax.plot([0, 0], [0, 0], [0, L], color="green", lw=1.5)
-        s = span * 0.8
-        ax.plot([-s, s, s, -s, -s], [-s, -s, s, s, -s], [0, 0, 0, 0, 0], color="0.6", lw=0.8)
+        q = 0.8 * (0.5 if self.follow else self.span)
+        ax.plot([-q, q, q, -q, -q], [-q, -q, q, q, -q], [0, 0, 0, 0, 0], color="0.6", lw=0.8)
         self.path, = ax.plot([], [], [], color="gold", lw=1.5)
         self.arms = [ax.plot([], [], [], color="0.2", lw=2.5)[0] for _ in range(2)]
         self.circles = [ax.plot([], [], [], color=("red" if k == 0 else "blue"), lw=1.5)[0] for k in range(4)]
-        self.title = ax.set_title("")
+        self.title = ax.set_title("", fontsize=10)
+
+    def _fix(self, centre) -> None:
+        span = self.span
+        z0 = max(centre[2] - span, 0.0)
+        self.ax.set_xlim(centre[0] - span, centre[0] + span)
+        self.ax.set_ylim(centre[1] - span, centre[1] + span)
+        self.ax.set_zlim(z0, z0 + 2 * span)
 
     def draw(self, i: int) -> list:
         tr = self.track
         p = tr["pos"][i]
         phi, theta, psi = tr["ang"][i]
+        if self.follow:
+            self._fix(p)
         c = rotor_centres(p, phi, theta, psi)
         for arm, (a, b) in zip(self.arms, ((0, 2), (1, 3))):
             arm.set_data_3d([c[a, 0], c[b, 0]], [c[a, 1], c[b, 1]], [c[a, 2], c[b, 2]])
         for circ, rim in zip(self.circles, rotor_circles(p, phi, theta, psi)):
             circ.set_data_3d(rim[:, 0], rim[:, 1], rim[:, 2])
         path = tr["pos"][: i + 1]
+        if self.follow and not self.whole_path:
+            near = np.all(np.abs(path[:, :2] - p[:2]) <= self.span, axis=1)
+            path = path[np.argmax(near):] if near.any() else path[-1:]   # the trace inside the view
         self.path.set_data_3d(path[:, 0], path[:, 1], path[:, 2])
-        self.title.set_text(f"t = {tr['t'][i]:6.2f} s   z = {p[2]:.2f} m   yaw = {math.degrees(psi):6.1f} deg")
+        self.title.set_text(f"t = {tr['t'][i]:6.2f} s   x {p[0]:.2f}  y {p[1]:.2f}  z {p[2]:.2f} m   "
+                            f"yaw {math.degrees(psi):6.1f} deg")
         return [self.path, *self.arms, *self.circles, self.title]
+
+
+def _whole_path(ax, track: dict[str, np.ndarray]) -> None:
+    """The still's second panel for a long flight: the whole path, start and end marked."""
+    pos = track["pos"]
+    ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color="gold", lw=1.5)
+    ax.scatter(*pos[0], color="green", s=20, label="start")
+    ax.scatter(*pos[-1], color="red", s=20, label="end")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("the whole path", fontsize=10)
+    ax.legend(fontsize=8)
 
 
 def render(track: dict[str, np.ndarray], gif: Path | None, png: Path | None, *, fps: float = 10.0,
@@ -147,10 +186,18 @@ def render(track: dict[str, np.ndarray], gif: Path | None, png: Path | None, *, 
                 frames += 1
                 if progress is not None:
                     progress(k + 1, len(idx))
-    if png is not None:
-        scene.draw(len(t) - 1)
-        fig.savefig(png, dpi=100)
     plt.close(fig)
+    if png is not None:
+        if scene.follow:
+            fig = plt.figure(figsize=(11, 5))
+            still = _Scene(fig.add_subplot(1, 2, 1, projection="3d"), track, follow=True)
+            _whole_path(fig.add_subplot(1, 2, 2, projection="3d"), track)
+        else:
+            fig = plt.figure(figsize=(6, 5))
+            still = _Scene(fig.add_subplot(projection="3d"), track, follow=False)
+        still.draw(len(t) - 1)
+        fig.savefig(png, dpi=100)
+        plt.close(fig)
     return frames
 
 

@@ -77,3 +77,29 @@ def test_view_of_a_missing_or_bad_flight_is_a_one_line_error(tmp_path, capsys):
     assert main(["view", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "missing required column" in err[0]
+
+
+def test_a_long_drift_is_followed_and_the_still_shows_the_whole_path(tmp_path):
+    d = _flight_dir(tmp_path)
+    from quadhil.tables import read_flight_csv
+
+    tab = read_flight_csv(d / "flight.csv")
+    cols = {k: tab[k] for k in tab}
+    cols["x_m"] = np.linspace(0.0, 25.0, tab.n)           # an attitude-only flight drifting away
+    write_table(d / "flight.csv", cols)
+    assert main(["view", str(d), "--still-only"]) == 0
+    still = Image.open(d / "view.png")
+    assert still.size[0] > 1000                               # two panels: close-up and whole path
+    from quadhil.view import FOLLOW_SPAN_M, _Scene, load_track
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure()
+    scene = _Scene(fig.add_subplot(projection="3d"), load_track(d / "flight.csv"))
+    assert scene.follow
+    scene.draw(tab.n - 1)
+    lo, hi = scene.ax.get_xlim()
+    assert lo < 25.0 < hi and hi - lo == pytest.approx(2 * FOLLOW_SPAN_M)
+    plt.close(fig)
