@@ -203,6 +203,10 @@ def main() -> None:
     args = ap.parse_args()
     P = load_params()
     D = derived(P)
+    import os
+
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start "
+          "(other processes slow every number below)")
     print("== scalar path (one vehicle, RK4, dt = 1 ms, codes changing every 10 ms)")
     for k, v in bench_scalar(P, D, 2.0 if args.quick else 10.0).items():
         print(f"  {k:<40} {v:>12,.0f} steps/s   ({v / 50_000:.2f} x the 50,000 target)")
@@ -216,6 +220,7 @@ def main() -> None:
     print(f"  {'case':<58} {'dt ms':>6} {'pos m':>9} {'att deg':>9} {'omega r/s':>9} {'x real time':>11}")
     for name, dt, pos, att, om, rt in step_size_study(P, D):
         print(f"  {name:<58} {dt * 1e3:>6.1f} {pos:>9.1e} {att:>9.1e} {om:>9.1e} {rt:>11.0f}")
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 
 if __name__ == "__main__":
