@@ -71,10 +71,8 @@ def _cell(v) -> str:
     return str(v)
 
 
-def decode_file(path: str | Path, stream: str = "mtdata", on_frames=None) -> dict:
-    """Decode a raw capture file; calls on_frames(list) as frames come; returns the stats."""
-    path = Path(path)
-    dec = decoder_class(stream)()
+def raw_chunks(path: Path):
+    """The bytes of a raw capture, in chunks (InputError if it cannot be read)."""
     try:
         fh = path.open("rb")
     except IsADirectoryError:
@@ -88,10 +86,21 @@ def decode_file(path: str | Path, stream: str = "mtdata", on_frames=None) -> dic
             except OSError as exc:
                 raise InputError(f"cannot read: {exc.strerror}", where=str(path)) from None
             if not chunk:
-                break
-            frames = dec.feed(chunk)
-            if on_frames and frames:
-                on_frames(frames)
+                return
+            yield chunk
+
+
+def decode_file(path: str | Path, stream: str = "mtdata", on_frames=None, chunks=raw_chunks) -> dict:
+    """Decode a capture file; calls on_frames(list) as frames come; returns the stats.
+
+    `chunks(path)` yields the line's bytes: raw_chunks for a raw capture; a reader of
+    timestamped captures would pass its own (the decoders only ever see bytes)."""
+    path = Path(path)
+    dec = decoder_class(stream)()
+    for chunk in chunks(path):
+        frames = dec.feed(chunk)
+        if on_frames and frames:
+            on_frames(frames)
     frames = dec.finish()
     if on_frames and frames:
         on_frames(frames)
