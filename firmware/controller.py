@@ -26,7 +26,7 @@ from firmware import tunables
 from firmware.control import consts as K
 from firmware.control.height import (SRC_IR, SRC_NONE, SRC_SONAR, cos_q30, ir_code_to_mm,
                                      mixer, sonar_cm_to_mm)
-from firmware.control.output import code_of, omega2, volts_mv
+from firmware.control.output import code_dithered, code_of, omega2, volts_mv
 from firmware.control.pid import PidState, pid_step
 from firmware.fixed import asr, div_trunc, sat, sat32, wrapu32
 
@@ -51,6 +51,7 @@ FLAG_NAMES = ("IMU_SILENT", "SONAR_LOST", "IR_LOST", "HEIGHT_LOST", "RC_LOST",
 
 RC_MIN_US, RC_MAX_US, RC_MID_US = 800, 2200, 1500   # a pulse outside this is an invalid frame
 AGE_MAX = 1000                                      # ages saturate here (cycles)
+RESID0 = K.VDD_NOMINAL_MV // 2                      # dither remainder at rest: plain rounding
 DEG180_Q20 = 180 << 20
 DEG360_Q20 = 360 << 20
 
@@ -162,6 +163,7 @@ class Controller:
         self.ref_yaw = 0
         self.ref_z = 0
         self.codes = [0, 0, 0, 0]
+        self.resid = [RESID0] * 4     # PWM_DITHER remainders, mV x 255 (see control/output.py)
         self.errors = [0, 0, 0, 0]    # imu, sonar, ir, rc (uint16 in C, saturating)
 
     def set_param(self, id_: int, raw: int) -> str | None:
@@ -326,7 +328,13 @@ class Controller:
         elif mode == OFF:
             codes = [0, 0, 0, 0]
         else:
-            codes = [code_of(volts_mv(w2, vdd), vdd) for w2 in omega2(u1, u2, u3, u4)]
+            volts = [volts_mv(w2, vdd) for w2 in omega2(u1, u2, u3, u4)]
+            if p[37]:
+                codes = [0, 0, 0, 0]
+                for i in range(4):
+                    codes[i], self.resid[i] = code_dithered(volts[i], vdd, self.resid[i])
+            else:
+                codes = [code_of(v, vdd) for v in volts]
             if mode == DESCENT and self.meas[3] <= div_trunc(p[34] * 65536, 1000) and src != SRC_NONE:
                 mode = self.mode = OFF
                 self.latched = 1
@@ -337,6 +345,8 @@ class Controller:
                 if codes[i] > p[35]:
                     codes[i] = p[35]
         self.codes = codes
+        if mode != FLY and mode != DESCENT:
+            self.resid = [RESID0] * 4
 
         if imu_silent:
             flags |= F_IMU_SILENT

@@ -81,6 +81,7 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(34, "LAND_Z", "mm", 0, 0, 500, 30, "RC failsafe: motors off once the height is at or below this"),
     _t(35, "OC_CODE_MAX", "code", 0, 0, 255, 100, "over-current: a motor with its alarm raised is limited to this code"),
     _t(36, "ARM_THR_MAX", "us", 0, 1000, 1500, 1100, "arming needs the throttle pulse at or below this"),
+    _t(37, "PWM_DITHER", "-", 0, 0, 1, 1, "1: carry the PWM code's rounding remainder to the next cycle"),
 )
 
 BY_ID: dict[int, Tunable] = {t.id: t for t in TUNABLES}

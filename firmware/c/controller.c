@@ -129,6 +129,19 @@ static int64_t qc_volts_mv(int64_t w2, int32_t vdd)
     return qc_sat(QC_V_HOVER_MV + qc_asr64((int64_t)QC_KDC_MV_Q16 * (w2 - QC_W2_HOVER), 16), 0, vdd);
 }
 
+/* PWM_DITHER: first-order error feedback of the 8-bit quantisation (output.py code_dithered) */
+static int32_t qc_code_dithered(int64_t v_mv, int32_t vdd, int32_t *resid)
+{
+    int64_t num = v_mv * QC_CODE_MAX + *resid;
+    int64_t code = num / vdd;
+    if (code >= QC_CODE_MAX) {
+        *resid = 0;
+        return QC_CODE_MAX;
+    }
+    *resid = (int32_t)(num - code * vdd);
+    return (int32_t)code;
+}
+
 static int32_t qc_code(int64_t v_mv, int32_t vdd)
 {
     return (int32_t)qc_sat((v_mv * QC_CODE_MAX + (vdd >> 1)) / vdd, 0, QC_CODE_MAX);
@@ -150,6 +163,8 @@ void qc_reset(qc_state_t *s)
     s->z_src = SRC_NONE;
     for (k = 0; k < 5; k++)
         s->rc[k] = QC_RC_MID_US;
+    for (k = 0; k < 4; k++)
+        s->resid[k] = QC_RESID0;
     s->rc[2] = 1000;
     s->rc[4] = 1000;
 }
@@ -378,8 +393,10 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     } else {
         int64_t w2[4];
         qc_omega2(u1, u2, u3, u4, w2);
-        for (k = 0; k < 4; k++)
-            codes[k] = qc_code(qc_volts_mv(w2[k], vdd), vdd);
+        for (k = 0; k < 4; k++) {
+            int64_t v = qc_volts_mv(w2[k], vdd);
+            codes[k] = p[QC_P_PWM_DITHER] ? qc_code_dithered(v, vdd, &s->resid[k]) : qc_code(v, vdd);
+        }
         if (mode == QC_MODE_DESCENT && s->meas[3] <= ((int64_t)p[QC_P_LAND_Z] * 65536) / 1000 && src != SRC_NONE) {
             mode = s->mode = QC_MODE_OFF;
             s->latched = 1;
@@ -395,6 +412,9 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
         }
     }
     memcpy(s->codes, codes, sizeof codes);
+    if (mode != QC_MODE_FLY && mode != QC_MODE_DESCENT)
+        for (k = 0; k < 4; k++)
+            s->resid[k] = QC_RESID0;
 
     if (imu_silent)
         flags |= QC_F_IMU_SILENT;

@@ -30,6 +30,7 @@ typedef struct {
     int32_t rc[5], rc_age;
     int32_t ref_yaw, ref_z;
     int32_t codes[4];
+    int32_t resid[4];            /* PWM_DITHER remainders, mV x 255 */
     int32_t errors[4];           /* imu, sonar, ir, rc: saturate at 65535 */
 } qc_state_t;
 

@@ -75,9 +75,10 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_RC_MAX_US 2200
 #define QC_RC_MID_US 1500
 #define QC_AGE_MAX 1000
+#define QC_RESID0 5500
 
 /* tunables: raw int32, index = PC-link id (0 unused) */
-#define QC_N_PARAMS 37
+#define QC_N_PARAMS 38
 #define QC_P_KP_ROLL 1  /* s^-2, Q16: roll proportional gain */
 #define QC_P_KI_ROLL 2  /* s^-3, Q16: roll integral gain */
 #define QC_P_KD_ROLL 3  /* s^-1, Q16: roll derivative gain (on the measured roll) */
@@ -114,31 +115,32 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_LAND_Z 34  /* mm, Q0: RC failsafe: motors off once the height is at or below this */
 #define QC_P_OC_CODE_MAX 35  /* code, Q0: over-current: a motor with its alarm raised is limited to this code */
 #define QC_P_ARM_THR_MAX 36  /* us, Q0: arming needs the throttle pulse at or below this */
-static const int32_t QC_P_DEFAULT[37] = {
+#define QC_P_PWM_DITHER 37  /* -, Q0: 1: carry the PWM code's rounding remainder to the next cycle */
+static const int32_t QC_P_DEFAULT[38] = {
     0, 530842, 262144, 321126, 20, 530842, 262144, 321126,
     20, 530842, 262144, 321126, 20, 190054, 57016, 190054,
     30, 10485760, 20971520, 32768, 98304000, 13107200, 262144, 20971520,
     5898240, 65536, 536870912, 600, 10, 15, 3, 2,
-    10, 200, 30, 100, 1100,
+    10, 200, 30, 100, 1100, 1,
 };
-static const int32_t QC_P_MIN[37] = {
+static const int32_t QC_P_MIN[38] = {
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 107374182, 100, 1, 1, 1, 1,
-    1, 10, 0, 0, 1000,
+    1, 10, 0, 0, 1000, 0,
 };
-static const int32_t QC_P_MAX[37] = {
+static const int32_t QC_P_MAX[38] = {
     0, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 104857600, 104857600, 655360, 1310720000, 1310720000, 642253, 62914560,
     47185920, 393216, 1073741824, 800, 255, 255, 100, 255,
-    255, 2000, 500, 255, 1500,
+    255, 2000, 500, 255, 1500, 1,
 };
-static const uint8_t QC_P_KNOWN[37] = {
+static const uint8_t QC_P_KNOWN[38] = {
     0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
     1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
-    1, 1, 1, 1, 1,
+    1, 1, 1, 1, 1, 1,
 };
 
 /* the flat input and output records (order of the vectors CSV) */

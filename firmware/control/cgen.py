@@ -49,7 +49,7 @@ def render() -> str:
     for n in ("F_IMU_SILENT", "F_SONAR_LOST", "F_IR_LOST", "F_HEIGHT_LOST", "F_RC_LOST",
               "F_LATCHED", "F_FOLDBACK", "F_OC_SHIFT"):
         L.append(f"#define QC_{n} {getattr(C, n)}")
-    for n in ("RC_MIN_US", "RC_MAX_US", "RC_MID_US", "AGE_MAX"):
+    for n in ("RC_MIN_US", "RC_MAX_US", "RC_MID_US", "AGE_MAX", "RESID0"):
         L.append(f"#define QC_{n} {getattr(C, n)}")
     L.append("")
     L.append("/* tunables: raw int32, index = PC-link id (0 unused) */")

@@ -7,7 +7,12 @@
 2. Omega^2 -> volts by the DC gain the thesis chose instead of the first-order motor model:
    the tangent of the steady state of eq. 3.47 at hover, v = v_H + KDC (Omega^2 - Omega_H^2),
    clamped to [0, VDD].
-3. volts -> code = round(v * 255 / VDD) (eq. 6.56 inverted), which saturates at 255 = VDD.
+3. volts -> code = v * 255 / VDD (eq. 6.56 inverted), which saturates at 255 = VDD: rounded to
+   nearest, or (PWM_DITHER, the default) with first-order error feedback: the remainder of the
+   division is carried to the next cycle, so that the codes average to the exact ratio. One code
+   is 43 mV, ~37 deg/s^2 of roll acceleration: without it, commands below half a code are lost
+   and the attitude wanders in a +/-2 deg dead band. The motor pole (45 ms) averages the
+   10 ms alternation.
 """
 
 from __future__ import annotations
@@ -30,6 +35,15 @@ def omega2(u1_q16: int, u2_q24: int, u3_q24: int, u4_q24: int) -> tuple[int, int
 def volts_mv(w2: int, vdd_mv: int) -> int:
     """Motor voltage (mV) for a commanded Omega^2 by the hover DC gain, within [0, VDD]."""
     return sat(V_HOVER_MV + asr(KDC_MV_Q16 * (w2 - W2_HOVER), 16), 0, vdd_mv)
+
+
+def code_dithered(v_mv: int, vdd_mv: int, resid: int) -> tuple[int, int]:
+    """(code, remainder to carry) for v in [0, VDD] and a carried remainder in [0, VDD)."""
+    num = v_mv * CODE_MAX + resid
+    code = div_trunc(num, vdd_mv)
+    if code >= CODE_MAX:
+        return CODE_MAX, 0                 # saturated: nothing carried (no windup)
+    return code, num - code * vdd_mv
 
 
 def code_of(v_mv: int, vdd_mv: int) -> int:

@@ -6,6 +6,7 @@ import pytest
 
 from firmware.control.output import code_of, omega2, volts_mv
 from firmware.control import consts as K
+from firmware import tunables
 from firmware.controller import FLY, Controller, ControllerInputs
 
 Q20 = 1 << 20
@@ -83,3 +84,36 @@ def test_supply_voltage_scales_the_codes():
     assert all(y > x for x, y in zip(a, b))
     c, inp = armed(vdd_mv=0)                   # not measured: nominal 11 V
     assert c.step(inp).codes == a
+
+
+def test_pwm_dither_makes_the_codes_average_to_the_exact_ratio():
+    from firmware.control.output import code_dithered
+
+    v, vdd = 8445, 11000                     # 195.78 codes
+    resid, codes = vdd // 2, []
+    for _ in range(1000):
+        c, resid = code_dithered(v, vdd, resid)
+        codes.append(c)
+    assert set(codes) == {195, 196}
+    assert abs(sum(codes) / len(codes) - v * 255 / vdd) < 1e-3
+    assert code_dithered(vdd, vdd, 7000) == (255, 0)          # saturated: nothing carried
+
+
+def test_with_dither_a_fraction_of_a_code_of_torque_is_delivered_on_average():
+    def run(dither: int, err_deg: float) -> float:
+        c, inp = armed(roll_q20=-round(err_deg * (1 << 20)))   # 1 deg ~ 8 deg/s^2 ~ 1/4 code
+        inp.rc3_us = 1300                     # height reference = the 30 cm measured: U1 steady
+        for name, value in (("PWM_DITHER", dither), ("KI_ROLL", 0), ("KI_Z", 0)):
+            c.set_param(tunables.BY_NAME[name].id, value)
+        got = want = 0.0
+        for _ in range(200):
+            o = c.step(inp)
+            w = omega2(o.u1_q16, o.u2_q24, o.u3_q24, o.u4_q24)
+            want += (volts_mv(w[3], 11000) - volts_mv(w[1], 11000)) * 255 / 11000
+            got += o.code4 - o.code2
+        return abs(got - want) / 200
+    sweep = [0.1 * k for k in range(1, 16)]
+    with_dither = max(run(1, e) for e in sweep)
+    without = max(run(0, e) for e in sweep)
+    assert with_dither < 0.03                 # codes of motor 4 - motor 2, averaged
+    assert without > 0.3                      # rounding: up to a code lost or added
