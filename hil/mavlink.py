@@ -288,3 +288,91 @@ def add_mavlink_arguments(parser) -> None:
                         "(listeners udpin:/tcpin: bind loopback unless a host is given)")
     parser.add_argument("--mavlink-sysid", type=int, default=1, help="MAVLink system id (default 1)")
     parser.add_argument("--tlog", default=None, help="write the MAVLink traffic to this .tlog")
+
+
+class PcParamClient:
+    """The bridge's end of the PC link: PARAM_SET frames out, ACK/NACK frames watched.
+
+    `send(id, raw)` queues a PC-link PARAM_SET (firmware/pclink.py) for the board's PC UART;
+    `take_outgoing()` hands the queued bytes to whoever feeds that UART. `watch(uart_log)` decodes
+    what the board's PC UART sent since the last call and passes every ACK (the value now in
+    force, whoever asked) and every NACK of our own commands to the bridge.
+    """
+
+    def __init__(self) -> None:
+        from firmware.pclink import PcLinkStreamDecoder
+
+        self.bridge: MavlinkBridge | None = None
+        self._out = bytearray()
+        self._seq = 0
+        self._mine: dict[int, int] = {}          # seq -> tunable id
+        self._dec = PcLinkStreamDecoder()
+        self._seen = 0
+
+    def send(self, id_: int, raw: int) -> None:
+        from firmware.pclink import encode_param_set
+
+        self._seq = (self._seq + 1) & 0xFF
+        self._mine[self._seq] = id_
+        self._out += encode_param_set(self._seq, id_, raw)
+
+    def take_outgoing(self) -> bytes:
+        out = bytes(self._out)
+        self._out.clear()
+        return out
+
+    def watch(self, uart_log) -> None:
+        data = uart_log.tx_bytes
+        if len(data) == self._seen:
+            return
+        chunk = bytes(data[self._seen:])
+        self._seen = len(data)
+        self.feed(chunk)
+
+    def feed(self, chunk: bytes) -> list:
+        """PC-link bytes from the board; returns the telemetry frames among them."""
+        from firmware.pclink import T_ACK, T_NACK, T_TELEMETRY
+
+        tel = []
+        for f in self._dec.feed(chunk):
+            if f.type == T_ACK and self.bridge is not None:
+                self._mine.pop(f.seq, None)
+                self.bridge.param_ack(f.id, f.value, True)
+            elif f.type == T_NACK and f.seq in self._mine and self.bridge is not None:
+                self.bridge.param_ack(self._mine.pop(f.seq), f.value, False)
+            elif f.type == T_TELEMETRY:
+                tel.append(f)
+        return tel
+
+
+def snapshot_from_row(row) -> Snapshot:
+    """A Snapshot from a quadhil.emulation.FlightRow (what the firmware measured and commanded)."""
+    rad = math.pi / 180.0
+    return Snapshot(
+        t_s=row.t_s, roll_rad=row.roll_deg * rad, pitch_rad=row.pitch_deg * rad, yaw_rad=row.yaw_deg * rad,
+        codes=(row.code_1, row.code_2, row.code_3, row.code_4),
+        sonar_m=None if math.isnan(row.height_sonar_m) else row.height_sonar_m,
+        ir_m=None if math.isnan(row.height_ir_m) else row.height_ir_m,
+        vdd_v=row.vdd_v, armed=row.mode != 0,
+    )
+
+
+def snapshot_from_telemetry(t_s: float, f) -> Snapshot:
+    """A Snapshot from a PC-link TELEMETRY frame (bench HIL: what the real board reports)."""
+    q20 = 1.0 / (1 << 20)
+    rad = math.pi / 180.0
+    st = f.status
+    sonar = f.sonar_cm / 100.0 if (st >> 2) & 3 == 1 and f.sonar_cm else None
+    ir = None
+    if (st >> 4) & 3 == 1:
+        from firmware.control.height import ir_code_to_mm
+
+        mm = ir_code_to_mm(f.ir_code)
+        ir = mm / 1000.0 if mm > 0 else None
+    return Snapshot(
+        t_s=t_s, roll_rad=f.roll_q20 * q20 * rad, pitch_rad=f.pitch_q20 * q20 * rad, yaw_rad=f.yaw_q20 * q20 * rad,
+        codes=(f.code1, f.code2, f.code3, f.code4),
+        rc_us=(f.rc3_us, f.rc1_us, f.rc2_us, f.rc4_us, f.rc5_us),
+        sonar_m=sonar, ir_m=ir, armed=f.mode != 0, load_permille=min(1000, f.t_ctrl_us * 1000 // 10000),
+        errors=f.imu_errors + f.sonar_errors + f.ir_errors + f.rc_errors + f.overruns,
+    )

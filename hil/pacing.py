@@ -74,6 +74,41 @@ class Pacer:
             self.lateness_s.append(late)
         return late
 
+    def wait_io(self, v_s: float, fds: list[int]) -> bool:
+        """Block until virtual time v_s is due or one of `fds` is readable, whichever is first.
+        Returns True if input is ready (then the deadline may not have come yet). With speed 0
+        it only polls the fds. Lateness of this deadline is not recorded (the caller decides)."""
+        import select
+
+        if self.speed <= 0:
+            if not fds:
+                return False
+            r, _, _ = select.select(fds, [], [], 0)
+            return bool(r)
+        tgt = self.target(v_s)
+        while True:
+            left = tgt - self.clock()
+            if left <= 0:
+                return False
+            if left > self.spin_s:
+                if fds:
+                    r, _, _ = select.select(fds, [], [], left - self.spin_s)
+                    if r:
+                        return True
+                else:
+                    time.sleep(left - self.spin_s)
+            else:
+                if fds:
+                    r, _, _ = select.select(fds, [], [], 0)
+                    if r:
+                        return True
+
+    def virtual_now(self) -> float:
+        """The virtual time the wall clock is at now (s)."""
+        if self._anchor_wall is None or self.speed <= 0:
+            return self._anchor_v
+        return self._anchor_v + (self.clock() - self._anchor_wall) * self.speed
+
     def lateness_at(self, v_s: float) -> float:
         """How late the caller is for virtual time v_s right now (no waiting)."""
         if self.speed <= 0:
@@ -107,3 +142,56 @@ def add_speed_argument(parser, default: float | None = None) -> None:
         help="virtual seconds per wall second: 1 real time, 0.5 half speed, 0 as fast as possible "
         "(default: 1 when a real link or ground station is attached, else 0)",
     )
+
+
+def raise_priority(mode: str = "nice") -> str:
+    """Ask the OS to schedule this process ahead of batch work, as HIL rigs do.
+
+    mode "rt": SCHED_FIFO priority 10 (needs root or CAP_SYS_NICE; every wait in hil/ blocks in
+    select() or sleep, and the pacer re-anchors after 0.2 s behind, so it cannot hog a core for
+    long); "nice": nice -10 under the normal scheduler; "none": leave it. Falls back from rt to
+    nice to none and returns what it got.
+    """
+    import os
+
+    if mode == "rt":
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+            return "rt"
+        except (OSError, AttributeError):
+            mode = "nice"
+    if mode == "nice":
+        try:
+            os.nice(-10)
+            return "nice"
+        except OSError:
+            pass
+    return "none"
+
+
+def add_priority_argument(parser) -> None:
+    parser.add_argument("--priority", choices=("rt", "nice", "none"), default="nice",
+                        help="scheduling while paced: rt = SCHED_FIFO 10, nice = nice -10 (default), none")
+
+
+class gc_paused:
+    """Keep Python's cyclic garbage collector out of a paced loop: a full collection can stall
+    for milliseconds, which a 100 Hz link sees as a late frame. The objects made before the loop
+    are frozen (never scanned again); collection resumes when the loop ends. The loops in hil/
+    make few reference cycles, so memory stays flat without it for runs of hours."""
+
+    def __enter__(self):
+        import gc
+
+        self._was = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        return self
+
+    def __exit__(self, *exc):
+        import gc
+
+        gc.unfreeze()
+        if self._was:
+            gc.enable()

@@ -91,6 +91,28 @@ class LinkUart(TimedBytes):
     def next_out_time(self) -> int | None:
         return self._out[0][0] if self._out else None
 
+    def burst_end(self, t_upto: int, gap: int) -> int | None:
+        """Completion time of the last byte of the first waiting burst (bytes less than `gap`
+        apart) that ends by t_upto, or None if no byte is due by t_upto."""
+        q = self._out
+        if not q or q[0][0] > t_upto:
+            return None
+        end = q[0][0]
+        for t, _ in q:
+            if t > t_upto or t - end > gap:
+                break
+            end = t
+        return end
+
+    def last_due(self, t_upto: int) -> int | None:
+        """Completion time of the last byte due by t_upto, or None."""
+        last = None
+        for t, _ in self._out:
+            if t > t_upto:
+                break
+            last = t
+        return last
+
     def flush(self, t_upto: int) -> int:
         """Write every byte the MCU completed by t_upto to the link, in one write."""
         buf = bytearray()

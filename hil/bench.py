@@ -1,0 +1,345 @@
+"""`quadhil hil`: bench hardware-in-the-loop. The plant and the sensors run on the PC; a board
+(real, or `quadhil board`) flies it over two serial links.
+
+    quadhil hil [SCENARIO] --imu SPEC --pc SPEC [--duration S] [--seed N] [--speed X] [--out DIR]
+                [--mavlink CONN] [--tlog F]
+
+- **IMU UART** (`--imu`): the MTi-G model (peripherals/xsens_mtig.py) driven by the plant sends
+  genuine MTData frames at 100 Hz with its own byte timing: each of the 17 bytes is written when
+  its completion instant comes (~494 us apart, the frame spread over 8 ms as the thesis measured),
+  so a pty, which does not pace, carries the real line timing. Bytes the board sends on that line
+  (MT configuration messages) reach the model, which answers them.
+- **PC link** (`--pc`, 500 kbaud, firmware/pclink.py): the board's TELEMETRY frames give its
+  motor codes; each set of codes reaches the plant at the instant the board applied it,
+  reconstructed as the arrival of the frame's last byte less its line time and the board's
+  telemetry preparation time (`--pc-prep-us`, 150 us in firmware/tasks.py), and never before the
+  plant's present. The SONAR (SRF08 model, ranged every 70 ms through its I2C interface) and
+  the IR (GP2D12 model, at its own ~38 ms update) readings go to the board in HIL_SENSOR frames
+  (hil/hil_sensor.py).
+- The plant (plant/model.py, quadhil/emulation.py LazyPlant) advances in real time
+  (`--speed`, default 1); the seed gives the sensor models the same random streams as
+  `quadhil run` (one SeedSequence child per device).
+- Frame accounting: MTData frames sent, their lateness (the write of the last byte against its due
+  instant: p50/p99/max), telemetry frames received, cycle-counter gaps (lost frames), CRC errors.
+  `--out DIR` writes hil.csv (one row per IMU frame: the plant's truth and the codes in force)
+  and summary.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hil.links import open_link
+from hil.pacing import (Pacer, add_priority_argument, add_speed_argument, gc_paused, lateness_stats,
+                        raise_priority)
+from quadhil.errors import InputError
+
+SONAR_PERIOD_S = 0.070          # thesis simulator: SONAR 70 ms (facts.md, "Firmware timing")
+SONAR_ADDR = 0xE0
+DEG = 180.0 / math.pi
+
+
+class BenchHil:
+    def __init__(self, scenario, *, imu_spec: str, pc_spec: str, seed: int = 0, speed: float = 1.0,
+                 params=None, effects=None, pc_prep_us: float = 150.0, mavlink: str | None = None,
+                 mavlink_sysid: int = 1, tlog: str | None = None) -> None:
+        from firmware.pclink import PC_BAUD, TELEMETRY_FRAME_LEN, PcLinkStreamDecoder
+        from hil.hil_sensor import HilSensor, encode
+        from peripherals.sharp_ir import SharpGP2D12
+        from peripherals.srf08 import SRF08
+        from peripherals.xsens_mtig import MTiG
+        from plant.effects import Effects
+        from plant.model import ground_state, hover_state, make_stepper
+        from plant.params import load_params
+        from quadhil.emulation import DEFAULT_IMU_PHASE_S, DEFAULT_PLANT_DT_S, LazyPlant
+        from quadhil.run import build_effects
+        from quadhil.timebase import TimeBase
+
+        self.tb = tb = TimeBase()
+        self.P = P = params if params is not None else load_params()
+        fx = effects if effects is not None else build_effects(scenario)
+        self.fx = fx if fx is not None else Effects()
+        if scenario.initial == "hover":
+            state = hover_state(P, scenario.initial_height_m if scenario.initial_height_m > 0 else 0.5)
+        else:
+            state = ground_state(P)
+            if scenario.initial_height_m:
+                state[2] = scenario.initial_height_m
+        wind = getattr(scenario, "wind", None) or None
+        dist = getattr(scenario, "disturbance", None) or None
+        from quadhil.emulation import _callable
+
+        self.plant = LazyPlant(make_stepper(P, self.fx), state, tb.cycles(DEFAULT_PLANT_DT_S), tb.mclk_hz,
+                               float(P.VDD), None, _callable(wind, "force_n"), _callable(dist, "torque_nm"))
+        # the same per-device random streams as quadhil/emulation.py
+        rng = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(8)]
+        self.imu = MTiG(self.plant, rng[0], timebase=tb, phase_s=DEFAULT_IMU_PHASE_S, effects=self.fx)
+        self.sonar = SRF08(self.plant, rng[1], timebase=tb)
+        self.ir = SharpGP2D12(self.plant, rng[2], timebase=tb)
+        self.imu_link = open_link(imu_spec, reconnect=True, baud=115_200)
+        self.pc_link = open_link(pc_spec, reconnect=True, baud=PC_BAUD)
+        self.pc_dec = PcLinkStreamDecoder()
+        self._encode_hil, self._HilSensor = encode, HilSensor
+        self.hil_seq = 0
+        self.speed = speed
+        self.pacer = Pacer(speed=speed, spin_s=0.0)
+        self.vdd = float(P.VDD)
+        self.codes = (0, 0, 0, 0)
+        self.tel_frame_s = TELEMETRY_FRAME_LEN * 10 / PC_BAUD
+        self.pc_prep_s = pc_prep_us * 1e-6
+        # accounting
+        self.frames_sent = 0
+        self.frame_lateness: list[float] = []
+        self.byte_lateness: list[float] = []
+        self.telemetry = 0
+        self.cycle_gaps = 0
+        self.cycles_lost = 0
+        self.late_codes = 0
+        self._last_cycle: int | None = None
+        self.rows: list[tuple] = []
+        self.code_apply_lag_s: list[float] = []
+        self.bridge = None
+        self._param_client = None
+        if mavlink:
+            from hil.mavlink import MavlinkBridge, PcParamClient
+
+            self._param_client = PcParamClient()
+            self.bridge = MavlinkBridge(mavlink, sysid=mavlink_sysid, send_param=self._param_client.send, tlog=tlog)
+            self._param_client.bridge = self.bridge
+        self._last_tel = None
+
+    # ---------------------------------------------------------------- sensors
+    def _sonar_events(self, t_end: int):
+        """(t, action) of the SRF08 schedule: ranging command, then the echo read 65 ms later."""
+        from peripherals.srf08 import ranging_time_s
+
+        period = self.tb.cycles(SONAR_PERIOD_S)
+        wait = self.tb.cycles(ranging_time_s(self.sonar.range_register)) + self.tb.cycles_us(200)
+        t = self.tb.cycles(0.005)
+        while t < t_end:
+            yield t, "ping"
+            yield t + wait, "read"
+            t += period
+
+    def _sonar_ping(self, t: int) -> None:
+        s = self.sonar
+        s.i2c_start(t)
+        s.i2c_address(t, SONAR_ADDR)
+        s.i2c_write(t, 0)
+        s.i2c_write(t, 0x51)          # range, result in cm
+        s.i2c_stop(t)
+
+    def _sonar_read(self, t: int) -> int | None:
+        s = self.sonar
+        s.i2c_start(t)
+        ok = s.i2c_address(t, SONAR_ADDR) and s.i2c_write(t, 2)
+        s.i2c_stop(t)
+        if not ok:
+            return None
+        s.i2c_start(t)
+        if not s.i2c_address(t, SONAR_ADDR | 1):
+            s.i2c_stop(t)
+            return None
+        hi = s.i2c_read(t, True)
+        lo = s.i2c_read(t, False)
+        s.i2c_stop(t)
+        return hi << 8 | lo
+
+    def _send_hil(self, t: int, sonar_cm: int | None, ir_mv: int | None) -> None:
+        msg = self._HilSensor(self.hil_seq, int(t * 1_000_000 // self.tb.mclk_hz), sonar_cm, ir_mv)
+        self.hil_seq = (self.hil_seq + 1) & 0xFFFF
+        self.pc_link.write(self._encode_hil(msg))
+
+    # ---------------------------------------------------------------- telemetry
+    def _read_pc(self, t: int) -> None:
+        data = self.pc_link.read(0)
+        if not data:
+            return
+        now_s = t / self.tb.mclk_hz
+        frames = self._param_client.feed(data) if self._param_client is not None else None
+        if frames is None:
+            from firmware.pclink import T_TELEMETRY
+
+            frames = [f for f in self.pc_dec.feed(data) if f.type == T_TELEMETRY]
+        else:
+            self.pc_dec.feed(data)   # for the byte accounting
+        for f in frames:
+            self.telemetry += 1
+            if self._last_cycle is not None and f.cycle != (self._last_cycle + 1) & 0xFFFFFFFF:
+                self.cycle_gaps += 1
+                self.cycles_lost += (f.cycle - self._last_cycle - 1) & 0xFFFFFFFF
+            self._last_cycle = f.cycle
+            codes = (f.code1, f.code2, f.code3, f.code4)
+            # the board applied these at ctrl end; its telemetry then took prep + line time
+            t_apply = t - self.tb.cycles(self.tel_frame_s + self.pc_prep_s)
+            if t_apply < self.plant.t_c:
+                self.late_codes += 1
+                t_apply = self.plant.t_c
+            self.code_apply_lag_s.append((t - t_apply) / self.tb.mclk_hz)
+            if codes != self.codes:
+                self.codes = codes
+                self.plant.set_volts(t_apply, tuple(self.vdd * c / 255.0 for c in codes))
+            self._last_tel = f
+        if self.bridge is not None and self._last_tel is not None:
+            from hil.mavlink import snapshot_from_telemetry
+
+            self.bridge.update(snapshot_from_telemetry(now_s, self._last_tel))
+
+    # ---------------------------------------------------------------- loop
+    def _poll_links(self, t: int) -> None:
+        self._read_pc(t)
+        back = self.imu_link.read(0)
+        for b in back:
+            self.imu.rx(t, b)
+        if self._param_client is not None:
+            out = self._param_client.take_outgoing()
+            if out:
+                self.pc_link.write(out)
+
+    def run(self, duration_s: float) -> dict:
+        """Sleep in select() until the next device event is due or the board sends something."""
+        tb = self.tb
+        hz = tb.mclk_hz
+        t_end = tb.cycles(duration_s)
+        sonar_ev = self._sonar_events(t_end + tb.cycles(1.0))
+        next_sonar = next(sonar_ev)
+        self.pacer.start(0.0)
+        frame_bytes = 0
+        t_last = 0
+        wall0 = time.perf_counter()
+        while True:
+            t_imu = self.imu.next_tx_time()
+            t_ir = self.ir.next_event_time()
+            t = min(x for x in (t_imu, t_ir, next_sonar[0]) if x is not None)
+            if t > t_end:
+                break
+            fds = [x for x in (self.pc_link.fileno(), self.imu_link.fileno()) if x is not None]
+            if self.pacer.wait_io(t / hz, fds):
+                # the board sent something before the next event: take it at the present instant
+                t_now = min(max(tb.cycles(self.pacer.virtual_now()), t_last), t)
+                self._poll_links(t_now)
+                t_last = t_now
+                if self.pacer.realtime:
+                    continue
+            t_last = t
+            if t == t_imu:
+                byte = self.imu.pop_tx(t)
+                self.imu_link.write(bytes([byte]))
+                late = self.pacer.clock() - self.pacer.target(t / hz) if self.pacer.realtime else 0.0
+                self.byte_lateness.append(late)
+                frame_bytes += 1
+                if frame_bytes == 17:
+                    # the frame's last byte: the lateness of the frame
+                    self.frames_sent += 1
+                    self.frame_lateness.append(late)
+                    frame_bytes = 0
+                elif frame_bytes == 1:
+                    # one row per frame: the plant at the preamble's completion (the IMU's sample)
+                    tr = self.plant.at(t)
+                    self.rows.append((t / hz, tr.x_m, tr.y_m, tr.z_m, tr.roll_rad * DEG, tr.pitch_rad * DEG,
+                                      tr.yaw_rad * DEG, *tr.omega_rad_s, *self.codes))
+            elif t == t_ir:
+                self.ir.tick(t)
+                self._send_hil(t, None, int(round(self.ir.voltage(t) * 1000)))
+            elif t == next_sonar[0]:
+                if next_sonar[1] == "ping":
+                    self._sonar_ping(t)
+                else:
+                    cm = self._sonar_read(t)
+                    if cm is not None:
+                        self._send_hil(t, cm, None)
+                next_sonar = next(sonar_ev)
+            if not self.pacer.realtime:
+                self._poll_links(t)
+        self.wall_s = time.perf_counter() - wall0
+        # what is still on its way: give the board's last telemetry a moment to arrive
+        t_drain = time.monotonic() + 0.05
+        while time.monotonic() < t_drain:
+            self._read_pc(t_end)
+            time.sleep(0.005)
+        return self.report(duration_s)
+
+    def report(self, duration_s: float) -> dict:
+        st = self.pc_dec.stats
+        return {
+            "duration_s": duration_s,
+            "wall_s": round(self.wall_s, 3),
+            "speed": self.speed,
+            "mtdata_frames_sent": self.frames_sent,
+            "frame_lateness": lateness_stats(self.frame_lateness),
+            "byte_lateness": lateness_stats(self.byte_lateness),
+            "telemetry_frames": self.telemetry,
+            "telemetry_cycle_gaps": self.cycle_gaps,
+            "telemetry_cycles_lost": self.cycles_lost,
+            "pc_link": {"bytes": st["bytes"], "discarded": st["discarded"], "by_type": st["by_type"]},
+            "hil_sensor_frames_sent": self.hil_seq,
+            "late_codes": self.late_codes,
+            "pacing": self.pacer.stats(),
+            "links": {"imu": {"lost": self.imu_link.lost_count}, "pc": {"lost": self.pc_link.lost_count}},
+            **({"mavlink": dict(self.bridge.stats)} if self.bridge is not None else {}),
+        }
+
+    def columns(self) -> dict[str, list]:
+        names = ("t_s", "x_m", "y_m", "z_m", "roll_true_deg", "pitch_true_deg", "yaw_true_deg",
+                 "omega_1_rad_s", "omega_2_rad_s", "omega_3_rad_s", "omega_4_rad_s",
+                 "code_1", "code_2", "code_3", "code_4")
+        return {n: [r[i] for r in self.rows] for i, n in enumerate(names)}
+
+    def close(self) -> None:
+        self.imu_link.close()
+        self.pc_link.close()
+        if self.bridge is not None:
+            self.bridge.close()
+
+
+def hil_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="quadhil hil", description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenario", nargs="?", default="default")
+    ap.add_argument("--imu", required=True, help="the board's IMU UART: /dev/ttyUSB0:115200, a pty path, tcp:...")
+    ap.add_argument("--pc", required=True, help="the board's PC link: /dev/ttyUSB1:500000, a pty path, tcp:...")
+    ap.add_argument("--duration", type=float, default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--pc-prep-us", type=float, default=150.0,
+                    help="board's time from applying the codes to the first telemetry byte (us)")
+    ap.add_argument("--out", default=None, help="directory for hil.csv and summary.json")
+    add_speed_argument(ap, default=1.0)
+    add_priority_argument(ap)
+    from hil.mavlink import add_mavlink_arguments
+
+    add_mavlink_arguments(ap)
+    a = ap.parse_args(argv)
+    if a.speed is not None and a.speed < 0:
+        raise InputError(f"--speed {a.speed:g}: expected >= 0")
+    from quadhil.scenario import load_scenario
+
+    scenario = load_scenario(a.scenario)
+    duration = scenario.duration_s if a.duration is None else a.duration
+    bench = BenchHil(scenario, imu_spec=a.imu, pc_spec=a.pc, seed=a.seed, speed=a.speed, pc_prep_us=a.pc_prep_us,
+                     mavlink=a.mavlink, mavlink_sysid=a.mavlink_sysid, tlog=a.tlog)
+    prio = raise_priority(a.priority) if bench.pacer.realtime else "none"
+    try:
+        with gc_paused():
+            rep = bench.run(duration)
+        rep["priority"] = prio
+    finally:
+        bench.close()
+    if a.out:
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        from quadhil.tables import write_table
+
+        write_table(out / "hil.csv", bench.columns())
+        (out / "summary.json").write_text(json.dumps(rep, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    fl = rep["frame_lateness"]
+    print(f"hil: {rep['mtdata_frames_sent']} MTData frames sent (lateness p99 {fl.get('lateness_p99_ms', 0)} ms, "
+          f"max {fl.get('lateness_max_ms', 0)} ms), {rep['telemetry_frames']} telemetry frames, "
+          f"{rep['telemetry_cycles_lost']} lost, {sum(rep['pc_link']['discarded'].values())} bytes discarded",
+          file=sys.stderr)
+    return 0

@@ -1,0 +1,101 @@
+"""Board-side devices fed from outside: SONAR and IR readings that arrive instead of being measured.
+
+Used by `quadhil board` in HIL mode (readings from HIL_SENSOR frames, hil/hil_sensor.py) and by
+`quadhil replay` (readings from the recorded telemetry). The firmware still reads them through
+its own I2C and ADC code paths, with the SRF08's real register map and ranging time (a read
+while ranging is NACKed, as on the device), so its timing is the same as with the real sensors;
+only the number the sensor would have measured comes from outside.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Callable
+
+import numpy as np
+
+from firmware.mcu.adc import VREF_V
+from peripherals.srf08 import SOFTWARE_REVISION, SPEED_OF_SOUND_M_S, SRF08, SRF08ReadRegisters
+from quadhil.timebase import DEFAULT_TIMEBASE, TimeBase
+
+
+class _NoTruth:
+    def at(self, t: int):  # pragma: no cover - never called: the range comes from outside
+        raise RuntimeError("an externally fed SRF08 has no truth source")
+
+
+class FedSrf08(SRF08):
+    """An SRF08 whose ranging result is given from outside (cm), not measured from a plant.
+
+    `source()` is asked at each ranging command for the echo in cm (0 = no echo); by default the
+    latest value given with `set_cm`.
+    """
+
+    def __init__(self, *, timebase: TimeBase = DEFAULT_TIMEBASE, source: Callable[[int], int] | None = None,
+                 light_level: int | None = None) -> None:
+        kw = {} if light_level is None else {"light_level": light_level}
+        super().__init__(_NoTruth(), np.random.default_rng(0), timebase=timebase, **kw)
+        self.latest_cm = 0
+        self.source = source if source is not None else (lambda t: self.latest_cm)
+        self.rangings = 0
+
+    def set_cm(self, cm: int) -> None:
+        self.latest_cm = int(cm)
+
+    def set_echo(self, cm: int) -> None:
+        """Put a first echo in the registers now (the state a previous ranging left)."""
+        self._image = bytearray(SRF08ReadRegisters.build(dict(
+            software_revision=SOFTWARE_REVISION, light_sensor=self.light_level & 0xFF,
+            echo=[max(0, min(int(cm), 0xFFFF))] + [0] * 16)))
+
+    def _range(self, t: int, unit: str) -> None:
+        cm = int(self.source(t))
+        self.rangings += 1
+        self.last_distance_m = cm / 100.0
+        if cm <= 0:
+            echo = 0
+        elif unit == "cm":
+            echo = cm
+        elif unit == "inch":
+            echo = int(round(cm / 2.54))
+        else:
+            echo = int(round(2 * (cm / 100.0) / SPEED_OF_SOUND_M_S * 1e6))
+        self._image = bytearray(SRF08ReadRegisters.build(dict(
+            software_revision=SOFTWARE_REVISION, light_sensor=self.light_level & 0xFF,
+            echo=[max(0, min(echo, 0xFFFF))] + [0] * 16)))
+
+
+class FedAnalog:
+    """An analog pin whose voltage is given from outside (bus.AnalogDevice)."""
+
+    def __init__(self, source: Callable[[int], float] | None = None) -> None:
+        self.latest_v = 0.0
+        self.source = source if source is not None else (lambda t: self.latest_v)
+        self.samples = 0
+
+    def set_mv(self, mv: int) -> None:
+        self.latest_v = mv / 1000.0
+
+    def voltage(self, t: int) -> float:
+        self.samples += 1
+        return float(self.source(t))
+
+
+def code_to_volts(code: int) -> float:
+    """The voltage in the middle of ADC code `code` (floor(V / VREF x 1024) gives it back)."""
+    return (int(code) + 0.5) * VREF_V / 1024.0
+
+
+class Sequence:
+    """Values handed out one per call, in order (the last one repeats when they run out)."""
+
+    def __init__(self, values) -> None:
+        self._q = deque(values)
+        self.last = self._q[0] if self._q else 0
+        self.calls = 0
+
+    def __call__(self, t: int):
+        self.calls += 1
+        if self._q:
+            self.last = self._q.popleft()
+        return self.last

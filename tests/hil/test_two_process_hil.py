@@ -1,0 +1,131 @@
+"""`quadhil board` and `quadhil hil` in two processes over two real pty pairs, in real time.
+
+The default run flies 5 s of the default scenario (take-off); QUADHIL_LONG=1 flies 60 s and holds
+the lateness to the issue's bound (p99 < 1 ms), which needs a machine that is not saturated by
+other work (a loaded 2-core VM shows multi-millisecond scheduling stalls; see docs/hil.md).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil.capture import read_capture
+
+REPO = Path(__file__).resolve().parents[2]
+ENV = {**os.environ, "PYTHONPATH": str(REPO)}
+LONG = os.environ.get("QUADHIL_LONG") == "1"
+DURATION = 60.0 if LONG else 5.0
+
+# Tolerance against the in-process emulation with the same seed (docs/hil.md, "Bench HIL"):
+# the plant is the same, the sensor noise streams the same; what differs is the link (codes reach
+# the plant from the telemetry, reconstructed to the board's apply instant within the link's
+# latency) and the SONAR/IR sampling instants (the PC's own schedule, not the board's pings).
+TOL_Z_M = 0.05
+TOL_ANGLE_DEG = 1.0
+
+
+def _line(proc, prefix: str, timeout: float = 20.0) -> str:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        if line.startswith(prefix):
+            return line.strip()
+    raise AssertionError(f"no '{prefix}' line from {proc.args}")
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    d = tmp_path_factory.mktemp("hil2")
+    board = subprocess.Popen(
+        [sys.executable, "-m", "quadhil", "board", "--imu", "pty", "--pc", "pty", "--duration", str(DURATION + 0.5),
+         "--priority", "rt", "--report", str(d / "board.json"), "--capture", str(d / "board.qcap")],
+        env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        imu = _line(board, "imu:").split()[-1]
+        pc = _line(board, "pc:").split()[-1]
+        _line(board, "ready")
+        hil = subprocess.run(
+            [sys.executable, "-m", "quadhil", "hil", "--imu", imu, "--pc", pc, "--duration", str(DURATION),
+             "--priority", "rt", "--out", str(d / "hil")],
+            env=ENV, capture_output=True, text=True, timeout=DURATION + 60)
+        assert hil.returncode == 0, hil.stderr
+        board.wait(timeout=30)
+        assert board.returncode == 0, board.stderr.read()
+    finally:
+        if board.poll() is None:
+            board.kill()
+    return {
+        "dir": d,
+        "board": json.loads((d / "board.json").read_text()),
+        "hil": json.loads((d / "hil" / "summary.json").read_text()),
+        "hil_stderr": hil.stderr,
+    }
+
+
+def test_every_mtdata_frame_reaches_the_board_intact(flight):
+    from peripherals.mtdata_stream import MTDataStreamDecoder
+
+    sent = flight["hil"]["mtdata_frames_sent"]
+    assert sent == round(DURATION * 100)
+    # what the board's IMU UART received, byte for byte, decoded independently
+    cap = read_capture(flight["dir"] / "board.qcap")
+    data, times = cap.stream_bytes("imu", "to_board")
+    dec = MTDataStreamDecoder()
+    frames = dec.feed(data) + dec.finish()
+    st = dec.stats
+    assert len(frames) == sent
+    assert sum(st["discarded"].values()) == 0
+    assert flight["board"]["imu_bytes_in"] == 17 * sent
+    # and the emulated line timing: never two bytes closer than one 8N1 byte time at 115200
+    assert min(np.diff(np.asarray(times))) >= round(32e6 * 10 / 115200) - 1
+
+
+def test_every_telemetry_and_hil_sensor_frame_arrives_intact(flight):
+    h, b = flight["hil"], flight["board"]
+    assert h["telemetry_frames"] >= DURATION * 100 * 0.95
+    assert h["telemetry_cycle_gaps"] == 0 and h["telemetry_cycles_lost"] == 0
+    assert sum(h["pc_link"]["discarded"].values()) == 0
+    assert b["hil_sensor"]["frames"] == h["hil_sensor_frames_sent"] > 0
+    assert b["hil_sensor"]["bad_crc"] == 0 and b["hil_sensor"]["seq_gaps"] == 0
+
+
+def test_flight_matches_the_in_process_emulation(flight):
+    from quadhil.run import make_emulation
+    from quadhil.scenario import load_scenario
+    from quadhil.tables import read_table
+
+    h = read_table(flight["dir"] / "hil" / "hil.csv", ())
+    emu = make_emulation(load_scenario("default"), seed=0)
+    emu.run(DURATION)
+    c = emu.columns()
+    assert np.nanmax(h["z_m"]) > 0.1                      # it took off
+    for name, tol in (("z_m", TOL_Z_M), ("roll_true_deg", TOL_ANGLE_DEG), ("pitch_true_deg", TOL_ANGLE_DEG),
+                      ("yaw_true_deg", TOL_ANGLE_DEG)):
+        ref = np.interp(h["t_s"], c["t_s"], c[name])
+        err = np.abs(h[name] - ref)
+        assert err.max() < tol, (name, float(err.max()))
+
+
+def test_frame_lateness(flight):
+    fl = flight["hil"]["frame_lateness"]
+    out = flight["board"]["output_lateness"]
+    assert fl["deadlines"] == flight["hil"]["mtdata_frames_sent"]
+    if LONG:
+        assert fl["lateness_p99_ms"] < 1.0, fl
+        assert out["lateness_p99_ms"] < 1.0, out
+        assert flight["board"]["counters"]["imu_bad_frames"] == 0
+    else:
+        # a 2-core CI box running the rest of the suite beside this test: the median holds, the
+        # tail is the machine's (the bound is asserted in the long run)
+        assert fl["lateness_p50_ms"] < 1.0 and out["lateness_p50_ms"] < 1.0, (fl, out)
+        assert fl["lateness_p99_ms"] < 20.0, fl
