@@ -65,6 +65,56 @@ def bench_scalar(P, D, seconds):
     return out
 
 
+def bare_reference(P, D, seconds):
+    """A plain pure-Python RK4 of the bare model (eq. 3.30, A.16, 3.47; no effects, no clamp, no
+    contact), written the straightforward way, as a yardstick measured in the same run: the
+    ratio ours / bare does not depend on how loaded the machine is."""
+    sin, cos = math.sin, math.cos
+    m, g, l, b, d = P.m, P.g, P.l, P.b, P.d
+    Ixx, Iyy, Izz, J = P.Ixx, P.Iyy, P.Izz, P.J_TP
+    am = P.K_E * P.K_M * P.eta * P.N**2 / (P.R * J)
+    bm = P.K_M * P.eta * P.N / (P.R * J)
+
+    def f(s, v):
+        x, y, z, vx, vy, vz, ph, th, ps, p, q, r, w1, w2, w3, w4 = s
+        u1 = b * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
+        u2 = l * b * (w4 * w4 - w2 * w2)
+        u3 = l * b * (w3 * w3 - w1 * w1)
+        u4 = d * (-w1 * w1 + w2 * w2 - w3 * w3 + w4 * w4)
+        om = -w1 + w2 - w3 + w4
+        sph, cph, sth, cth, sps, cps = sin(ph), cos(ph), sin(th), cos(th), sin(ps), cos(ps)
+        return [vx, vy, vz,
+                (sps * sph + cps * sth * cph) * u1 / m,
+                (-cps * sph + sps * sth * cph) * u1 / m,
+                -g + cth * cph * u1 / m,
+                p + sph * sth / cth * q + cph * sth / cth * r,
+                cph * q - sph * r,
+                sph / cth * q + cph / cth * r,
+                (Iyy - Izz) / Ixx * q * r - J / Ixx * q * om + u2 / Ixx,
+                (Izz - Ixx) / Iyy * p * r + J / Iyy * p * om + u3 / Iyy,
+                (Ixx - Iyy) / Izz * p * q + u4 / Izz,
+                -am * w1 - d / J * w1 * w1 + bm * v[0], -am * w2 - d / J * w2 * w2 + bm * v[1],
+                -am * w3 - d / J * w3 * w3 + bm * v[2], -am * w4 - d / J * w4 * w4 + bm * v[3]]
+
+    def rk4(s, v, h):
+        k1 = f(s, v)
+        k2 = f([a + 0.5 * h * k for a, k in zip(s, k1)], v)
+        k3 = f([a + 0.5 * h * k for a, k in zip(s, k2)], v)
+        k4 = f([a + h * k for a, k in zip(s, k3)], v)
+        return [a + h / 6 * (x1 + 2 * x2 + 2 * x3 + x4) for a, x1, x2, x3, x4 in zip(s, k1, k2, k3, k4)]
+
+    vh = D["hover_voltage_v"]
+
+    def run():
+        s = list(hover_state(P, 5.0))
+        for k in range(int(seconds * 100)):
+            v = [vh + 0.1 * ((k % 7) - 3), vh, vh - 0.05 * ((k % 5) - 2), vh]
+            for _ in range(10):
+                s = rk4(s, v, 1e-3)
+
+    return seconds * 1000 / best_of(run)
+
+
 def bench_batch(P, D, n=10_000, steps=50):
     rng = np.random.default_rng(0)
     S = np.tile(hover_state(P, 5.0), (n, 1))
@@ -208,8 +258,12 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start "
           "(other processes slow every number below)")
     print("== scalar path (one vehicle, RK4, dt = 1 ms, codes changing every 10 ms)")
-    for k, v in bench_scalar(P, D, 2.0 if args.quick else 10.0).items():
-        print(f"  {k:<40} {v:>12,.0f} steps/s   ({v / 50_000:.2f} x the 50,000 target)")
+    secs = 2.0 if args.quick else 10.0
+    bare = bare_reference(P, D, secs)
+    print(f"  {'yardstick: plain pure-Python RK4, bare':<40} {bare:>12,.0f} steps/s")
+    for k, v in bench_scalar(P, D, secs).items():
+        print(f"  {k:<40} {v:>12,.0f} steps/s   ({v / 50_000:.2f} x the 50,000 target, "
+              f"{v / bare:.2f} x the yardstick)")
     print("== batched path (N = 10,000, dt = 1 ms)")
     for k, v in bench_batch(P, D, steps=20 if args.quick else 50).items():
         print(f"  {k:<40} {v:>12,.0f} vehicle-steps/s   ({v / 2_000_000:.2f} x the 2,000,000 target)")
