@@ -161,6 +161,13 @@ class FlightFirmware:
     # ------------------------------------------------------------------ IMU RX ISR
     def _imu_rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
         s = self._ps
+        if s == 4:                       # data bytes: the common case first (12 of 17)
+            self._psum += b
+            buf = self._pbuf
+            buf.append(b)
+            if len(buf) >= self._plen:
+                self._ps = 5
+            return False
         if s == 0:
             if b == PREAMBLE:
                 self._ps = 1
@@ -176,7 +183,7 @@ class FlightFirmware:
                 if b == PREAMBLE:
                     self._t_pre = t
             return False
-        self._psum = (self._psum + b) & 0xFF
+        self._psum += b
         if s == 2:
             self._pmid = b
             self._ps = 3
@@ -186,14 +193,9 @@ class FlightFirmware:
             self._pbuf.clear()
             self._ps = 4 if b else 5
             return False
-        if s == 4:
-            self._pbuf.append(b)
-            if len(self._pbuf) >= self._plen:
-                self._ps = 5
-            return False
-        # s == 5: checksum byte
+        # s == 5: checksum byte: the low byte of the sum of BID..checksum must be 0
         self._ps = 0
-        ok = self._psum == 0
+        ok = (self._psum & 0xFF) == 0
         if self._pmid != MID_MTDATA or self._plen != 12:
             if ok:
                 self.imu_other_msgs += 1
@@ -356,6 +358,7 @@ class FlightFirmware:
         self._ctrl_busy = True
         self._ctrl_rec = rec
         self._ctrl_t0 = t
+        self.b.eic.window_start(t)
         rec.t_ctrl_start = t
         self.trace.add(t, "ctrl_start", rec.k, 0)
         replies = b""

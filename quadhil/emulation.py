@@ -154,6 +154,21 @@ def _euler_rates(s: list) -> tuple[float, float, float]:
     return (p + sp * tt * q + cp * tt * r, cp * q - sp * r, (sp * q + cp * r) / ct)
 
 
+_RATES: dict[int, tuple[list, tuple]] = {}
+
+
+def _rates(s: list) -> tuple:
+    """Euler rates of a grid state, memoised (each grid state is interpolated from ~3 times)."""
+    hit = _RATES.get(id(s))
+    if hit is not None and hit[0] is s:
+        return hit[1]
+    r = _euler_rates(s)
+    if len(_RATES) > 256:
+        _RATES.clear()
+    _RATES[id(s)] = (s, r)
+    return r
+
+
 def _interp(s0: list, s1: list, a: float, h: float, v=None, motor=None) -> list:
     """The state at fraction a of a step of h seconds between grid states s0 and s1.
 
@@ -170,8 +185,8 @@ def _interp(s0: list, s1: list, a: float, h: float, v=None, motor=None) -> list:
     out = [x + a * (y - x) for x, y in zip(s0, s1)]
     for i in range(3):
         out[i] = h00 * s0[i] + h10 * s0[3 + i] + h01 * s1[i] + h11 * s1[3 + i]
-    d0 = _euler_rates(s0)
-    d1 = _euler_rates(s1)
+    d0 = _rates(s0)
+    d1 = _rates(s1)
     for j in range(3):
         out[6 + j] = h00 * s0[6 + j] + h10 * d0[j] + h01 * s1[6 + j] + h11 * d1[j]
     if motor is not None and v is not None:

@@ -20,8 +20,6 @@ that ISR (docs/mcu.md).
 
 from __future__ import annotations
 
-from collections import deque
-
 from firmware.mcu.registers import Field, Register, RegisterFile
 
 # IRQ channel numbers of the STR73x (73x_eic.h). TIM0 exists only as an FIQ source.
@@ -68,7 +66,7 @@ class Eic:
         self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
         self.latency_cycles = latency_cycles
         self._active: list[list[int]] = []      # [priority, start, entry, exit] of booked ISRs
-        self._busy: deque[tuple[int, int]] = deque()   # (start, exit) CPU intervals in ISRs
+        self._busy: list[tuple[int, int]] = []   # (start, exit) CPU intervals in ISRs, see window_start
         self._prio = [0] * 64
         self._en = [False] * 64                 # enabled(channel), cached
         self.free_at = 0                        # every booked ISR has returned by then
@@ -160,14 +158,15 @@ class Eic:
         UART TX refill), without entering the nesting model: it may lie in the future."""
         self._busy.append((t, t + self.latency_cycles + cycles))
 
+    def window_start(self, t0: int) -> None:
+        """A thread-level task starts at t0: forget the ISR intervals that ended before it
+        (busy_between is only asked about windows starting at or after t0 from now on)."""
+        self._busy[:] = [iv for iv in self._busy if iv[1] > t0]   # in place: the UART holds a reference
+
     def busy_between(self, a: int, b: int) -> int:
-        """CPU cycles spent in ISRs (latency included) within [a, b). Callers (the thread-level
-        tasks) ask with non-decreasing `a`; intervals that ended before it are forgotten."""
-        busy = self._busy
-        while busy and busy[0][1] <= a:    # callers ask with non-decreasing a: forget the past
-            busy.popleft()
+        """CPU cycles spent in ISRs (latency included) within [a, b), a >= the last window_start."""
         total = 0
-        for s, e in busy:
+        for s, e in self._busy:
             if e <= a or s >= b:
                 continue
             total += min(e, b) - max(s, a)

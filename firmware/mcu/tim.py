@@ -116,7 +116,9 @@ class Tim:
 
     def pwm_write(self, t: int, ocar: int) -> int:
         """Firmware writes OCAR at t; returns the instant it takes effect (next period start)."""
-        self.regs.write("OCAR", ocar)
+        if not 0 <= ocar <= 0xFFFF:
+            raise ValueError(f"{self.name}.OCAR: {ocar} does not fit 16 bits")
+        self.regs.values["OCAR"] = ocar          # hot path: no hook on OCAR
         p = self.period_cycles
         k = -(-(t - self.t_start) // p)
         t_apply = self.t_start + k * p

@@ -180,6 +180,12 @@ class Uart:
         rx_t = log.rx_t.append
         rx_b = log.rx_bytes.append
         taps = self.taps
+        lat = eic.latency_cycles
+        prio = eic.priority(ch)
+        enabled = eic._en[ch]
+        busy = eic._busy
+        if eic.max_nesting == 0:
+            eic.max_nesting = 1
         n = 0
         while True:
             b = pop(t)
@@ -194,16 +200,18 @@ class Uart:
             posted = False
             if bad:
                 self.frame_errors += 1
-            elif t >= eic.free_at and not pending:
-                # fast path: the CPU is at thread level and the FIFO empty: the ISR enters after
-                # the EIC latency (eic.irq's own fast path), no overrun possible
-                slot = eic.irq(t, ch, cost)
-                if slot is not None:
-                    self._last_rx = b
-                    if handler is not None:
-                        posted = handler(t, slot[0], slot[1], b)
-                else:
-                    pending.append(1 << 62)
+            elif t >= eic.free_at and not pending and enabled:
+                # fast path (eic.irq's, inlined): the CPU is at thread level and the FIFO empty:
+                # the ISR enters after the EIC latency, no nesting, no overrun possible
+                entry = t + lat
+                exit_ = entry + cost
+                eic._active = [[prio, t, entry, exit_]]
+                busy.append((t, exit_))
+                eic.free_at = exit_
+                eic.requests += 1
+                self._last_rx = b
+                if handler is not None:
+                    posted = handler(t, entry, exit_, b)
             else:
                 while pending and pending[0] <= t:
                     pending.popleft()
