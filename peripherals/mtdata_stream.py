@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
@@ -57,6 +58,9 @@ class Frame(NamedTuple):
     roll_deg: float
     pitch_deg: float
     yaw_deg: float
+
+
+_make_frame = partial(tuple.__new__, Frame)   # Frame from a 4-tuple, without Python-level checks
 
 
 class _Scanner:
@@ -333,8 +337,8 @@ class MTDataStreamDecoder:
             pos = sc.scan(raw, self._base, pos, n, final, out, valid_at)
         frames: list = []
         if acc.size:
-            codes = a[acc[:, None] + np.arange(4, 16)].copy().view(">i4").reshape(-1, 3) / SCALE_1220
-            frames = list(map(Frame._make, zip((acc + self._base).tolist(), *codes.T.tolist())))
+            codes = _euler_codes(a, acc) / SCALE_1220
+            frames = list(map(_make_frame, zip((acc + self._base).tolist(), *codes.T.tolist())))
         frames += [Frame(o, r / SCALE_1220, p / SCALE_1220, y / SCALE_1220) for o, r, p, y in out]
         del a, valid_at
         del self._buf[:pos]
@@ -360,7 +364,7 @@ class DecodedBuffer:
         return self.codes.astype(np.float64) / SCALE_1220
 
     def frames(self) -> list[Frame]:
-        return list(map(Frame, self.offsets.tolist(), *self.degrees.T.tolist())) if self.offsets.size else []
+        return list(map(_make_frame, zip(self.offsets.tolist(), *self.degrees.T.tolist()))) if self.offsets.size else []
 
 
 def _valid_positions(a: np.ndarray) -> np.ndarray:
@@ -374,10 +378,22 @@ def _valid_positions(a: np.ndarray) -> np.ndarray:
     idx = idx[(a[idx + 1] == BID_MASTER) & (a[idx + 2] == MID_MTDATA) & (a[idx + 3] == MTDATA_LEN)]
     if idx.size == 0:
         return idx.astype(np.int64)
-    # sum of bytes 1..16 of each candidate; BID+MID+LEN = 0xFF+0x32+0x0C is constant
-    body = a[idx[:, None] + np.arange(4, _F)].astype(np.uint32).sum(axis=1)
-    ok = ((body + (BID_MASTER + MID_MTDATA + MTDATA_LEN)) & 0xFF) == 0
+    # checksum: bytes 1..16 of each candidate gathered as two uint64 words, their bytes summed
+    # lane-wise (pairs, then 16-bit lanes, then halves; no lane can overflow: 16 x 255 < 2^16)
+    w = np.lib.stride_tricks.sliding_window_view(a, 16)[idx + 1].view(np.uint64)   # (n, 2)
+    m8 = np.uint64(0x00FF00FF00FF00FF)
+    x = (w & m8) + ((w >> np.uint64(8)) & m8)
+    x = x[:, 0] + x[:, 1]
+    x = x + (x >> np.uint64(16))
+    x = x + (x >> np.uint64(32))
+    ok = (x & np.uint64(0xFF)) == 0
     return idx[ok].astype(np.int64)
+
+
+def _euler_codes(a: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """int32 (roll, pitch, yaw) codes of the frames starting at `starts` (big-endian words)."""
+    w = np.lib.stride_tricks.sliding_window_view(a, 12)[starts + 4]     # (n, 12) uint8 gather
+    return w.view(">i4").reshape(-1, 3)
 
 
 def _greedy(v: np.ndarray, n: int, final: bool = True) -> np.ndarray:
@@ -429,11 +445,7 @@ def decode_buffer(data: bytes | bytearray | memoryview) -> DecodedBuffer:
     gaps = np.flatnonzero(gap_b > gap_a)
     extra: list = []
     if gaps.size:
-        vset = set(valid.tolist())
-
-        def valid_at(j: int) -> bool:
-            return j in vset
-
+        valid_at = _valid_scalar(raw)        # asked rarely (bad candidates, other messages)
         for g in gaps:
             ga, gb = int(gap_a[g]), int(gap_b[g])
             sc.blame_end = 0                 # an accepted frame (or the start) precedes the gap
@@ -442,8 +454,7 @@ def decode_buffer(data: bytes | bytearray | memoryview) -> DecodedBuffer:
         if extra:                            # cannot happen (see _Scanner notes), kept honest
             raise AssertionError(f"scalar pass accepted frames the vector pass did not: {extra[:3]}")
     if acc.size:
-        cols = acc[:, None] + np.arange(4, 16)
-        codes = a[cols].copy().view(">i4").reshape(-1, 3).astype(np.int32)
+        codes = _euler_codes(a, acc).astype(np.int32)
     else:
         codes = np.empty((0, 3), dtype=np.int32)
     return DecodedBuffer(acc, codes, _stats(sc, int(acc.size), n))
