@@ -47,7 +47,9 @@ def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario 
     else:
         sensor = np.asarray(flight[f"{axis}_deg"])
         truth = flight.get(f"{axis}_true_deg")
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
+    # fixed margins, not constrained_layout: that draws every figure twice (measured ~30 % slower)
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
+    fig.subplots_adjust(left=0.09, right=0.98, top=0.93, bottom=0.08, hspace=0.12)
     wins = measured_windows(flight, scenario) if scenario is not None else []
     t_end = float(t[-1])
     _shade(a1, scenario, axis, wins, t_end)
@@ -92,8 +94,8 @@ def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario 
 def motors_figure(flight: Mapping[str, np.ndarray], path: Path) -> Path:
     t = np.asarray(flight["t_s"])
     have_w = all(f"omega_{k}_rad_s" in flight for k in range(1, 5))
-    fig, axes = plt.subplots(2 if have_w else 1, 1, sharex=True, figsize=(9, 6 if have_w else 3.5),
-                             constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(2 if have_w else 1, 1, sharex=True, figsize=(9, 6 if have_w else 3.5), squeeze=False)
+    fig.subplots_adjust(left=0.09, right=0.98, top=0.97, bottom=0.09, hspace=0.12)
     a1 = axes[0][0]
     for k in range(1, 5):
         a1.step(t, flight[f"code_{k}"], where="post", lw=0.8, label=f"motor {MOTOR_NAMES[k - 1]}")
