@@ -199,10 +199,8 @@ class MTiG:
         """Put the next transmission (a frame or a reply) on the line."""
         slot = None
         if self.mode == "measurement":
-            k = self._next_k
-            while self.frame_start_time(k) < max(self._line_free, self._mode_from):
-                k += 1
-            slot = k
+            earliest = max(self._line_free, self._mode_from)     # first slot starting at/after it
+            slot = max(self._next_k, -((self.phase - earliest) // self.period))
         if self._replies:
             ready, data = self._replies[0]
             start = max(ready, self._line_free)
