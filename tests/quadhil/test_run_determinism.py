@@ -39,3 +39,20 @@ def test_the_capture_holds_the_imu_and_pc_link_streams(tmp_path):
     assert all(b >= a for a, b in zip(times, times[1:]))
     pc, _ = cap.stream_bytes("pc")
     assert len(pc) > 0
+
+
+def test_another_process_with_another_hash_seed_writes_the_same_bytes(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = _run(tmp_path, "a", "--seed", "7")
+    out = tmp_path / "p"
+    env = dict(os.environ, PYTHONHASHSEED="12345")
+    subprocess.run(
+        [sys.executable, "-m", "quadhil", "run", "takeoff-landing", "--duration", "4", "--seed", "7",
+         "--out", str(out), "--quiet", "--no-plots"],
+        cwd=Path(__file__).resolve().parents[2], env=env, check=True, capture_output=True)
+    there = {f: hashlib.sha256((out / f).read_bytes()).hexdigest() for f in here}
+    assert here == there
