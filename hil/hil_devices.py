@@ -28,7 +28,9 @@ class FedSrf08(SRF08):
     """An SRF08 whose ranging result is given from outside (cm), not measured from a plant.
 
     `source()` is asked at each ranging command for the echo in cm (0 = no echo); by default the
-    latest value given with `set_cm`.
+    latest value given with `set_cm` (HIL: the latest HIL_SENSOR reading). With `read_source` set
+    instead (replay), each read of the echo registers gets the next recorded reading, so the
+    readings line up with the firmware's reads whatever its ping/read order.
     """
 
     def __init__(self, *, timebase: TimeBase = DEFAULT_TIMEBASE, source: Callable[[int], int] | None = None,
@@ -38,6 +40,7 @@ class FedSrf08(SRF08):
         self.latest_cm = 0
         self.source = source if source is not None else (lambda t: self.latest_cm)
         self.rangings = 0
+        self.read_source: Callable[[int], int] | None = None   # replay: readings in read order
 
     def set_cm(self, cm: int) -> None:
         self.latest_cm = int(cm)
@@ -48,7 +51,16 @@ class FedSrf08(SRF08):
             software_revision=SOFTWARE_REVISION, light_sensor=self.light_level & 0xFF,
             echo=[max(0, min(int(cm), 0xFFFF))] + [0] * 16)))
 
+    def i2c_read(self, t: int, ack: bool) -> int:
+        if self.read_source is not None and self._state == "read" and self._ptr == 2 and not self.ranging(t):
+            # replay: the first echo the firmware reads is the next recorded reading
+            self.set_echo(int(self.read_source(t)))
+        return super().i2c_read(t, ack)
+
     def _range(self, t: int, unit: str) -> None:
+        if self.read_source is not None:
+            self.rangings += 1
+            return
         cm = int(self.source(t))
         self.rangings += 1
         self.last_distance_m = cm / 100.0

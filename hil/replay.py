@@ -1,0 +1,271 @@
+"""`quadhil replay FILE`: feed a capture's input streams into the emulated firmware and compare
+its outputs with the recorded telemetry.
+
+    quadhil replay FILE [--json] [--report OUT.json] [--max-seconds S]
+
+Inputs fed to a fresh Board (firmware/board.py):
+- the IMU stream (`imu`, to_board): every byte at its recorded completion time (MCLK captures
+  carry one time per byte; host-clock captures are mapped to MCLK from their first byte, each
+  chunk's bytes laid back to back at the line rate ending at the chunk's stamp; raw dumps use the
+  rebuilt 100 Hz frame times);
+- the PC-link commands (`pc`, to_board), at their recorded times, so parameter changes replay;
+- the inputs that do not travel on a UART, taken from the recorded TELEMETRY frames, where the
+  firmware reported what it read each cycle: the SRF08 echo (a register-exact SRF08 whose
+  ranging result is the recorded one, hil/hil_devices.py), the IR ADC code (a pin at the middle of
+  that code's voltage step), the RC pulse widths (through the firmware's reference input, which
+  turns them back into the same pulse widths) and the over-current alarm bits.
+
+Outputs compared: the board's PC-link bytes against the recorded `pc` from_board stream. If
+bytes and byte times are equal the replay is bit-identical (what a capture made by the emulator
+gives). Otherwise the TELEMETRY frames are compared field by field: the first divergence (frame,
+cycle, field, recorded and replayed values) and, per field, how many frames differ, the largest
+and the mean absolute difference. A damaged or truncated capture replays to its end; the damage
+is reported.
+
+Exit status: 0 identical, 1 the outputs differ (or nothing to compare), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hil.capture import CLOCK_MCLK, Capture, read_capture
+from quadhil.errors import InputError
+
+BITS_PER_BYTE_8N1 = 10
+TAIL_S = 0.05                    # run this long past the last recorded byte
+
+
+@dataclass
+class ReplayResult:
+    identical: bool
+    compared_frames: int
+    recorded_frames: int
+    replayed_frames: int
+    first_divergence: dict | None
+    field_stats: dict
+    damage: dict
+    notes: list[str] = field(default_factory=list)
+    counters: dict = field(default_factory=dict)
+    bytes_equal: bool = False
+    times_equal: bool = False
+
+    def to_dict(self) -> dict:
+        return {
+            "identical": self.identical, "bytes_equal": self.bytes_equal, "times_equal": self.times_equal,
+            "compared_frames": self.compared_frames, "recorded_frames": self.recorded_frames,
+            "replayed_frames": self.replayed_frames, "first_divergence": self.first_divergence,
+            "field_stats": self.field_stats, "damage": self.damage, "notes": self.notes,
+            "counters": self.counters,
+        }
+
+
+def _to_mclk(cap: Capture, mclk_hz: int, baud_of) -> list:
+    """[(stream, direction, bytes, per-byte MCLK times)] for every record of the capture."""
+    out = []
+    if cap.clock == CLOCK_MCLK:
+        scale = mclk_hz / cap.header.get("mclk_hz", mclk_hz)
+        for r in cap.records:
+            ts = r.byte_times()
+            out.append((r.stream, r.direction, r.data, [int(round(t * scale)) for t in ts] if scale != 1 else ts))
+        return out
+    # host ns or rebuilt times: relative to the first record, plus the IMU's power-on phase
+    t0 = min((r.t for r in cap.records), default=0)
+    phase = int(0.001 * mclk_hz)
+    last: dict[tuple, int] = {}
+    for r in cap.records:
+        tb = int(round(mclk_hz * BITS_PER_BYTE_8N1 / baud_of(r.stream)))
+        end = phase + int(round((r.t - t0) * mclk_hz / 1e9))
+        if cap.raw:
+            start = end + tb                       # a rebuilt frame time: the preamble completes then
+            ts = [start + i * tb for i in range(len(r.data))]
+        else:
+            ts = [end - (len(r.data) - 1 - i) * tb for i in range(len(r.data))]   # read() returned at end
+        key = (r.stream, r.direction)
+        floor = last.get(key, -tb) + tb
+        if ts and ts[0] < floor:
+            shift = floor - ts[0]
+            ts = [t + shift for t in ts]
+        if ts:
+            last[key] = ts[-1]
+        out.append((r.stream, r.direction, r.data, ts))
+    return out
+
+
+def _telemetry(data: bytes):
+    from firmware.pclink import T_TELEMETRY, PcLinkStreamDecoder
+
+    dec = PcLinkStreamDecoder()
+    frames = dec.feed(data) + dec.finish()
+    return [f for f in frames if f.type == T_TELEMETRY], frames, dec.stats
+
+
+def replay(cap: Capture, *, max_seconds: float | None = None) -> ReplayResult:
+    from firmware import pins, tunables
+    from firmware.board import Board
+    from firmware.pclink import PC_BAUD
+    from hil.hil_devices import FedAnalog, FedSrf08, Sequence, code_to_volts
+    from hil.uart_bridge import TimedBytes
+
+    mclk_hz = int(cap.header.get("mclk_hz", 32_000_000)) if cap.clock == CLOCK_MCLK else 32_000_000
+    notes: list[str] = []
+    if cap.clock != CLOCK_MCLK:
+        notes.append(f"capture clock {cap.clock!r}: times mapped to MCLK from the first record; "
+                     "bit identity is not expected")
+
+    def baud_of(stream: str) -> int:
+        b = cap.streams.get(stream, {}).get("baud")
+        return int(b) if b else (PC_BAUD if stream == "pc" else 115_200)
+
+    streams: dict[tuple, tuple[bytearray, list]] = {}
+    for stream, direction, data, ts in _to_mclk(cap, mclk_hz, baud_of):
+        buf, times = streams.setdefault((stream, direction), (bytearray(), []))
+        buf += data
+        times += ts
+    imu_in = streams.get(("imu", "to_board"), (bytearray(), []))
+    pc_in = streams.get(("pc", "to_board"), (bytearray(), []))
+    pc_out = streams.get(("pc", "from_board"), (bytearray(), []))
+    if not imu_in[0]:
+        notes.append("no IMU input stream in the capture")
+    rec_tel, rec_frames, rec_stats = _telemetry(bytes(pc_out[0]))
+    if rec_stats["discarded"] and sum(rec_stats["discarded"].values()):
+        notes.append(f"recorded PC link: {sum(rec_stats['discarded'].values())} bytes not in valid frames "
+                     f"({ {k: v for k, v in rec_stats['discarded'].items() if v} })")
+
+    # inputs that are not on a UART, as the firmware recorded them each cycle
+    def st(f, shift):
+        return (f.status >> shift) & 3
+
+    sonar_vals = [f.sonar_cm for f in rec_tel if st(f, 2) == 1]
+    ir_volts = [code_to_volts(f.ir_code) for f in rec_tel if st(f, 4) != 0]
+    rc_seq = [(f.rc3_us, f.rc1_us, f.rc2_us, f.rc4_us, f.rc5_us) for f in rec_tel]
+    oc_bits = [f.oc_alarm for f in rec_tel]
+
+    b = Board(mclk_hz)
+    b.attach_imu(TimedBytes(bytes(imu_in[0]), list(imu_in[1])))
+    b.attach_pc(TimedBytes(bytes(pc_in[0]), list(pc_in[1])))
+    sonar = FedSrf08(timebase=b.tb)
+    if sonar_vals:
+        sonar.read_source = Sequence(sonar_vals)
+    b.attach_sonar(sonar)
+    b.attach_ir(FedAnalog(Sequence(ir_volts) if ir_volts else (lambda t: 0.0)))
+    for i in range(4):
+        seq = Sequence([(x >> i) & 1 for x in oc_bits]) if oc_bits else (lambda t: 0)
+        b.attach_oc_alarm(i + 1, (lambda s: (lambda t: bool(s(t))))(seq))
+    fw = b.firmware
+    rc_src = Sequence(rc_seq) if rc_seq else None
+    if rc_src is not None:
+        def references(t_s: float, _src=rc_src, _fw=fw):
+            # the recorded pulse widths as the references the firmware turns back into them
+            thr, roll, pitch, yaw, _mode = _src(0)
+            p = _fw.ctrl.params
+            att = p[tunables.BY_NAME["REF_ATT_MAX"].id] / (1 << 20)
+            rate = p[tunables.BY_NAME["REF_YAWR_MAX"].id] / (1 << 16)
+            zmax = p[tunables.BY_NAME["REF_Z_MAX"].id] / (1 << 16)
+            return ((roll - 1500) * att / 500.0, (pitch - 1500) * att / 500.0,
+                    (yaw - 1500) * rate / 500.0, (thr - 1000) * zmax / 1000.0)
+
+        fw.references = references
+    else:
+        notes.append("no recorded telemetry: RC, SONAR and IR inputs are absent")
+
+    last = max([t[-1] for _, t in (imu_in, pc_in, pc_out) if t] or [0])
+    # up to the last recorded byte (what the recording could see), a little more when there is no
+    # recorded output to end on
+    t_end = last + (1 if pc_out[1] else b.tb.cycles(TAIL_S))
+    if max_seconds is not None:
+        t_end = min(t_end, b.tb.cycles(max_seconds))
+    b.run_until(t_end)
+
+    log = b.uart_log[pins.PC_UART]
+    out_bytes = bytes(log.tx_bytes)
+    out_times = list(log.tx_t)
+    rep_tel, _, _ = _telemetry(out_bytes)
+    n_rec = len(pc_out[0])
+    bytes_equal = n_rec > 0 and out_bytes[:n_rec] == bytes(pc_out[0])
+    times_equal = bytes_equal and out_times[:n_rec] == list(pc_out[1])
+    identical = bytes_equal and times_equal and cap.damage.ok
+    first, stats = _compare(rec_tel, rep_tel)
+    if n_rec == 0:
+        notes.append("no recorded PC-link output to compare with")
+    if not cap.damage.ok:
+        notes.append("capture damaged: " + cap.damage.describe())
+    return ReplayResult(
+        identical=identical, compared_frames=min(len(rec_tel), len(rep_tel)), recorded_frames=len(rec_tel),
+        replayed_frames=len(rep_tel), first_divergence=first, field_stats=stats, damage=cap.damage.summary(),
+        notes=notes, counters=b.counters(), bytes_equal=bytes_equal, times_equal=times_equal)
+
+
+def _compare(rec: list, rep: list) -> tuple[dict | None, dict]:
+    from firmware.pclink import TELEMETRY_NAMES
+
+    n = min(len(rec), len(rep))
+    first = None
+    stats: dict[str, dict] = {}
+    if n == 0:
+        return None, stats
+    a = np.array([[f.fields[k] for k in TELEMETRY_NAMES] for f in rec[:n]], dtype=np.float64)
+    b = np.array([[f.fields[k] for k in TELEMETRY_NAMES] for f in rep[:n]], dtype=np.float64)
+    diff = b - a
+    bad = diff != 0
+    if bad.any():
+        rows = np.flatnonzero(bad.any(axis=1))
+        i = int(rows[0])
+        j = int(np.flatnonzero(bad[i])[0])
+        name = TELEMETRY_NAMES[j]
+        first = {"frame": i, "cycle": int(rec[i].fields["cycle"]), "field": name,
+                 "recorded": int(a[i, j]), "replayed": int(b[i, j])}
+        for j, name in enumerate(TELEMETRY_NAMES):
+            col = np.abs(diff[:, j])
+            k = int((col > 0).sum())
+            if k:
+                stats[name] = {"frames_differing": k, "max_abs": float(col.max()), "mean_abs": float(col.mean())}
+    if len(rec) != len(rep):
+        stats["_frame_count"] = {"recorded": len(rec), "replayed": len(rep)}
+    return first, stats
+
+
+def replay_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="quadhil replay", description=__doc__.split("\n\n")[0])
+    ap.add_argument("capture", help="a capture (.qcap) or a raw IMU dump")
+    ap.add_argument("--json", action="store_true", help="print the whole result as JSON")
+    ap.add_argument("--report", default=None, help="write the result as JSON here")
+    ap.add_argument("--max-seconds", type=float, default=None, help="replay at most this much virtual time")
+    a = ap.parse_args(argv)
+    cap = read_capture(a.capture)
+    if not cap.records:
+        raise InputError("no data records (" + cap.damage.describe() + ")", where=a.capture)
+    res = replay(cap, max_seconds=a.max_seconds)
+    d = res.to_dict()
+    if a.report:
+        with open(a.report, "w", encoding="utf-8") as f:
+            json.dump(d, f, indent=1, sort_keys=True)
+            f.write("\n")
+    if a.json:
+        print(json.dumps(d, indent=1, sort_keys=True))
+    else:
+        print(f"{a.capture}: {res.recorded_frames} telemetry frames recorded, {res.replayed_frames} replayed")
+        if res.identical:
+            print("identical: the replayed PC-link output equals the recording, bit for bit and byte time for byte time")
+        else:
+            fd = res.first_divergence
+            if fd:
+                print(f"first divergence: frame {fd['frame']} (cycle {fd['cycle']}) field {fd['field']}: "
+                      f"recorded {fd['recorded']}, replayed {fd['replayed']}")
+            elif res.bytes_equal:
+                print("bytes equal, byte times differ")
+            for name, s in sorted(res.field_stats.items()):
+                if name.startswith("_"):
+                    print(f"  frame count: recorded {s['recorded']}, replayed {s['replayed']}")
+                else:
+                    print(f"  {name:<16} {s['frames_differing']:6d} frames differ, max |d| {s['max_abs']:g}, "
+                          f"mean |d| {s['mean_abs']:.4g}")
+        for n in res.notes:
+            print(f"note: {n}")
+    return 0 if res.identical else 1
