@@ -46,6 +46,18 @@ def main() -> int:
     print(f"real-time factor: median {statistics.median(rtf):.1f}x, best {max(rtf):.1f}x "
           f"(target >= 100x: {'met' if statistics.median(rtf) >= 100 else 'NOT met'})")
 
+    # the whole command as a user runs it: emulation + flight.csv, capture, trace, summary, plots
+    import tempfile
+
+    from quadhil.cli import main as cli_main
+
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        cli_main(["run", args.scenario, "--duration", str(dur), "--out", f"{d}/run", "--quiet"])
+        whole = time.perf_counter() - t0
+    print(f"`quadhil run {args.scenario}` with every file and plot: {whole:.2f} s wall "
+          f"({dur / whole:.1f}x real time; the emulation alone is {statistics.median(rtf) / (dur / whole):.2f}x of it faster)")
+
     prof = cProfile.Profile()
     prof.enable()
     fly(sc, duration_s=dur, seed=0)
