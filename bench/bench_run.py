@@ -55,8 +55,9 @@ def main() -> int:
         t0 = time.perf_counter()
         cli_main(["run", args.scenario, "--duration", str(dur), "--out", f"{d}/run", "--quiet"])
         whole = time.perf_counter() - t0
+    emu_wall = dur / statistics.median(rtf)
     print(f"`quadhil run {args.scenario}` with every file and plot: {whole:.2f} s wall "
-          f"({dur / whole:.1f}x real time; the emulation alone is {statistics.median(rtf) / (dur / whole):.2f}x of it faster)")
+          f"({dur / whole:.1f}x real time), of which the emulation ~{emu_wall:.2f} s")
 
     prof = cProfile.Profile()
     prof.enable()
