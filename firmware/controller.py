@@ -46,8 +46,9 @@ F_RC_LOST = 1 << 4         # more than RC_LOST cycles without a valid RC frame
 F_OC_SHIFT = 5             # bits 5..8: motor 1..4 over-current alarm raised (its code limited to OC_CODE_MAX)
 F_LATCHED = 1 << 9         # a failsafe ended the flight; re-arm needs the switch off first
 F_FOLDBACK = 1 << 10       # the IR reads at its near limit (closer than 10 cm or folded back)
+F_GROUND_IDLE = 1 << 11    # armed on the ground with the height reference at or below LAND_Z: motors idle
 FLAG_NAMES = ("IMU_SILENT", "SONAR_LOST", "IR_LOST", "HEIGHT_LOST", "RC_LOST",
-              "OC1", "OC2", "OC3", "OC4", "LATCHED", "IR_NEAR")
+              "OC1", "OC2", "OC3", "OC4", "LATCHED", "IR_NEAR", "GROUND_IDLE")
 
 RC_MIN_US, RC_MAX_US, RC_MID_US = 800, 2200, 1500   # a pulse outside this is an invalid frame
 AGE_MAX = 1000                                      # ages saturate here (cycles)
@@ -335,10 +336,20 @@ class Controller:
                     codes[i], self.resid[i] = code_dithered(volts[i], vdd, self.resid[i])
             else:
                 codes = [code_of(v, vdd) for v in volts]
-            if mode == DESCENT and self.meas[3] <= div_trunc(p[34] * 65536, 1000) and src != SRC_NONE:
+            land_q16 = div_trunc(p[34] * 65536, 1000)
+            if mode == DESCENT and self.meas[3] <= land_q16 and src != SRC_NONE:
                 mode = self.mode = OFF
                 self.latched = 1
                 codes = [0, 0, 0, 0]
+            elif mode == FLY and self.ref_z <= land_q16 and self.meas[3] <= land_q16 and src != SRC_NONE:
+                # on the ground with the throttle down: motors idle, the loops held at rest so
+                # that a take-off starts without wound-up integrators or a yaw jump
+                codes = [0, 0, 0, 0]
+                flags |= F_GROUND_IDLE
+                for st in self.pid:
+                    st.reset()
+                self.ref_yaw = self.meas[2]
+                self.resid = [RESID0] * 4
         for i in range(4):
             if oc >> i & 1:
                 flags |= 1 << (F_OC_SHIFT + i)

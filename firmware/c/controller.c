@@ -397,11 +397,21 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
             int64_t v = qc_volts_mv(w2[k], vdd);
             codes[k] = p[QC_P_PWM_DITHER] ? qc_code_dithered(v, vdd, &s->resid[k]) : qc_code(v, vdd);
         }
-        if (mode == QC_MODE_DESCENT && s->meas[3] <= ((int64_t)p[QC_P_LAND_Z] * 65536) / 1000 && src != SRC_NONE) {
+        int64_t land_q16 = ((int64_t)p[QC_P_LAND_Z] * 65536) / 1000;
+        if (mode == QC_MODE_DESCENT && s->meas[3] <= land_q16 && src != SRC_NONE) {
             mode = s->mode = QC_MODE_OFF;
             s->latched = 1;
             for (k = 0; k < 4; k++)
                 codes[k] = 0;
+        } else if (mode == QC_MODE_FLY && s->ref_z <= land_q16 && s->meas[3] <= land_q16 && src != SRC_NONE) {
+            /* on the ground, throttle down: motors idle, loops at rest (no wound-up take-off) */
+            for (k = 0; k < 4; k++) {
+                codes[k] = 0;
+                qc_pid_reset(&s->pid[k]);
+                s->resid[k] = QC_RESID0;
+            }
+            flags |= QC_F_GROUND_IDLE;
+            s->ref_yaw = s->meas[2];
         }
     }
     for (k = 0; k < 4; k++) {

@@ -70,6 +70,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_F_RC_LOST 16
 #define QC_F_LATCHED 512
 #define QC_F_FOLDBACK 1024
+#define QC_F_GROUND_IDLE 2048
 #define QC_F_OC_SHIFT 5
 #define QC_RC_MIN_US 800
 #define QC_RC_MAX_US 2200

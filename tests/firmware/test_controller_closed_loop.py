@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from firmware.control.consts import ADC_FULL, GP2D12_MV_CM, IR_VREF_MV
-from firmware.controller import DESCENT, FLY, ControllerInputs, Controller
-from plant.model import IDX, Plant, hover_state
+from firmware.controller import DESCENT, F_GROUND_IDLE, FLY, ControllerInputs, Controller
+from plant.model import IDX, Plant, ground_state, hover_state
 from plant.params import load_params
 
 DELAY_MS = 12          # IMU frame start -> new PWM codes (thesis ch. 9.3 pipeline)
@@ -41,7 +41,7 @@ def fly(seconds: float, rc_of_t, seed: int = 1, z0: float = 0.10, imu_noise_deg:
     rng = random.Random(seed)
     P = load_params()
     plant = Plant(P, dt=1e-3)
-    plant.reset(hover_state(P, z0))
+    plant.reset(hover_state(P, z0) if z0 > 0 else ground_state(P))
     ctl = Controller()
     vdd = P.VDD
     pending: list[list[int]] = [[0, 0, 0, 0], [0, 0, 0, 0]]   # codes of cycles k-2, k-1
@@ -62,7 +62,8 @@ def fly(seconds: float, rc_of_t, seed: int = 1, z0: float = 0.10, imu_noise_deg:
             roll_q20=round((roll + rng.gauss(0, imu_noise_deg)) * (1 << 20)),
             pitch_q20=round((pitch + rng.gauss(0, imu_noise_deg)) * (1 << 20)),
             yaw_q20=round((((yaw + rng.gauss(0, imu_noise_deg)) + 180) % 360 - 180) * (1 << 20)),
-            sonar_status=1 if k % 7 == 0 else 0, sonar_cm=round(slant * 100),
+            # the SRF08 reports no less than ~3 cm (its minimum range) sitting on the ground
+            sonar_status=1 if k % 7 == 0 else 0, sonar_cm=max(3, round(slant * 100)),
             ir_status=1 if k % 4 == 0 else 0, ir_code=ir_code(slant),
             rc_status=1 if (k % 2 == 0 and rc_ok) else 0,
             rc1_us=rc[0], rc2_us=rc[1], rc3_us=rc[2], rc4_us=rc[3], rc5_us=rc[4],
@@ -121,3 +122,18 @@ def test_rc_loss_gives_a_controlled_descent_to_the_ground():
     assert vz.min() > -0.6            # no free fall: at most 0.6 m/s down
     assert z[-1] < 0.05               # reached the ground
     assert log[-1][5].codes == (0, 0, 0, 0)
+
+
+def test_armed_on_the_ground_idles_then_takes_off_to_10cm():
+    # throttle down for 2 s (height reference 0), then 10 cm
+    log = fly(8.0, lambda t: rc_for(0.0 if t < 2.0 else 0.10), z0=0.0)
+    ground = [r for r in log if 0.1 <= r[0] < 2.0]
+    assert all(r[5].mode == FLY and r[5].flags & F_GROUND_IDLE and r[5].codes == (0, 0, 0, 0)
+               for r in ground)
+    assert all(r[4] == 0.0 for r in ground)
+    tail = [r for r in log if r[0] >= 5.0]
+    assert all(not r[5].flags & F_GROUND_IDLE for r in tail)
+    z_err = [r[4] - 0.10 for r in tail]
+    assert max(abs(e) for e in z_err) < 0.02
+    # the take-off: no overshoot beyond 5 cm above the reference
+    assert max(r[4] for r in log) < 0.15
