@@ -86,8 +86,10 @@ class Board:
             self.firmware.pc_link = pclink.PcLink()
         self.i2c.cycle_of = self._cycle_of
         self.adc.cycle_of = self._cycle_of
-        if start_firmware:       # False: the blocks alone, for a test or a tool driving them directly
-            self.firmware.start(0)
+        # power-on happens at the first run_until, once the devices are attached (the firmware's
+        # start-up may talk to them); start_firmware=False: the blocks alone, for a test or a
+        # tool driving them directly
+        self._powered = not start_firmware
 
     def _cycle_of(self) -> int:
         a = self.firmware._acq
@@ -136,6 +138,9 @@ class Board:
 
     # ---------------------------------------------------------------- running
     def run_until(self, t: int) -> None:
+        if not self._powered:
+            self._powered = True
+            self.firmware.start(self.sched.now)
         self.sched.run_until(t)
 
     @property

@@ -56,6 +56,21 @@ class TaskConfig:
     sonar_address: int = 0xE0        # SRF08 default, 8-bit form
     sonar_command: int = 0x51        # start ranging, result in cm
     rc_tick_hz: int = 1_000_000      # PWM-input timer tick: 1 us
+    imu_setup: bool = False          # configure the MTi-G at power-on (GoToConfig ... GoToMeasurement)
+    imu_setup_timeout_ms: float = 100.0   # no ack this long: resend (3 tries per message)
+
+
+# The MTi-G configuration the firmware sends at power-on when TaskConfig.imu_setup is set (Xsens
+# MT low-level protocol, MT0101P): 100 Hz, orientation output, Euler angles in 12.20 fixed point
+# without sample counter: the MTData of LEN 12 the main cycle parses.
+IMU_SETUP: tuple[tuple[int, bytes], ...] = (
+    (0x30, b""),                             # GoToConfig
+    (0x04, (1152).to_bytes(2, "big")),       # SetPeriod: 1152 / 115200 s = 10 ms
+    (0xD0, (0x0004).to_bytes(2, "big")),     # SetOutputMode: orientation
+    (0xD2, (0x00000104).to_bytes(4, "big")), # SetOutputSettings: Euler, 12.20 fixed point
+    (0x10, b""),                             # GoToMeasurement
+)
+MID_ERROR = 0x42
 
 
 @dataclass(slots=True)
@@ -119,6 +134,12 @@ class FlightFirmware:
         self.sonar_timeouts = 0
         self.cycles_run = 0
         self.params_applied = 0
+        self.imu_setup_done = False
+        self.imu_setup_failed = False
+        self.imu_setup_errors = 0
+        self._setup_step: int | None = None
+        self._setup_tries = 0
+        self._setup_gen = 0
         # state
         self.k_next = 0
         self._acq: CycleRecord | None = None
@@ -153,6 +174,59 @@ class FlightFirmware:
         self.b.uart[pins.IMU_UART].rx_handler = self._imu_rx
         self.b.uart[pins.PC_UART].rx_handler = self._pc_rx
         self._arm_wdg(t)
+        if self.cfg.imu_setup:
+            self._setup_step = 0
+            self._setup_send(t)
+
+    # ------------------------------------------------------------------ MTi-G set-up at power-on
+    def _setup_send(self, t: int) -> None:
+        from peripherals.xsens_protocol import build_message
+
+        mid, data = IMU_SETUP[self._setup_step]
+        self._setup_tries += 1
+        self._setup_gen += 1
+        self.trace.add(t, "imu_setup", -1, mid)
+        t_end = self.b.uart[pins.IMU_UART].write(t, build_message(mid, data))
+        self.b.sched.at(t_end + self.b.tb.cycles_ms(self.cfg.imu_setup_timeout_ms), self._setup_timeout,
+                        self._setup_gen)
+
+    def _setup_reply(self, t: int, mid: int, data: bytes) -> bool:
+        want = IMU_SETUP[self._setup_step][0] + 1
+        if mid == want:
+            self._setup_step += 1
+            self._setup_tries = 0
+            if self._setup_step == len(IMU_SETUP):
+                self._setup_step = None
+                self.imu_setup_done = True
+                self._setup_gen += 1
+                self.trace.add(t, "imu_setup", -1, 0)
+                return True
+            self.b.sched.at(t, self._setup_next)
+            return True
+        if mid == MID_ERROR:
+            self.imu_setup_errors += 1
+            self.b.sched.at(t, self._setup_retry)
+            return True
+        return False
+
+    def _setup_next(self, t: int, _arg=None) -> None:
+        if self._setup_step is not None:
+            self._setup_send(t)
+
+    def _setup_retry(self, t: int, _arg=None) -> None:
+        if self._setup_step is None:
+            return
+        if self._setup_tries >= 3:
+            self.imu_setup_failed = True     # give up: listen to whatever the IMU sends
+            self._setup_step = None
+            self.trace.add(t, "imu_setup", -1, -1)
+            return
+        self._setup_send(t)
+
+    def _setup_timeout(self, t: int, gen: int) -> None:
+        if gen == self._setup_gen and self._setup_step is not None:
+            self.imu_setup_errors += 1
+            self._setup_retry(t)
 
     def _arm_wdg(self, t_from: int) -> None:
         self._wdg_gen += 1
@@ -199,6 +273,8 @@ class FlightFirmware:
         if self._pmid != MID_MTDATA or self._plen != 12:
             if ok:
                 self.imu_other_msgs += 1
+                if self._setup_step is not None:
+                    return self._setup_reply(exit_, self._pmid, bytes(self._pbuf))
             return False
         if ok:
             d = self._pbuf
@@ -497,4 +573,5 @@ class FlightFirmware:
             "overrun_pc": self.overruns[2], "overrun_cycle": self.overruns[3],
             "sonar_nacks": self.sonar_nacks, "sonar_timeouts": self.sonar_timeouts,
             "params_applied": self.params_applied,
+            "imu_setup_errors": self.imu_setup_errors, "imu_setup_failed": int(self.imu_setup_failed),
         }

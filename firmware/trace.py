@@ -35,6 +35,7 @@ EVENTS: dict[str, str] = {
     "pc_end": "last telemetry byte complete on the line; value = bytes sent",
     "overrun": "a phase went past its budget; value = PHASES index (0 acq, 1 ctrl, 2 pc, 3 cycle)",
     "param_applied": "parameter commands applied at the cycle boundary; value = number applied",
+    "imu_setup": "MTi-G power-on configuration: value = MID sent, 0 = done (GoToMeasurementAck), -1 = gave up",
     "uart_rx": "a byte received (only with bytes=True); value = uart<<8 | byte",
     "uart_tx": "a byte transmitted (only with bytes=True); value = uart<<8 | byte",
 }

@@ -67,3 +67,36 @@ def test_nominal_costs_give_no_overrun():
     b.run_until(MCLK // 4)
     c = b.counters()
     assert (c["overrun_acq"], c["overrun_ctrl"], c["overrun_pc"], c["overrun_cycle"], c["imu_missed_frames"]) == (0,) * 5
+
+
+def test_the_firmware_can_configure_the_mtig_at_power_on_and_then_runs_on_its_frames():
+    imu = MTiG(ConstTruth(), np.random.default_rng(0), phase_s=0.001, start_in_config=True)
+    b = Board(config=TaskConfig(imu_setup=True))
+    b.attach_imu(imu)
+    recs = records(b)
+    b.run_until(200 * MS)
+    sent = [v for t, e, c, v in b.trace if e == "imu_setup"]
+    assert sent == [0x30, 0x04, 0xD0, 0xD2, 0x10, 0]
+    assert b.firmware.imu_setup_done and b.counters()["imu_setup_errors"] == 0
+    assert imu.mode == "measurement"
+    t_done = [t for t, e, c, v in b.trace if e == "imu_setup" and v == 0][0]
+    new = [r for r in recs if r.imu_status == ST_NEW]
+    assert new and all(r.t_frame_start > t_done for r in new)
+
+
+def test_an_imu_that_refuses_the_setup_is_retried_then_given_up_and_counted():
+    class Refusing(ScriptedUart):
+        def rx(self, t, b):
+            super().rx(t, b)
+            if b == 0xFA:                        # answer every request with Error 0x42
+                from peripherals.xsens_protocol import build_message
+                t0 = t + 40 * T_BYTE
+                for i, byte in enumerate(build_message(0x42, b"\x04")):
+                    self.q.append((t0 + i * T_BYTE, byte))
+
+    b = Board(config=TaskConfig(imu_setup=True))
+    b.attach_imu(Refusing())
+    b.run_until(300 * MS)
+    c = b.counters()
+    assert c["imu_setup_failed"] == 1 and c["imu_setup_errors"] == 3
+    assert [v for t, e, k, v in b.trace if e == "imu_setup"] == [0x30, 0x30, 0x30, -1]
