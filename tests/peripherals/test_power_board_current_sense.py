@@ -10,7 +10,7 @@ import pytest
 
 from peripherals.power_board import CurrentSenseFilter, PowerBoard
 from plant.params import load_params
-from tests.peripherals.conftest import TB, ScriptedTruth
+from tests.peripherals.helpers import TB, ScriptedTruth
 
 P = load_params()
 

@@ -6,7 +6,7 @@ import pytest
 
 from peripherals.rc_receiver import CHANNELS, LiveSticks, RcReceiver, StickScript
 from quadhil.errors import InputError
-from tests.peripherals.conftest import TB
+from tests.peripherals.helpers import TB
 
 
 def pulses(pin, until):

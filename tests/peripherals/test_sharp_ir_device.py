@@ -13,7 +13,7 @@ from peripherals.sharp_ir import (
     distance_for_voltage_cm,
     voltage_for_distance_mv,
 )
-from tests.peripherals.conftest import TB, ScriptedTruth
+from tests.peripherals.helpers import TB, ScriptedTruth
 
 
 def test_curve_points_are_reproduced_and_monotonic_over_10_to_80_cm():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from peripherals.srf08 import SRF08, SRF08ReadRegisters, ranging_time_s
-from tests.peripherals.conftest import TB, ScriptedTruth
+from tests.peripherals.helpers import TB, ScriptedTruth
 
 
 def write(dev, t, reg, *data):

@@ -10,7 +10,7 @@ import pytest
 from peripherals.mtdata_stream import decode_buffer
 from peripherals.xsens_mtig import MTiG
 from peripherals.xsens_protocol import MID, build_message, parse_message
-from tests.peripherals.conftest import TB, ScriptedTruth, read_line
+from tests.peripherals.helpers import TB, ScriptedTruth, read_line
 
 T_BYTE = TB.cycles(10 / 115200)
 

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable
-
-import pytest
 
 from peripherals.bus import VehicleTruth
 from quadhil.timebase import DEFAULT_TIMEBASE
@@ -35,8 +32,3 @@ def read_line(dev, until: int) -> list[tuple[int, int]]:
     while (t := dev.next_tx_time()) is not None and t <= until:
         out.append((t, dev.pop_tx(t)))
     return out
-
-
-@pytest.fixture
-def deg():
-    return math.radians
