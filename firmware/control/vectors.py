@@ -7,7 +7,8 @@ param_id is applied before that row's cycle (param_result: 0 applied, 1 unknown 
 range, as the C's qc_set_param returns). firmware/c/driver.c reads the same file.
 
 The first sequences are fixed edge cases (saturation, the +/-180 wrap, integrator limits, zero
-heights, dropouts, extreme and int32-corner inputs); the rest are random, drawn from
+heights, dropouts, extreme and int32-corner inputs, every tunable at its limits, ground idle);
+the rest are random, drawn from
 random.Random(seed), so the same seed gives the same bytes.
 """
 
@@ -99,6 +100,10 @@ def edge_sequences() -> list[list[Row]]:
         rows.append((t.id, t.min - 1, _base(rc=hover)))
     rows += [(0, 5, _base()), (999, 1, _base()), (-1, 0, _base()), (INT32_MAX, INT32_MIN, _base())]
     seqs.append(rows)
+    # 8. ground idle and take-off: on the ground with the throttle down, then up, then down
+    seqs.append([(0, 0, _base(sonar_cm=3 if k < 40 or k >= 90 else 3 + (k - 40) // 5, ir_code=501,
+                              yaw=10.0 + k, rc=(1500, 1500, 1000 if k < 30 or k >= 80 else 1100, 1800, 2000)))
+                 for k in range(120)])
     return seqs
 
 
