@@ -20,7 +20,6 @@ import argparse
 import hashlib
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,9 +29,6 @@ import numpy as np
 
 from quadhil.errors import InputError
 from quadhil.scenario import ReferenceSchedule, Scenario, StickScript, load_scenario, resolve
-
-CYCLE_S = 0.01  # the IMU-triggered control cycle (thesis ch. 9.3): one flight-CSV row per cycle
-
 
 @dataclass
 class Flight:

@@ -45,11 +45,12 @@ def wrap_deg(a: np.ndarray) -> np.ndarray:
 
 
 def yaw_task_deg(flight: Mapping[str, np.ndarray]) -> np.ndarray:
-    """The yaw task: the firmware's own (column ref_yaw_deg) when the flight has it, else the
+    """The yaw task: the firmware's own (column ref_yaw_deg) when the flight has it (a row
+    without it is left out of the statistics), else the
     yaw-rate reference integrated as the firmware does (psi_d += rate * dt each cycle, ch. 4.2),
     starting from the first IMU yaw."""
-    if "ref_yaw_deg" in flight and np.all(np.isfinite(flight["ref_yaw_deg"])):
-        return np.asarray(flight["ref_yaw_deg"], dtype=np.float64)
+    if "ref_yaw_deg" in flight and np.any(np.isfinite(flight["ref_yaw_deg"])):
+        return np.asarray(flight["ref_yaw_deg"], dtype=np.float64)  # NaN rows: not counted
     t = np.asarray(flight["t_s"], dtype=np.float64)
     rate = np.asarray(flight["ref_yaw_rate_dps"], dtype=np.float64)
     dt = np.diff(t, prepend=t[0])
