@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-
 import numpy as np
 
 from quadhil.errors import InputError
