@@ -32,7 +32,7 @@ CAUSES = ("none", "ground_effect", "imu_delay", "battery_sag", "com_offset", "we
 GRID = {
     "ground_effect": np.array([0, 0.04, 0.07, 0.10, 0.12, 0.14, 0.16, 0.18, 0.20, 0.22, 0.25, 0.28,
                                0.32, 0.36, 0.40, 0.45, 0.50]),                # rotor_radius_m
-    "battery_sag": np.round(np.arange(0, 0.801, 0.05), 3),                      # ohm
+    "battery_sag": np.round(np.arange(0, 0.601, 0.05), 3),                      # ohm
     "motor_deadzone": np.round(np.arange(0, 2.001, 0.1), 3),                    # V
     "weak_motor": np.round(np.arange(0, 0.501, 0.05), 3),                       # loss
     "imu_delay": np.arange(0, 9),                                               # rows
@@ -235,11 +235,7 @@ class Grid:
         """(best parameter, its training loss)."""
         Lg = self.L[:, rows].sum(axis=1)
         g = int(np.argmin(Lg))
-        j = np.clip(np.array([g - 1, g, g + 1]), 0, len(self.values) - 1)
-        if g == 0:
-            j = np.array([0, 1, 2])
-        elif g == len(self.values) - 1:
-            j = j - 1
+        j = np.clip(np.array([g - 1, g, g + 1]) - (g == len(self.values) - 1) + (g == 0), 0, len(self.values) - 1)
         x, y = self.values[j], Lg[j]
         # the parabola through the three points (exact, no fit): y = a u^2 + b u + c, u = x - x1
         u0, u2 = x[0] - x[1], x[2] - x[1]

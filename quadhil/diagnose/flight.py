@@ -190,10 +190,13 @@ def heights(fl: Flight, ang_s: np.ndarray) -> Heights:
     tilt = np.cos(ang_s[:, 0]) * np.cos(ang_s[:, 1])
     sens = {}
     zs, ws, have = [], [], []
+    cache = fl.__dict__.setdefault("_sensor_sigma", {})
     for name, col in (("sonar", fl.sonar), ("ir", fl.ir)):
         m = np.isfinite(col)
         z = col * tilt
-        sig = sensor_noise(fl.t[m], z[m]) if m.sum() else float("nan")
+        if name not in cache:  # a weight for the merge only: computed once per flight
+            cache[name] = sensor_noise(fl.t[m], z[m]) if m.sum() else float("nan")
+        sig = cache[name]
         sens[name] = (int(m.sum()), sig)
         zs.append(np.where(m, z, 0.0))
         s = sig if math.isfinite(sig) and sig > 0 else 0.005

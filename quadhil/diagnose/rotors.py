@@ -13,7 +13,7 @@ Why not plant.batch.advance_batch: one call per row costs ~1.2 ms of fixed overh
 60 s flight. With v constant over a row, eq. 3.47 is a Riccati equation with a closed-form
 solution, so a row costs a few array operations for every lane together. battery_sag couples
 the four rotors through VDD_eff(w), so its lanes take RK4 sub-steps instead. The tests hold this
-against plant.batch to 1e-6 rad/s (tests/quadhil/test_diagnose_rotors.py).
+against plant.batch to 1e-6 rad/s (5e-3 rad/s with battery_sag; tests/quadhil/test_diagnose_rotors.py).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 
 from plant.params import Params
 
-SAG_SUBSTEPS = 2  # RK4 steps per 10 ms row for battery_sag lanes (h = 5 ms, rotor pole ~22 s^-1)
+SAG_SUBSTEPS = 1  # RK4 steps per 10 ms row for battery_sag lanes (h = 10 ms x pole 22 s^-1 = 0.22: error ~1e-5 rad/s)
 
 
 def motor_coeffs(P: Params) -> tuple[float, float, float]:

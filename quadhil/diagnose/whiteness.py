@@ -25,6 +25,18 @@ def chi2_sf(q: float, k: int) -> float:
     return 0.5 * math.erfc(z / math.sqrt(2))
 
 
+def z_two_sided(p: float) -> float:
+    """z with P(|N(0,1)| > z) = p (bisection on erfc)."""
+    lo, hi = 0.0, 10.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if math.erfc(mid / math.sqrt(2)) > p:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
 def _runs(x: np.ndarray) -> list[np.ndarray]:
     """Finite runs of x (gaps split the series)."""
     ok = np.isfinite(x)
@@ -56,7 +68,8 @@ def ljung_box(x: np.ndarray, step: int, n_lags: int = N_LAGS) -> dict:
 
 def cross_correlation(r: np.ndarray, u: np.ndarray, step: int, max_lag: int = 5) -> dict:
     """Largest |correlation| between residual r and input u over lags -max_lag..max_lag
-    (decimated samples; a positive lag means u leads r). Bound 2.58/sqrt(N) (1 %)."""
+    (decimated samples; a positive lag means u leads r). Bound z/sqrt(N) with z for 1 % over
+    all the lags tried together (Bonferroni), so white noise passes 99 % of the time."""
     ok = np.isfinite(r) & np.isfinite(u)
     rr, uu = np.where(ok, r, np.nan)[::step], np.where(ok, u, np.nan)[::step]
     best, best_lag, n_best = 0.0, 0, 0
@@ -76,6 +89,6 @@ def cross_correlation(r: np.ndarray, u: np.ndarray, step: int, max_lag: int = 5)
         curve.append(c)
         if abs(c) > abs(best):
             best, best_lag, n_best = c, lag, int(m.sum())
-    bound = 2.58 / math.sqrt(max(n_best, 1))
+    bound = z_two_sided(0.01 / (2 * max_lag + 1)) / math.sqrt(max(n_best, 1))
     return {"max_abs": round(abs(best), 4), "at_lag": best_lag * step, "bound": round(bound, 4),
             "correlated": bool(abs(best) > bound), "curve": [None if math.isnan(c) else round(c, 4) for c in curve]}

@@ -84,6 +84,11 @@ SUBSTEPS = 5                  # plant RK4 steps of 2 ms per 10 ms row
 ANGLE_NOISE_DEG = (0.03, 0.03, 0.05)   # IMU noise sigma roll, pitch, yaw (then 12.20 quantised)
 SONAR_PERIOD_S, IR_PERIOD_S = 0.070, 0.040   # facts.md: thesis simulator sensor periods
 IR_NOISE_M = 0.004
+# turbulence: gusts as first-order (1 s) filtered noise, an earth-frame force and a body torque the
+# diagnosis knows nothing about (it must not mistake them for an effect)
+GUST_FORCE_N = 0.05           # sigma per axis (0.5 % of the weight)
+GUST_TORQUE_NM = 2e-4         # sigma per axis (~0.025 rad/s^2 on roll)
+GUST_TAU_S = 1.0
 
 
 def draw_flight_effect(rng: np.random.Generator, cause: str) -> dict[str, float]:
@@ -95,12 +100,12 @@ def draw_flight_effect(rng: np.random.Generator, cause: str) -> dict[str, float]
     if cause == "imu_delay":
         return {"delay_s": float(rng.integers(1, 6)) * ROW_S}
     if cause == "battery_sag":
-        return {"internal_resistance_ohm": float(rng.uniform(0.1, 0.4))}
+        return {"internal_resistance_ohm": float(rng.uniform(0.05, 0.2))}
     if cause == "com_offset":
         r, a = rng.uniform(0.005, 0.02), rng.uniform(0, 2 * math.pi)
         return {"dx_m": float(r * math.cos(a)), "dy_m": float(r * math.sin(a))}
     if cause == "weak_motor":
-        return {"motor": float(rng.integers(1, 5)), "loss": float(rng.uniform(0.1, 0.3))}
+        return {"motor": float(rng.integers(1, 5)), "loss": float(rng.uniform(0.08, 0.25))}
     if cause == "thrust_scale":
         return {"scale": float(rng.choice([-1, 1]) * rng.uniform(0.08, 0.2) + 1.0)}
     if cause == "rotational_damping":
@@ -128,7 +133,7 @@ def _references(rng: np.random.Generator, n: int):
     i, high = 0, True
     while i < n:
         dur = int(rng.uniform(1.5, 3.0) / ROW_S) if high else int(rng.uniform(2.5, 4.0) / ROW_S)
-        z_ref[i:i + dur] = rng.uniform(0.5, 1.2) if high else rng.uniform(0.09, 0.13)
+        z_ref[i:i + dur] = rng.uniform(0.5, 1.2) if high else rng.uniform(0.10, 0.14)
         low[i:i + dur] = not high
         i += dur
         high = not high
@@ -188,7 +193,7 @@ class Controller:
         er = yaw_rate_ref - self.d_ang[:, 2]
         self.i_yaw = np.clip(self.i_yaw + er * ROW_S, -1, 1)
         # yaw authority is small (d << b l): keep its share of the rotor-speed budget bounded
-        tau_y = np.clip(P.Izz * (2.5 * er + 4.0 * self.i_yaw), -0.02, 0.02)
+        tau_y = np.clip(P.Izz * (2.5 * er + 4.0 * self.i_yaw), -0.03, 0.03)
         # alpha-beta tracker on the sparse height samples: predict every row, correct on a sample
         self.z_hat = self.z_hat + self.dz_hat * ROW_S
         have = np.isfinite(z_meas)
@@ -229,7 +234,8 @@ class Controller:
         return np.clip(np.round(v / vdd[:, None] * 255), 0, 255)
 
 
-def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: float = 30.0) -> list[Case]:
+def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: float = 30.0,
+                     turbulence: bool = True) -> list[Case]:
     """Fly one vehicle per (seed, cause) at once with plant.batch and write one flight CSV each."""
     from plant.batch import advance_batch
     from plant.model import IDX, hover_state
@@ -263,7 +269,12 @@ def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: flo
     son_next = son_phase.copy()
     son_noise = [r for r in rngs]
     last_codes = None
+    gust_rng = np.random.default_rng([seed for seed, _ in specs])
+    gust = np.zeros((nv, 6))
+    a_g = math.exp(-ROW_S / GUST_TAU_S)
+    gust_sigma = np.array([GUST_FORCE_N] * 3 + [GUST_TORQUE_NM] * 3) * (1.0 if turbulence else 0.0)
     for k in range(n):
+        gust = a_g * gust + math.sqrt(1 - a_g * a_g) * gust_sigma * gust_rng.normal(0, 1, (nv, 6))
         t0 = k * ROW_S
         true_ang[k] = X[:, IDX["phi"]:IDX["psi"] + 1]
         z_true[k] = X[:, IDX["z"]]
@@ -291,7 +302,8 @@ def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: flo
         ang_ctl = rep_ang[k].copy()
         last_codes = ctl.codes(ang_ctl, zm, (z_ref[k], att_ref[k], yaw_ref[k]), vdd[k])
         volts = codes[k] * vdd[k][:, None] / 255
-        X = advance_batch(X, volts, P, fx, dt=ROW_S / SUBSTEPS, n_steps=SUBSTEPS, vdd_v=vdd[k])
+        X = advance_batch(X, volts, P, fx, dt=ROW_S / SUBSTEPS, n_steps=SUBSTEPS, vdd_v=vdd[k],
+                          ext_force_n=gust[:, :3], ext_torque_nm=gust[:, 3:])
     cases = []
     q = 2.0**-20  # MTi-G 12.20 fixed point, degrees
     for v, ((seed, cause), p) in enumerate(zip(specs, params)):
@@ -309,3 +321,61 @@ def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: flo
             p = {"motor": int(p["motor"]), "loss": p["loss"]}
         cases.append(Case(cause, p, path, {"z_true": z_true[:, v], "ang_true": true_ang[:, v]}))
     return cases
+
+
+# ---------------------------------------------------------------------------------------------
+# Scoring a diagnosis against the hidden truth (used by the tests and bench/bench_diagnose.py)
+
+def parameter_errors(case: Case, doc: dict) -> dict[str, float]:
+    """Relative error of every fitted parameter (imu_delay: rows; weak_motor.motor: 0 or 1)."""
+    out = {}
+    for k, true in case.parameters.items():
+        got = doc["parameters"].get(k)
+        if got is None:
+            out[k] = float("inf")
+        elif k == "delay_s":
+            out[k] = abs(got - true) / ROW_S          # in rows
+        elif k == "motor":
+            out[k] = float(int(got) != int(true))
+        else:
+            out[k] = abs(got - true) / abs(true) if true else abs(got)
+    return out
+
+
+def parameter_ok(case: Case, doc: dict) -> bool:
+    errs = parameter_errors(case, doc)
+    for k, e in errs.items():
+        if k == "delay_s" and e > 1.0 + 1e-9:
+            return False
+        if k == "motor" and e != 0:
+            return False
+        if k not in ("delay_s", "motor") and e > 0.25:
+            return False
+    return True
+
+
+def flight_specs(per_cause: int, seed0: int = 0) -> list[tuple[int, str]]:
+    return [(seed0 + i * len(FLIGHT_CAUSES) + j, c) for i in range(per_cause) for j, c in enumerate(FLIGHT_CAUSES)]
+
+
+def summarise(cases: list[Case], docs: list[dict]) -> dict:
+    """Accuracy, clean-data result, parameter errors and gains over hidden cases."""
+    right = [d["cause"] == c.cause for c, d in zip(cases, docs)]
+    clean = [d["cause"] == "none" for c, d in zip(cases, docs) if c.cause == "none"]
+    eff = [(c, d) for c, d in zip(cases, docs) if c.cause != "none"]
+    par_ok = [parameter_ok(c, d) for c, d in eff if d["cause"] == c.cause]
+    gains = [d["gain"] for c, d in eff]
+    worst = {}
+    for c, d in eff:
+        if d["cause"] != c.cause:
+            continue
+        for k, e in parameter_errors(c, d).items():
+            worst[f"{c.cause}.{k}"] = max(worst.get(f"{c.cause}.{k}", 0.0), e)
+    return {
+        "cases": len(cases), "right": int(sum(right)), "accuracy": sum(right) / len(cases),
+        "clean_cases": len(clean), "clean_none": int(sum(clean)),
+        "parameters_within": int(sum(par_ok)), "parameters_checked": len(par_ok),
+        "min_gain_hidden": min(gains) if gains else None, "gains_below_0_3": int(sum(g < 0.3 for g in gains)),
+        "worst_parameter_error": worst,
+        "wrong": [(c.cause, d["cause"], c.parameters) for c, d in zip(cases, docs) if d["cause"] != c.cause],
+    }

@@ -128,3 +128,15 @@ def test_bad_arguments_are_input_errors():
         Emulation(references=hover_refs, sticks=hover_refs)
     with pytest.raises(InputError):
         Emulation().run(-1)
+
+
+def test_every_telemetry_field_is_available_per_row(flight):
+    from firmware.controller import OUTPUT_FIELDS
+
+    emu, rows = flight
+    tel = emu.telemetry_columns()
+    assert set(tel) == set(OUTPUT_FIELDS)
+    assert len(tel["u1_q16"]) == len(rows)
+    assert np.array_equal(tel["code1"], [r.out_code_1 for r in rows])
+    late = tel["u1_q16"][-100:] / 65536.0
+    assert np.all(np.abs(late - 9.81) < 2.0)          # U1 ~ m g in hover (N)
