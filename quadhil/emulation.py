@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -49,7 +49,7 @@ class LazyPlant:
     """The plant as a bus.TruthSource: advanced on demand, voltages piecewise constant."""
 
     __slots__ = ("step", "s", "t_c", "dt", "hz", "v", "vdd", "changes", "ahead", "history",
-                 "wind", "disturbance", "steps", "_sched", "motor")
+                 "wind", "disturbance", "steps", "_sched", "motor", "_last")
 
     def __init__(self, stepper, state, dt_cycles: int, mclk_hz: int, vdd: float, sched,
                  wind=None, disturbance=None, motor=None) -> None:
@@ -69,6 +69,7 @@ class LazyPlant:
         self.steps = 0
         self._sched = sched
         self.motor = motor        # (am, (d_k / J_TP) x 4, bm, deadzone_v) of eq. 3.47, for interpolation
+        self._last: VehicleTruth | None = None   # several devices sample the same instant (4 boards at a PWM update)
 
     def set_volts(self, t: int, volts: tuple) -> None:
         """From t on (t >= now) the motors see `volts`."""
@@ -137,9 +138,13 @@ class LazyPlant:
         return list(self.s)
 
     def at(self, t: int) -> VehicleTruth:
+        last = self._last
+        if last is not None and last.t == t:
+            return last      # the state at an instant does not change once asked (changes apply at >= now)
         s = self.state_at(t)
-        return VehicleTruth(t, s[0], s[1], s[2], s[6], s[7], s[8], s[9], s[10], s[11],
-                            (s[12], s[13], s[14], s[15]))
+        v = self._last = VehicleTruth(t, s[0], s[1], s[2], s[6], s[7], s[8], s[9], s[10], s[11],
+                                      (s[12], s[13], s[14], s[15]))
+        return v
 
 
 def _euler_rates(s: list) -> tuple[float, float, float]:
@@ -253,9 +258,10 @@ class FlightRow:
     imu_status: int
     sonar_status: int
     ir_status: int
+    telemetry: list = field(default_factory=list, repr=False)   # ControllerOutput.values (OUTPUT_FIELDS order)
 
 
-ROW_FIELDS = tuple(f.name for f in fields(FlightRow))
+ROW_FIELDS = tuple(f.name for f in fields(FlightRow) if f.name != "telemetry")
 
 
 class Emulation:
@@ -398,7 +404,7 @@ class Emulation:
             latency_pwm_ms=(r.t_pwm_applied - r.t_frame_start) * 1000.0 / hz,
             latency_pc_ms=(r.t_pc_end - r.t_frame_start) * 1000.0 / hz,
             rc_valid=1 if r.rc_status == ST_NEW else 0, imu_status=r.imu_status,
-            sonar_status=r.sonar_status, ir_status=r.ir_status)
+            sonar_status=r.sonar_status, ir_status=r.ir_status, telemetry=tel)
 
     def _place_sonar(self, rows: list[FlightRow]) -> None:
         """Put each SONAR reading in the row whose interval holds its ping instant."""
@@ -456,6 +462,17 @@ class Emulation:
         """The rows as flight-CSV columns (docs/flight-csv.md names, plus the extras)."""
         rows = self._rows if rows is None else rows
         return {name: np.array([getattr(r, name) for r in rows]) for name in ROW_FIELDS}
+
+    def telemetry_columns(self, rows: list[FlightRow] | None = None) -> dict[str, np.ndarray]:
+        """Every telemetry field of the controller (firmware.controller.OUTPUT_FIELDS, raw ints in
+        their documented Q formats), one value per row."""
+        from firmware.controller import OUTPUT_FIELDS
+
+        rows = self._rows if rows is None else rows
+        arr = np.array([r.telemetry if r.telemetry else [0] * len(OUTPUT_FIELDS) for r in rows], dtype=np.int64)
+        if arr.size == 0:
+            return {name: np.zeros(0, dtype=np.int64) for name in OUTPUT_FIELDS}
+        return {name: arr[:, i] for i, name in enumerate(OUTPUT_FIELDS)}
 
 
 # ---------------------------------------------------------------------- helpers
