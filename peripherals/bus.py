@@ -52,7 +52,9 @@ class UartDevice(Protocol):
     """
 
     def next_tx_time(self) -> int | None:
-        """Time the device's next byte completes, or None if it has nothing scheduled."""
+        """Time the device's next byte completes, or None if it has nothing scheduled.
+        (peripherals/ devices treat a time they have returned as a commitment: a later rx()
+        never withdraws or moves that byte, so the MCU may schedule its pop right away.)"""
         ...
 
     def pop_tx(self, t: int) -> int:

@@ -26,7 +26,9 @@ frames earlier; the device keeps the last d samples. Until d samples exist it re
 oldest it has. Samples are taken only for frames actually sent (none in config mode).
 
 Configuration (MT0101P, a minimal but real subset; every request is answered):
-  GoToConfig -> GoToConfigAck, stops MTData (a frame already on the wire is finished first);
+  GoToConfig -> GoToConfigAck, stops MTData (a frame already scheduled, i.e. announced to the
+  MCU by next_tx_time, is still sent in full, then the ack: a real MT may likewise send one
+  more MTData after the request);
   GoToMeasurement -> ack, MTData resumes at the next slot of the same 10 ms grid;
   SetOutputMode(0x0004 orientation) / SetOutputSettings(0x00000104 Euler, 12.20, no counter) ->
   ack; anything else -> Error 0x42 (parameter invalid); with no data they report the current
@@ -35,7 +37,8 @@ Configuration (MT0101P, a minimal but real subset; every request is answered):
   -> DeviceID; any other message, or a Set* outside config mode -> Error (message invalid).
   With wakeup=True the device starts as at power-up: it sends WakeUp at t = 0; a WakeUpAck
   within 500 ms keeps it in config mode, otherwise MTData starts at the first slot at or after
-  500 ms. A message with a bad checksum is ignored, as the device does. Replies go
+  500 ms (an ack cannot withdraw that first frame once it has been announced, see GoToConfig:
+  one MTData frame at 500 ms then follows the WakeUp either way). A message with a bad checksum is ignored, as the device does. Replies go
   out REPLY_LATENCY_S after the request completes, back to back at line rate, never inside a
   frame (a reply that would not end before the next frame slot waits until that frame ends).
 """
@@ -218,14 +221,6 @@ class MTiG:
             self._line_free = s + self.byte_offsets[-1]
             self._next_k = slot + 1
 
-    def _cancel_unsent_frame(self, t: int) -> None:
-        """Drop a scheduled frame whose preamble has not gone out (mode left measurement)."""
-        if self._tx and self._tx[0][2] is not None and self._tx[0][1] is None:
-            k = self._tx[0][2]
-            self._tx.clear()
-            self._next_k = k
-            self._line_free = t          # only this frame was queued: the line is idle now
-
     def _take_message(self) -> tuple[int, bytes] | None:
         """Next complete message from the RX buffer: (mid, data); drops junk/bad checksums."""
         buf = self._rx
@@ -266,7 +261,6 @@ class MTiG:
         if mid == MID["WakeUpAck"]:
             if self._wakeup_until is not None and t < self._wakeup_until:
                 self.mode = "config"             # no reply: the ack is the host's answer
-                self._cancel_unsent_frame(t)
             self._wakeup_until = None
             return
         if mid == MID["SetBaudrate"] and config and len(data) == 1:
@@ -277,8 +271,9 @@ class MTiG:
                 self._error(t, "baudrate_invalid")
             return
         if mid == MID["GoToConfig"]:
+            # a frame already scheduled (announced by next_tx_time) is still sent: an announced
+            # byte is a commitment to the MCU's UART model (bus.UartDevice)
             self.mode = "config"
-            self._cancel_unsent_frame(t)
             self._reply(t, mid + 1)
         elif mid == MID["GoToMeasurement"]:
             if config:

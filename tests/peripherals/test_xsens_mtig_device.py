@@ -225,12 +225,24 @@ def test_power_up_wakeup_handshake():
     assert msgs[0][0] == 0x3E and msgs[0][2] == T_BYTE
     assert [m[0] for m in msgs[1:]] == [0x32] * 5
     assert msgs[1][2] == TB.cycles(0.5) + T_BYTE
-    # WakeUpAck in time: config mode, nothing more
+    # WakeUpAck in time: config mode. The first frame was already announced to the MCU when
+    # the WakeUp ended (an announced byte is a commitment), so it still goes; then silence
     dev = ideal(ScriptedTruth(), wakeup=True)
     line = read_line(dev, TB.cycles(0.1))
     _talk(dev, TB.cycles(0.1), build_message(MID["WakeUpAck"]))
-    assert [m[0] for m in _messages(line + read_line(dev, TB.cycles(1.0)))] == [0x3E]
-    assert dev.mode == "config"
+    assert [m[0] for m in _messages(line + read_line(dev, TB.cycles(1.0)))] == [0x3E, 0x32]
+    assert dev.mode == "config" and dev.next_tx_time() is None
+
+
+def test_an_announced_byte_is_never_withdrawn():
+    """The MCU may schedule its pop at the time next_tx_time gave, then send a request."""
+    dev = ideal(ScriptedTruth())
+    read_line(dev, TB.cycles(0.0085))                       # frame 0 done
+    announced = dev.next_tx_time()                          # frame 1's preamble, at 10 ms
+    _talk(dev, TB.cycles(0.009), build_message(MID["GoToConfig"]))
+    assert dev.next_tx_time() == announced
+    msgs = _messages(read_line(dev, TB.cycles(0.1)))
+    assert [m[0] for m in msgs] == [0x32, 0x31]             # frame 1 in full, then the ack
 
 
 def test_set_baudrate_accepts_only_115200():
