@@ -105,6 +105,7 @@ class SRF08:
         self.gain = DEFAULT_GAIN
         self.range_register = DEFAULT_RANGE
         self.busy_until = 0              # ranging ends at this MCLK time
+        self._now = 0                    # latest time seen on any call
         self.last_distance_m: float | None = None   # the true beam range of the last ranging
         self._image = bytearray(SRF08ReadRegisters.build(
             dict(software_revision=SOFTWARE_REVISION, light_sensor=0, echo=[0] * 17)))
@@ -114,16 +115,19 @@ class SRF08:
 
     # --- bus.TimedDevice ---
     def next_event_time(self) -> int | None:
-        return self.busy_until if self.busy_until else None
+        """End of the ranging in progress (when reads stop giving 0xFF), or None."""
+        return self.busy_until if self.busy_until > self._now else None
 
     def tick(self, t: int) -> None:
-        pass                              # the result is latched at the command instant
+        self._now = max(self._now, t)     # the result itself was latched at the command instant
 
     def ranging(self, t: int) -> bool:
+        self._now = max(self._now, t)
         return t < self.busy_until
 
     # --- bus.I2cDevice ---
     def i2c_start(self, t: int) -> None:
+        self._now = max(self._now, t)
         self._state = "address"
 
     def i2c_address(self, t: int, addr8: int) -> bool:

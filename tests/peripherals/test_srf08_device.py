@@ -133,3 +133,14 @@ def test_address_change_sequence_and_other_addresses_ignored():
 def test_register_image_is_the_construct_layout():
     image = SRF08ReadRegisters.build(dict(software_revision=1, light_sensor=2, echo=list(range(17))))
     assert len(image) == 36 and image[2:4] == b"\x00\x00" and image[4:6] == b"\x00\x01"
+
+
+def test_next_event_is_the_end_of_ranging_then_none():
+    dev = sonar(1.0)
+    assert dev.next_event_time() is None
+    write(dev, TB.cycles(0.01), 0, 0x51)
+    end = TB.cycles(0.01) + TB.cycles(0.065)
+    assert dev.next_event_time() == end
+    dev.tick(end)
+    assert dev.next_event_time() is None
+    assert echo_cm(dev, end) == (True, 100)
