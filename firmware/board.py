@@ -24,6 +24,7 @@ whose next byte was not known calls `board.poll_uart(name)` when bytes arrive.
 from __future__ import annotations
 
 from firmware import pins
+from quadhil.errors import InputError
 from firmware.controller import Controller
 from firmware.mcu.adc import Adc
 from firmware.mcu.eic import IRQ_CHANNELS, Eic
@@ -58,6 +59,8 @@ class Board:
         pclink = _pclink()
         if pc_baud is None:      # the PC link's own choice (firmware/pclink.py: 500 kbaud, BR = 4)
             pc_baud = getattr(pclink, "PC_BAUD", 115_200) if pclink is not None else 115_200
+        if not isinstance(mclk_hz, int) or mclk_hz <= 0:
+            raise InputError(f"MCLK {mclk_hz!r}: expected a positive whole number of Hz")
         self.tb = TimeBase(mclk_hz)
         self.sched = Scheduler()
         self.trace = Trace(mclk_hz, bytes=trace_bytes)
@@ -75,8 +78,9 @@ class Board:
         self.adc = Adc(self.sched, self.eic, IRQ_CHANNELS["ADC"], mclk_hz, self.trace)
         self.tim: dict[str, Tim] = {f"TIM{n}": Tim(f"TIM{n}", self.sched) for n in range(10)}
         rc_cc = mclk_hz // 1_000_000 - 1
-        if (rc_cc + 1) * 1_000_000 != mclk_hz:
-            raise ValueError(f"MCLK {mclk_hz} Hz is not a whole number of MHz: the RC timers need a 1 us tick")
+        if (rc_cc + 1) * 1_000_000 != mclk_hz or not 1 <= rc_cc + 1 <= 256:
+            raise InputError(f"MCLK {mclk_hz} Hz: expected a whole number of MHz from 1 to 256 "
+                             "(the RC timers need a 1 us tick from the 8-bit prescaler)")
         self._rc_cc = rc_cc
         for name in pins.MOTOR_TIMERS:
             self.tim[name].setup_pwm(MOTOR_PWM_CC, MOTOR_PWM_OCBR)
@@ -158,6 +162,10 @@ class Board:
             c[f"{name.lower()}_overruns"] = u.overruns
             c[f"{name.lower()}_frame_errors"] = u.frame_errors
         c["eic_max_nesting"] = self.eic.max_nesting
+        c["eic_requests"] = self.eic.requests
+        # CPU load: thread-level control time plus every ISR (latency included), over the run
+        now = max(self.sched.now, 1)
+        c["cpu_load_pct"] = round(100.0 * (self.firmware.ctrl_cycles_total + self.eic.isr_cycles_total) / now, 2)
         c["eic_preemptions"] = self.eic.preemptions
         c["events"] = self.sched.events_run
         return c

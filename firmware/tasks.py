@@ -134,6 +134,7 @@ class FlightFirmware:
         self.sonar_timeouts = 0
         self.cycles_run = 0
         self.params_applied = 0
+        self.ctrl_cycles_total = 0
         self.imu_setup_done = False
         self.imu_setup_failed = False
         self.imu_setup_errors = 0
@@ -517,6 +518,7 @@ class FlightFirmware:
             return
         rec.t_ctrl_end = t
         dur = t - t0
+        self.ctrl_cycles_total += self.ctrl_cost      # the thread's own time (ISR time is the EIC's)
         self.trace.add(t, "ctrl_end", rec.k, dur)
         if dur > self.budget[PHASE_CTRL]:
             self._overrun(t, rec.k, PHASE_CTRL)

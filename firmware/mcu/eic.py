@@ -60,7 +60,7 @@ class Eic:
     """Interrupt arbitration, nesting and latency; books ISR CPU time."""
 
     __slots__ = ("regs", "latency_cycles", "_active", "_busy", "requests", "preemptions",
-                 "max_nesting", "_prio", "free_at", "_en")
+                 "max_nesting", "_prio", "free_at", "_en", "_isr_fixed")
 
     def __init__(self, latency_cycles: int = 40) -> None:
         self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
@@ -70,6 +70,7 @@ class Eic:
         self._prio = [0] * 64
         self._en = [False] * 64                 # enabled(channel), cached
         self.free_at = 0                        # every booked ISR has returned by then
+        self._isr_fixed = 0                     # CPU cycles of booked ISRs already forgotten (see window_start)
         self.requests = 0
         self.preemptions = 0
         self.max_nesting = 0
@@ -161,7 +162,20 @@ class Eic:
     def window_start(self, t0: int) -> None:
         """A thread-level task starts at t0: forget the ISR intervals that ended before it
         (busy_between is only asked about windows starting at or after t0 from now on)."""
-        self._busy[:] = [iv for iv in self._busy if iv[1] > t0]   # in place: the UART holds a reference
+        keep = []
+        gone = 0
+        for iv in self._busy:
+            if iv[1] > t0:
+                keep.append(iv)
+            else:
+                gone += iv[1] - iv[0]
+        self._isr_fixed += gone
+        self._busy[:] = keep          # in place: the UART holds a reference
+
+    @property
+    def isr_cycles_total(self) -> int:
+        """CPU cycles booked in ISRs so far (latency included; ISRs booked ahead of now counted)."""
+        return self._isr_fixed + sum(e - s for s, e in self._busy)
 
     def busy_between(self, a: int, b: int) -> int:
         """CPU cycles spent in ISRs (latency included) within [a, b), a >= the last window_start."""

@@ -90,3 +90,10 @@ def test_sonar_is_read_every_7_cycles_and_a_read_transaction_lasts_48_scl_period
     assert durs[1] == 48 * T + 7 * gap
     assert durs[1] * 1e6 / MCLK == pytest.approx(521.6, abs=0.1)
     assert run.counters()["sonar_nacks"] == 0
+
+
+def test_cpu_load_is_the_control_law_plus_the_isrs(run):
+    c = run.counters()
+    # 4 ms of control law every 10 ms = 40 %, plus the ISRs (17 IMU bytes, the TX refills, I2C, ADC)
+    assert 40.0 < c["cpu_load_pct"] < 42.0
+    assert run.eic.isr_cycles_total > 0
