@@ -357,6 +357,8 @@ class Emulation:
         while self._pending:
             r = self._pending.popleft()
             self._rows.append(self._row(r, self._row_time(r), half))
+        if self._sonar_samples:
+            self._place_sonar(self._rows)
 
     def _row_time(self, r: CycleRecord) -> int:
         return r.t_frame_start + self.sample_offset if r.imu_status == ST_NEW else r.t_frame_start
@@ -407,19 +409,22 @@ class Emulation:
             sonar_status=r.sonar_status, ir_status=r.ir_status, telemetry=tel)
 
     def _place_sonar(self, rows: list[FlightRow]) -> None:
-        """Put each SONAR reading in the row whose interval holds its ping instant."""
+        """Put each SONAR reading in the row whose interval holds its ping instant (the reading
+        arrives ~70 ms after the ping: search back from the newest row)."""
         if not rows:
             return
         hz = self.tb.mclk_hz
-        times = [r.t_s for r in rows]
+        horizon = rows[-1].t_s + 0.0101
         while self._sonar_samples:
             t_ping, d = self._sonar_samples[0]
             ts = t_ping / hz
-            if ts > times[-1] + 0.0101:
+            if ts > horizon:
                 break
             self._sonar_samples.popleft()
-            i = int(np.searchsorted(times, ts, side="right")) - 1
-            if 0 <= i < len(rows):
+            i = len(rows) - 1
+            while i > 0 and rows[i].t_s > ts:
+                i -= 1
+            if rows[i].t_s <= ts:
                 rows[i].height_sonar_m = d if d > 0 else math.nan
 
     # ------------------------------------------------------------------ running
@@ -437,7 +442,6 @@ class Emulation:
             b.run_until(t)
             if progress is not None:
                 progress((t / self.tb.mclk_hz), t_end / self.tb.mclk_hz)
-        self._place_sonar(self._rows)
         return self._rows
 
     @property
