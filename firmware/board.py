@@ -14,6 +14,7 @@ The Board owns the one scheduler (integer MCLK cycles), the event trace, the on-
     board.attach_motor(i, sink)              # bus.PwmSink on TIM6..TIM9 (motor i = 1..4)
     board.attach_oc_alarm(i, fn)             # fn(t) -> bool, the TD310 alarm pin of board i
     board.on_uart_byte(cb)                   # tap: cb(t, uart_name, "rx"|"tx", byte) for every byte
+    board.on_uart_chunk(cb)                  # tap: cb(times, uart_name, "rx"|"tx", data), per burst
     board.run_until(t)                       # advance the machine to cycle t
 
 Every UART's bytes are also kept with their times in `board.uart_log` (name -> UartLog). Any
@@ -135,6 +136,12 @@ class Board:
         (Per-byte Python calls cost time: the UartLog holds the same bytes for free.)"""
         for u in self.uart.values():
             u.taps.append(callback)
+
+    def on_uart_chunk(self, callback) -> None:
+        """callback(times, uart_name, "rx"|"tx", data): every UART's bytes in chunks (one per RX
+        batch, one per TX write) with each byte's completion time: the cheap tap for captures."""
+        for u in self.uart.values():
+            u.chunk_taps.append(callback)
 
     @property
     def uart_log(self):

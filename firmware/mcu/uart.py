@@ -74,7 +74,7 @@ class Uart:
     __slots__ = ("name", "index", "sched", "eic", "irq_channel", "mclk_hz", "regs", "log",
                  "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
                  "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
-                 "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud")
+                 "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud", "chunk_taps")
 
     def __init__(self, name: str, index: int, sched, eic, irq_channel: int, mclk_hz: int,
                  trace=None, rx_isr_cycles: int = 60, tx_isr_cycles: int = 120) -> None:
@@ -95,6 +95,7 @@ class Uart:
         self.rx_isr_cycles = rx_isr_cycles        # RX ISR body: read RxBUFR, feed the parser
         self.tx_isr_cycles = tx_isr_cycles        # TX half-empty ISR: refill 8 bytes
         self.taps: list = []
+        self.chunk_taps: list = []    # cb(times, uart_name, "rx"|"tx", data): once per RX batch / TX write
         self.trace = trace
         self._rx_pending: deque[int] = deque()    # ISR entry instants of bytes still in the RX FIFO
         self._armed_at: int | None = None
@@ -186,6 +187,7 @@ class Uart:
         busy = eic._busy
         if eic.max_nesting == 0:
             eic.max_nesting = 1
+        n0 = len(log.rx_bytes)
         n = 0
         while True:
             b = pop(t)
@@ -230,6 +232,7 @@ class Uart:
             nt = nxt()
             if nt is None:
                 self.rx_count += n
+                self._chunk_rx(n0)
                 return
             if posted:
                 horizon = sched.horizon()
@@ -237,10 +240,19 @@ class Uart:
                 break
             t = nt
         self.rx_count += n
+        self._chunk_rx(n0)
         if nt < sched.now:
             nt = sched.now
         self._armed_at = nt
         sched.at(nt, self._rx_event)
+
+    def _chunk_rx(self, n0: int) -> None:
+        if self.chunk_taps:
+            log = self.log
+            times = log.rx_t[n0:].tolist()
+            data = bytes(log.rx_bytes[n0:])
+            for tap in self.chunk_taps:
+                tap(times, self.name, "rx", data)
 
     def _read_sr(self, _stored: int) -> int:
         now = self.sched.now
@@ -287,6 +299,10 @@ class Uart:
         n = len(data)
         tk = start + n * bc
         log.tx_t.extend(range(start + bc, tk + 1, bc))
+        if self.chunk_taps:
+            times = list(range(start + bc, tk + 1, bc))
+            for tap in self.chunk_taps:
+                tap(times, self.name, "tx", bytes(data))
         # the TX half-empty ISR refills the FIFO every 8 bytes: CPU time taken from the thread
         for k in range(7, n - 1, 8):
             self.eic.account(start + (k + 1) * bc, self.tx_isr_cycles)

@@ -73,3 +73,17 @@ def test_an_out_of_range_command_is_refused_and_not_applied():
     frames = pclink.PcLinkStreamDecoder().feed(bytes(b.uart_log["UART1"].tx_bytes))
     assert [f.type for f in frames if f.type in (pclink.T_ACK, pclink.T_NACK)] == [pclink.T_NACK]
     assert b.counters()["params_applied"] == 0
+
+
+def test_chunk_taps_carry_the_same_bytes_and_times_as_the_log():
+    b = Board()
+    b.attach_imu(MTiG(ConstTruth(), np.random.default_rng(0), phase_s=0.001))
+    chunks = []
+    b.on_uart_chunk(lambda times, name, d, data: chunks.append((times, name, d, data)))
+    b.run_until(100 * MS)
+    for name, d, t_attr, b_attr in (("UART0", "rx", "rx_t", "rx_bytes"), ("UART1", "tx", "tx_t", "tx_bytes")):
+        times = [t for c in chunks if c[1] == name and c[2] == d for t in c[0]]
+        data = b"".join(c[3] for c in chunks if c[1] == name and c[2] == d)
+        log = b.uart_log[name]
+        assert times == list(getattr(log, t_attr)) and data == bytes(getattr(log, b_attr)) and data
+    assert all(len(c[0]) == len(c[3]) for c in chunks)
