@@ -130,3 +130,20 @@ def test_a_healthy_spin_up_does_not_trip():
         for k in range(1, 300):
             peak = max(peak, b.motor_current_a(TB.cycles(0.001 * k)))
         assert peak > 12.0 and not b.tripped                  # over 12 A briefly, not for 50 ms
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.integers(1, TB.cycles(0.004)), min_size=1, max_size=40), st.floats(-5, 5), st.floats(-1e3, 1e3))
+def test_filter_integration_does_not_depend_on_how_time_is_cut(cuts, y0, dy0):
+    """Exact discretisation: many short steps with the input held equal one long step."""
+    a, b = CurrentSenseFilter(), CurrentSenseFilter()
+    a.y = b.y = y0
+    a.dy = b.dy = dy0
+    for h in cuts:
+        a.advance(TB.seconds(h), 0.3)
+    b.advance(TB.seconds(sum(cuts)), 0.3)
+    assert a.y == pytest.approx(b.y, abs=1e-9, rel=1e-9)
+    assert a.dy == pytest.approx(b.dy, abs=1e-6, rel=1e-9)

@@ -120,3 +120,28 @@ def test_channels_by_number_any_stick_source_and_seeded_jitter():
     assert wa == wb and len(set(wa)) > 5
     assert abs(np.mean(wa) - TB.cycles_us(1500)) < TB.cycles_us(0.5)
     assert np.std(wa) == __import__("pytest").approx(TB.cycles_us(1.0), rel=0.3)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.tuples(st.floats(0, 0.3), st.floats(-1, 1), st.floats(-1, 1)), max_size=6),
+    st.lists(st.tuples(st.floats(0, 0.3), st.floats(0.001, 0.1)), max_size=3),
+)
+def test_edges_alternate_agree_with_level_and_stay_in_range(changes, losses):
+    sticks = LiveSticks()
+    for t, r, y in sorted(changes):
+        sticks.set_sticks(t, roll=r, yaw_rate=y)
+    rx = RcReceiver(sticks, loss=[(a, a + d) for a, d in losses])
+    for pin in rx.pins:
+        t, last = -1, 0
+        while (e := pin.next_edge(t)) is not None and e[0] < TB.cycles(0.4):
+            assert e[0] > t and e[1] != last
+            assert pin.level(e[0]) == e[1] and pin.level(e[0] - 1) == last
+            t, last = e
+        for rise, w in pulses(pin, TB.cycles(0.4)):
+            assert TB.cycles_us(1000) <= w <= TB.cycles_us(2000)
+            for a, d in losses:
+                assert not TB.cycles(a) <= rise < TB.cycles(a + d)
