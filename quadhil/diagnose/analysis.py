@@ -55,9 +55,18 @@ def diagnose_flight(flt: fl.Flight, P: Params, progress: Callable[[str], None] |
     prep = cd.prepare(flt, P, say)
     usable_s = float(prep.valid.sum()) * fl.ROW_S
     if usable_s < fl.MIN_FLIGHT_S:
+        gaps = int(np.sum(np.diff(flt.t) > 1.5 * fl.ROW_S))
+        why = []
+        if gaps:
+            why.append(f"{gaps} time gaps (missing rows) break the {2 * fl.LAG_HEIGHT + 1}-row windows")
+        if np.isfinite(prep.meas0.z).any():
+            why.append("rows near the ground or without a height sample within "
+                       f"{fl.MAX_HEIGHT_GAP_S:g} s are left out")
         raise InputError(
-            f"only {usable_s:.1f} s of usable flight (in the air, no time gaps, angles present); "
-            f"at least {fl.MIN_FLIGHT_S:g} s are needed to fit and hold out data", where=flt.path)
+            f"only {usable_s:.1f} s of usable flight of {flt.t[-1] - flt.t[0]:.1f} s"
+            + (f" ({'; '.join(why)})" if why else "")
+            + f"; at least {fl.MIN_FLIGHT_S:g} s in the air without gaps are needed to fit and hold out data",
+            where=flt.path)
     nblocks = np.unique(prep.block[prep.block >= 0]).size
     if nblocks < 2 * scoring.K_FOLDS:
         raise InputError(f"usable flight spans {nblocks} one-second blocks; {2 * scoring.K_FOLDS} are needed "

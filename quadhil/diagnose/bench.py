@@ -154,17 +154,23 @@ def simulate(data: BenchData, cause: str, p: dict[str, float]) -> np.ndarray:
 
 
 def noise_floor(data: BenchData) -> np.ndarray:
-    """Per-channel noise sigma, model-free: robust difference estimator along the voltage axis.
+    """Per-channel noise sigma, model-free: the residual of a flexible smooth fit.
 
-    Consecutive operating points (sorted by v) differ by signal and noise; the median absolute
-    first difference / sqrt(2) is dominated by noise when the table is dense (Rice 1984)."""
-    order = np.argsort(data.v, kind="stable")
-    y = data.measured()[order]
+    Every bench model (base or with an effect) makes each channel a smooth function of the
+    motor voltage v and the duty a (supply_sag separates them); a cubic surface in (v, a) with
+    cross terms follows any of them to well below the measurement noise, so its residual,
+    divided by n - p degrees of freedom, estimates the noise."""
+    v = data.v / max(float(np.max(data.v)), 1e-9)
+    a = data.duty
+    X = np.column_stack([np.ones_like(v), v, v**2, v**3, a, a * v, a * v**2, a**2, a**2 * v, a**3])
+    y = data.measured()
+    n, p = X.shape
+    coef = np.linalg.lstsq(X, y, rcond=None)[0]
+    res = y - X @ coef
+    sigma = np.sqrt(np.sum(res**2, axis=0) / max(n - p, 1))
     scale = np.median(np.abs(y), axis=0)
-    dif = np.abs(np.diff(y, axis=0))
-    sigma = 1.4826 * np.median(dif, axis=0) / np.sqrt(2)
-    # never below 0.1 % of the typical value: a perfect table would otherwise divide by zero
-    return np.maximum(sigma, 1e-3 * scale + 1e-12)
+    # never below 0.01 % of the typical value: a perfect table would otherwise divide by zero
+    return np.maximum(sigma, 1e-4 * scale + 1e-12)
 
 
 def param_keys(cause: str) -> tuple[str, ...]:

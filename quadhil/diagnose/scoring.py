@@ -85,7 +85,11 @@ def jackknife_se(fits: Sequence[dict[str, float]]) -> dict[str, float]:
 
 
 def channel_mse(r: np.ndarray) -> np.ndarray:
-    return np.nanmean(r**2, axis=0)
+    """Mean square per channel over the finite entries (NaN for a channel without data)."""
+    ok = np.isfinite(r)
+    n = ok.sum(axis=0)
+    s = np.where(ok, r, 0.0)
+    return np.where(n > 0, np.sum(s * s, axis=0) / np.maximum(n, 1), np.nan)
 
 
 def paired_t(r_base: np.ndarray, r_ext: np.ndarray, sigma: np.ndarray, group: np.ndarray) -> float:

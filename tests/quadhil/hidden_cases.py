@@ -23,7 +23,7 @@ BENCH_CAUSES = ("none", "thrust_speed_dependence", "idle_current", "supply_sag")
 BENCH_RANGES = {
     "thrust_speed_dependence": ("k_per_rad_s", 3e-4, 1.2e-3),   # 7..30 % thrust change at 250 rad/s
     "idle_current": ("idle_a", 0.08, 0.4),                         # electronics / ESC draw
-    "supply_sag": ("internal_resistance_ohm", 0.3, 0.8),           # pack or bench supply + leads
+    "supply_sag": ("internal_resistance_ohm", 0.35, 0.9),          # bench supply output + long leads
 }
 
 

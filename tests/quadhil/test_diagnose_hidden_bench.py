@@ -1,0 +1,39 @@
+"""Issue 7's acceptance for the bench family: 48 hidden bench tables made from the steady-state
+motor model of docs/effects.md (random motor constants, one bench effect or none, noise)."""
+
+from __future__ import annotations
+
+from quadhil.diagnose import bench
+from quadhil.diagnose.report import to_json
+from tests.quadhil import hidden_cases as H
+
+
+def _diagnose(path):
+    r = bench.diagnose(bench.load(path), 5.6, 0.9)
+    r["baseline_error"] = r["candidates"]["none"].score
+    r["extended_error"] = r["candidates"][r["cause"]].score
+    return to_json(r, None)
+
+
+def test_hidden_bench_effects_are_found_with_their_parameters_and_gain(tmp_path):
+    cases = [H.bench_case(seed, cause, tmp_path) for seed in range(12) for cause in H.BENCH_CAUSES]
+    docs = [_diagnose(c.path) for c in cases]
+    s = H.summarise(cases, docs)
+    print(s)
+    assert s["cases"] == 48
+    assert s["accuracy"] >= 0.9, s["wrong"]
+    assert s["clean_none"] == s["clean_cases"] == 12
+    assert s["parameters_within"] == s["parameters_checked"], s["worst_parameter_error"]
+    assert s["gains_below_0_3"] == 0, s["min_gain_hidden"]
+
+
+def test_bench_without_thrust_says_thrust_speed_dependence_is_not_identifiable(tmp_path):
+    case = H.bench_case(5, "none", tmp_path)
+    t = (case.path.read_text().splitlines())
+    head = t[0].split(",")
+    k = head.index("thrust_n")
+    (tmp_path / "nothrust.csv").write_text("\n".join(",".join(c for i, c in enumerate(line.split(",")) if i != k) for line in t) + "\n")
+    doc = _diagnose(tmp_path / "nothrust.csv")
+    assert any("thrust_speed_dependence cannot be identified" in n for n in doc["identifiability"])
+    assert "thrust_speed_dependence" not in [r["cause"] for r in doc["ranking"]]
+    assert "thrust_n" not in doc["per_channel"]
