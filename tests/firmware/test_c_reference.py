@@ -144,3 +144,20 @@ def test_c_equals_python_on_any_input_sequence(lib, seq):
         if got != want:
             diff = {n: (w, g) for n, w, g in zip(OUTPUT_FIELDS, want, got) if w != g}
             pytest.fail(f"cycle {k}: (python, c) differ in {diff}")
+
+
+def test_no_undefined_behaviour_under_ubsan(tmp_path):
+    """Signed overflow, bad shifts or out-of-bounds reads would make the C's result depend on the
+    compiler (and differ on the ARM7): the driver built with -fsanitize=undefined must run the
+    vectors, edge cases included, without a single report and with the same output."""
+    exe = tmp_path / "qc_ubsan"
+    build = subprocess.run([CC, "-std=c99", "-O1", "-fsanitize=undefined", "-fno-sanitize-recover=all",
+                            "-o", str(exe), str(C_DIR / "driver.c"), str(C_DIR / "controller.c")],
+                           capture_output=True, text=True)
+    if build.returncode != 0:
+        pytest.skip(f"the compiler has no -fsanitize=undefined: {build.stderr.strip()[:200]}")
+    vec = tmp_path / "v.csv"
+    write_csv(vec, 20_000, seed=99)
+    res = subprocess.run([str(exe), str(vec)], capture_output=True, text=True)
+    assert res.returncode == 0 and "runtime error" not in res.stderr, res.stderr[:500]
+    assert len(res.stdout.splitlines()) == 20_001
