@@ -42,6 +42,7 @@ from hil.pacing import (Pacer, add_priority_argument, add_speed_argument, gc_pau
 from quadhil.errors import InputError
 
 DEFAULT_STEP_MS = 2.0
+STALL_S = 0.005                      # woken this much after a deadline: a host stall, counted
 FLUSH_MAX_S = 0.001                  # a long burst (a telemetry frame) goes out at least every 1 ms
 IMU_PHASE_S = 0.001                  # quadhil/emulation.py DEFAULT_IMU_PHASE_S
 
@@ -124,6 +125,9 @@ class BoardOnSerial:
             self.hil_dec = HilSensorDecoder()
         self.step = tb.cycles(step_ms / 1000.0)
         self.flush_max = tb.cycles(FLUSH_MAX_S)
+        self.stall = tb.cycles(STALL_S)
+        self.stalls = 0
+        self.max_stall_s = 0.0
         self.wait_imu = wait_imu and self.imu_link is not None
         self.pacer = Pacer(speed=self.speed, spin_s=0.0)
         self.out_lateness: list[float] = []      # per burst written: wall - due, s
@@ -168,9 +172,10 @@ class BoardOnSerial:
             dl = min(dl, max(end if end is not None else first, t + 1))
         return dl
 
-    def _read_inputs(self, t: int) -> None:
+    def _read_inputs(self, t: int, since: int) -> None:
+        """Bytes that arrived since the last read, laid on (since, t] (hil/uart_bridge.py)."""
         if self.imu_dev is not None:
-            if self.imu_dev.feed(t):
+            if self.imu_dev.feed(t, since=since):
                 self.board.poll_uart(self.pins.IMU_UART)
         data = self.pc_link.read(0) if self.pc_link is not None else b""
         if self._param_client is not None:
@@ -183,7 +188,7 @@ class BoardOnSerial:
                         self.sonar.set_cm(f.sonar_cm)
                     if f.ir_mv is not None:
                         self.ir.set_mv(f.ir_mv)
-            if data and self.pc_dev.feed(t, data):
+            if data and self.pc_dev.feed(t, data, since=since):
                 self.board.poll_uart(self.pins.PC_UART)
 
     def _wait_first_imu_byte(self, timeout_s: float) -> None:
@@ -218,14 +223,19 @@ class BoardOnSerial:
                                self.pc_link.fileno() if self.pc_link else None) if x is not None]
             t_dl = self._next_deadline(b.now, t_end)
             if self.pacer.realtime:
-                woke = self.pacer.wait_io(t_dl / hz, fds)
-                t = min(max(self.tb.cycles(self.pacer.virtual_now()), b.now), t_dl) if woke else t_dl
+                self.pacer.wait_io(t_dl / hz, fds)
+                # the present instant (later than t_dl if this process was held up)
+                t = min(max(self.tb.cycles(self.pacer.virtual_now()), b.now), t_end)
+                if t - t_dl > self.stall:
+                    self.stalls += 1
+                    self.max_stall_s = max(self.max_stall_s, (t - t_dl) / hz)
             else:
                 t = t_dl
+            # inputs first, on (now, t]; then the machine up to t; then what it sent by t
+            self._read_inputs(t, b.now)
             b.run_until(t)
             self._write_due(self.imu_dev, t)
             self._write_due(self.pc_dev, t)
-            self._read_inputs(t)
             if self.bridge is not None:
                 self._publish()
         self.wall_s = time.perf_counter() - wall0
@@ -254,6 +264,8 @@ class BoardOnSerial:
             "counters": c,
             "pacing": self.pacer.stats(),
             "output_lateness": lateness_stats(self.out_lateness),
+            "host_stalls": self.stalls,
+            "host_stall_max_s": round(self.max_stall_s, 4),
             "imu_bytes_in": self.imu_dev.bytes_in if self.imu_dev else 0,
             "imu_bytes_out": self.imu_dev.bytes_out if self.imu_dev else 0,
             "pc_bytes_in": self.pc_dev.bytes_in,

@@ -72,14 +72,32 @@ class LinkUart(TimedBytes):
         self.bytes_in = 0
         self.bytes_out = 0
 
-    def feed(self, t_now: int, data: bytes | None = None) -> int:
-        """Schedule bytes that arrived by virtual time t_now (read from the link unless given)."""
+    def feed(self, t_now: int, data: bytes | None = None, *, since: int | None = None) -> int:
+        """Schedule bytes that arrived by virtual time t_now (read from the link unless given).
+
+        since: the virtual time of the previous read. When the reader was held up (a host
+        stall: more than one 8N1 byte time per byte passed since then), the chunk is a backlog
+        that arrived over (since, t_now], and its bytes are laid evenly over that interval rather
+        than all at t_now, so a stall of the PC does not look like a silent device followed by a
+        burst. Otherwise the chunk's first byte completes at t_now and the rest follow at the
+        line rate."""
         if data is None:
             data = self.link.read(0)
         if not data:
             return 0
-        t = max(t_now, self._last_in + self.t_byte)
-        times = [t + i * self.t_byte for i in range(len(data))]
+        n = len(data)
+        tb = self.t_byte
+        if since is not None and t_now - since > n * tb:
+            span = t_now - since
+            times = [since + (i + 1) * span // n for i in range(n)]
+            floor = self._last_in + tb
+            for i in range(n):
+                if times[i] < floor:
+                    times[i] = floor
+                floor = times[i] + tb
+        else:
+            t = max(t_now, self._last_in + tb)
+            times = [t + i * tb for i in range(n)]
         self._last_in = times[-1]
         self.extend(data, times)
         self.bytes_in += len(data)

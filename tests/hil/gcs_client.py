@@ -24,6 +24,7 @@ def main() -> None:
     ap.add_argument("--set", default=None)
     ap.add_argument("--after", type=float, default=1.0)
     ap.add_argument("--timeout", type=float, default=20.0)
+    ap.add_argument("--set-after-ms", type=int, default=0, help="send the PARAM_SET once time_boot_ms passes this")
     a = ap.parse_args()
     m = mavutil.mavlink_connection(a.conn, source_system=255, source_component=190, dialect="common")
     print("ready", flush=True)
@@ -61,7 +62,8 @@ def main() -> None:
             else:
                 out["params"][name] = msg.param_value
                 out["param_count"] = msg.param_count
-        if (a.set and set_sent_at is None and out["param_count"]
+        boot_ms = out["attitude_before"][-1][0] if out["attitude_before"] else 0
+        if (a.set and set_sent_at is None and out["param_count"] and boot_ms >= a.set_after_ms
                 and len(out["params"]) >= out["param_count"] and len(out["attitude_before"]) > 10):
             name, value = a.set.split("=")
             m.mav.param_set_send(m.target_system, m.target_component, name.upper().encode(), float(value),

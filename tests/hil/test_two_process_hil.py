@@ -28,8 +28,10 @@ DURATION = 60.0 if LONG else 5.0
 # the plant is the same, the sensor noise streams the same; what differs is the link (codes reach
 # the plant from the telemetry, reconstructed to the board's apply instant within the link's
 # latency) and the SONAR/IR sampling instants (the PC's own schedule, not the board's pings).
-TOL_Z_M = 0.05
-TOL_ANGLE_DEG = 1.0
+# Measured on the 60 s default flight (QUADHIL_LONG=1): z max 4.0 cm (at touchdown), RMS 0.6 cm;
+# roll/pitch max 0.06 deg, yaw 0.014 deg.
+TOL_Z_M, TOL_Z_RMS_M = 0.08, 0.02
+TOL_ANGLE_DEG, TOL_ANGLE_RMS_DEG = 1.0, 0.2
 
 
 def _line(proc, prefix: str, timeout: float = 20.0) -> str:
@@ -109,11 +111,14 @@ def test_flight_matches_the_in_process_emulation(flight):
     emu.run(DURATION)
     c = emu.columns()
     assert np.nanmax(h["z_m"]) > 0.1                      # it took off
-    for name, tol in (("z_m", TOL_Z_M), ("roll_true_deg", TOL_ANGLE_DEG), ("pitch_true_deg", TOL_ANGLE_DEG),
-                      ("yaw_true_deg", TOL_ANGLE_DEG)):
+    for name, tol, tol_rms in (("z_m", TOL_Z_M, TOL_Z_RMS_M),
+                               ("roll_true_deg", TOL_ANGLE_DEG, TOL_ANGLE_RMS_DEG),
+                               ("pitch_true_deg", TOL_ANGLE_DEG, TOL_ANGLE_RMS_DEG),
+                               ("yaw_true_deg", TOL_ANGLE_DEG, TOL_ANGLE_RMS_DEG)):
         ref = np.interp(h["t_s"], c["t_s"], c[name])
         err = np.abs(h[name] - ref)
         assert err.max() < tol, (name, float(err.max()))
+        assert np.sqrt(np.mean(err ** 2)) < tol_rms, (name, float(np.sqrt(np.mean(err ** 2))))
 
 
 def test_frame_lateness(flight):
@@ -123,7 +128,9 @@ def test_frame_lateness(flight):
     if LONG:
         assert fl["lateness_p99_ms"] < 1.0, fl
         assert out["lateness_p99_ms"] < 1.0, out
-        assert flight["board"]["counters"]["imu_bad_frames"] == 0
+        c = flight["board"]["counters"]
+        assert c["imu_bad_frames"] == 0 and c["imu_missed_frames"] == 0
+        assert c["imu_frames"] == flight["hil"]["mtdata_frames_sent"]
     else:
         # a 2-core CI box running the rest of the suite beside this test: the median holds, the
         # tail is the machine's (the bound is asserted in the long run)
