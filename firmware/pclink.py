@@ -214,7 +214,9 @@ class PcLinkStreamDecoder:
 
     name = "pc"
 
-    def __init__(self) -> None:
+    def __init__(self, keep_rejects: bool = False) -> None:
+        self.keep_rejects = keep_rejects
+        self.rejects: list[tuple[int, str, bytes]] = []   # (offset, reason, bytes it claimed), if kept
         self._buf = bytearray()
         self._base = 0
         self._bytes = 0
@@ -224,10 +226,12 @@ class PcLinkStreamDecoder:
         self.first_error_offset: int | None = None
         self._done = False
 
-    def _drop(self, offset: int, reason: str) -> None:
+    def _drop(self, offset: int, reason: str, claimed: bytes = b"") -> None:
         self.discarded[reason] += 1
         if reason != "junk" and self.first_error_offset is None:
             self.first_error_offset = offset
+        if self.keep_rejects:
+            self.rejects.append((offset, reason, claimed))
 
     def feed(self, chunk: bytes) -> list[PcFrame]:
         if self._done:
@@ -265,7 +269,8 @@ class PcLinkStreamDecoder:
             t, ln = buf[i + 2], buf[i + 3]
             want = PAYLOAD_LEN.get(t)
             if want is None or ln != want:
-                self._drop(self._base + i, "unknown_type" if want is None else "bad_length")
+                self._drop(self._base + i, "unknown_type" if want is None else "bad_length",
+                           bytes(buf[i:i + HEADER_LEN]))
                 i += 1
                 continue
             end = i + HEADER_LEN + ln + CRC_LEN
@@ -277,7 +282,7 @@ class PcLinkStreamDecoder:
                 continue
             body = bytes(buf[i + 2:end - 2])
             if crc16(body) != buf[end - 2] | buf[end - 1] << 8:
-                self._drop(self._base + i, "bad_checksum")
+                self._drop(self._base + i, "bad_checksum", bytes(buf[i:end]))
                 i += 1
                 continue
             vals = _FAST[t].unpack_from(body, 2)
@@ -331,8 +336,8 @@ def telemetry_record(values: list[int], inputs: dict[str, int], mcu: McuTelemetr
     (ControllerInputs fields) and the MCU's record."""
     from firmware.controller import OUTPUT_FIELDS
 
-    out = dict(zip(OUTPUT_FIELDS, values))
-    rec = {name: out[name] for name in TELEMETRY_NAMES if name in out}
+    out = dict(zip(OUTPUT_FIELDS, values))      # a cycle without control output: zeros
+    rec = {name: out.get(name, 0) for name in TELEMETRY_NAMES if name in OUTPUT_FIELDS}
     for name in ("roll_q20", "pitch_q20", "yaw_q20", "sonar_cm", "ir_code", "rc1_us", "rc2_us",
                  "rc3_us", "rc4_us", "rc5_us", "oc_alarm"):
         rec[name] = inputs[name]
@@ -353,7 +358,7 @@ class PcLink:
     """
 
     def __init__(self, depth: int = QUEUE_DEPTH) -> None:
-        self._dec = PcLinkStreamDecoder()
+        self._dec = PcLinkStreamDecoder(keep_rejects=True)
         self.depth = depth
         self.pending: list[tuple[int, int, int, int]] = []   # (type, seq, id, value)
         self.replies = bytearray()          # NACKs of malformed frames, sent at the next boundary
@@ -368,9 +373,8 @@ class PcLink:
 
     def submit(self, data: bytes) -> None:
         """Bytes received from the PC, in any chunking."""
-        before = dict(self._dec.discarded)
         frames = self._dec.feed(data)
-        self._nack_damaged(before)
+        self._nack_damaged()
         for f in frames:
             if f.type in (T_PARAM_SET, T_PARAM_GET):
                 if len(self.pending) >= self.depth:
@@ -379,12 +383,23 @@ class PcLink:
                     self.pending.append((f.type, f.seq, f.id, f.fields.get("value", 0)))
             # frames of the board's own types coming back (an echo) are ignored
 
-    def _nack_damaged(self, before: dict) -> None:
-        """A damaged command frame (bad CRC, wrong LEN, unknown TYPE) is answered by a NACK."""
+    def _nack_damaged(self) -> None:
+        """A damaged command frame (bad CRC, wrong LEN, unknown TYPE) is answered by a NACK. For a
+        bad CRC on a command of the right length, seq, id and value are echoed as received (they
+        may be the damaged bytes); otherwise seq = id = 0xFF."""
         codes = {"bad_checksum": NACK_BAD_CRC, "bad_length": NACK_BAD_LENGTH, "unknown_type": NACK_UNKNOWN_TYPE}
-        for reason, code in codes.items():
-            for _ in range(self._dec.discarded[reason] - before[reason]):
-                self.replies += self._refuse(0xFF, 0xFF, code, 0)
+        for _, reason, claimed in self._dec.rejects:
+            code = codes.get(reason)
+            if code is None:
+                continue
+            seq = id_ = 0xFF
+            value = 0
+            if reason == "bad_checksum" and claimed[2] in (T_PARAM_SET, T_PARAM_GET):
+                seq, id_ = claimed[4], claimed[5]
+                if claimed[2] == T_PARAM_SET:
+                    value = int.from_bytes(claimed[6:10], "little", signed=True)
+            self.replies += self._refuse(seq, id_, code, value)
+        self._dec.rejects.clear()
 
     def apply_pending(self, controller) -> tuple[bytes, int]:
         """At the cycle boundary, before the control law: apply or refuse every pending command.

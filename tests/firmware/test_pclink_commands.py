@@ -62,8 +62,10 @@ def test_malformed_commands_are_refused_never_applied():
         link.submit(chunk)
     out, n = link.apply_pending(c)
     assert n == 0 and c.params == tunables.defaults()
-    reasons = [f.reason for f in replies(out) if f.name == "NACK"]
-    assert sorted(reasons) == sorted([NACK_BAD_CRC, NACK_BAD_LENGTH])
+    nacks = {f.reason: f for f in replies(out) if f.name == "NACK"}
+    assert sorted(nacks) == sorted([NACK_BAD_CRC, NACK_BAD_LENGTH])
+    assert (nacks[NACK_BAD_CRC].seq, nacks[NACK_BAD_CRC].id) == (4, KP.id)   # echoed as received
+    assert nacks[NACK_BAD_LENGTH].seq == 0xFF
     assert link.cmd_refused == 2
 
 
@@ -98,3 +100,30 @@ def test_telemetry_carries_the_controller_record_and_the_mcu_fields():
     assert f.roll_q20 == 123 and f.sonar_cm == 0xFFFF and f.status == 1 | 2 << 2 | 1 << 6
     assert (f.t_acq_us, f.t_ctrl_us, f.t_pc_us, f.overruns, f.imu_missed) == (8000, 4000, 3120, 2, 1)
     assert (f.cmd_ok, f.cmd_refused, f.sonar_errors) == (5, 6, 1)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.integers(1, 40), st.integers(-(1 << 31), (1 << 31) - 1)), min_size=1, max_size=6),
+       st.lists(st.tuples(st.integers(0, 10_000), st.integers(1, 255)), max_size=6),
+       st.lists(st.integers(0, 400), max_size=5))
+def test_damaged_streams_never_apply_anything_but_intact_in_range_commands(cmds, flips, cuts):
+    frames = [encode_param_set(i, id_, v) for i, (id_, v) in enumerate(cmds)]
+    data = bytearray(b"".join(frames))
+    for pos, x in flips:
+        data[pos % len(data)] ^= x
+    intact = {(id_, v) for f, (id_, v) in zip(frames, cmds) if f in bytes(data)}
+    c, link = Controller(), PcLink(depth=64)
+    last = 0
+    for cut in sorted(set(min(x, len(data)) for x in cuts)) + [len(data)]:
+        link.submit(bytes(data[last:cut]))
+        last = cut
+    out, n = link.apply_pending(c)
+    changed = {(i, v) for i, v in enumerate(c.params) if v != tunables.defaults()[i]}
+    for id_, v in changed:
+        assert any(i == id_ and val == v for i, val in intact), (id_, v)
+        assert tunables.check(id_, v) is None
+    acks = [f for f in replies(out) if f.name == "ACK"]
+    assert len(acks) == n == link.cmd_ok and link.cmd_ok + link.cmd_refused == len(replies(out))
