@@ -37,6 +37,7 @@ from firmware.controller import ST_ERROR, ST_NEW, ST_NONE, Controller, Controlle
 from firmware.mcu.adc import FULL_SCALE
 
 PREAMBLE, BID, MID_MTDATA = 0xFA, 0xFF, 0x32
+MAX_LEN = 32                     # the longest message this firmware accepts (MTData is 12, DeviceID 4)
 PHASE_ACQ, PHASE_CTRL, PHASE_PC, PHASE_CYCLE = 0, 1, 2, 3
 
 
@@ -164,6 +165,9 @@ class FlightFirmware:
         self._pmid = 0
         self._psum = 0
         self._pbuf = bytearray()
+        self._raw = bytearray()        # the bytes of the message being parsed, from its preamble
+        self._raw_t: list[int] = []
+        self.imu_junk_bytes = 0
         self._t_pre = 0
         self.on_cycle = None           # callback(rec) when a cycle's telemetry is complete
         self.on_pwm = None             # callback(t_apply, codes) when new codes take effect
@@ -235,9 +239,13 @@ class FlightFirmware:
 
     # ------------------------------------------------------------------ IMU RX ISR
     def _imu_rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
+        """The IMU UART's RX ISR: one byte of the MTData parser (PREAMBLE BID MID LEN DATA CS).
+        Returns True when it posted an event (the UART then ends its batch)."""
         s = self._ps
         if s == 4:                       # data bytes: the common case first (12 of 17)
             self._psum += b
+            self._raw.append(b)
+            self._raw_t.append(t)
             buf = self._pbuf
             buf.append(b)
             if len(buf) >= self._plen:
@@ -247,23 +255,27 @@ class FlightFirmware:
             if b == PREAMBLE:
                 self._ps = 1
                 self._t_pre = t
+                self._raw = bytearray((b,))
+                self._raw_t = [t]
                 return self._preamble(t, exit_)
+            self.imu_junk_bytes += 1
             return False
+        self._raw.append(b)
+        self._raw_t.append(t)
         if s == 1:
             if b == BID:
                 self._ps = 2
                 self._psum = b
-            else:
-                self._ps = 1 if b == PREAMBLE else 0
-                if b == PREAMBLE:
-                    self._t_pre = t
-            return False
+                return False
+            return self._resync(exit_)
         self._psum += b
         if s == 2:
             self._pmid = b
             self._ps = 3
             return False
         if s == 3:
+            if b > MAX_LEN:              # not a message this firmware takes (0xFF: extended length)
+                return self._resync(exit_)
             self._plen = b
             self._pbuf.clear()
             self._ps = 4 if b else 5
@@ -271,22 +283,39 @@ class FlightFirmware:
         # s == 5: checksum byte: the low byte of the sum of BID..checksum must be 0
         self._ps = 0
         ok = (self._psum & 0xFF) == 0
+        if not ok:
+            return self._resync(exit_, bad_frame=True)
         if self._pmid != MID_MTDATA or self._plen != 12:
-            if ok:
-                self.imu_other_msgs += 1
-                if self._setup_step is not None:
-                    return self._setup_reply(exit_, self._pmid, bytes(self._pbuf))
+            self.imu_other_msgs += 1
+            if self._setup_step is not None:
+                return self._setup_reply(exit_, self._pmid, bytes(self._pbuf))
             return False
-        if ok:
-            d = self._pbuf
-            roll = int.from_bytes(d[0:4], "big", signed=True)
-            pitch = int.from_bytes(d[4:8], "big", signed=True)
-            yaw = int.from_bytes(d[8:12], "big", signed=True)
-            self.b.sched.at(exit_, self._frame_done, (ST_NEW, roll, pitch, yaw))
-        else:
-            self.imu_bad += 1
-            self.b.sched.at(exit_, self._frame_done, (ST_ERROR, 0, 0, 0))
+        d = self._pbuf
+        roll = int.from_bytes(d[0:4], "big", signed=True)
+        pitch = int.from_bytes(d[4:8], "big", signed=True)
+        yaw = int.from_bytes(d[8:12], "big", signed=True)
+        self.b.sched.at(max(exit_, self.b.sched.now), self._frame_done, (ST_NEW, roll, pitch, yaw, self._t_pre))
         return True
+
+    def _resync(self, exit_: int, bad_frame: bool = False) -> bool:
+        """A false preamble or a damaged frame: advance one byte past the preamble and rescan
+        the bytes already received (facts.md: a robust reader never drops a whole frame's worth
+        because of a stray 0xFA). A damaged MTData frame is an IMU error of its cycle."""
+        raw, times = self._raw, self._raw_t
+        self._ps = 0
+        posted = False
+        if bad_frame:
+            self.imu_bad += 1
+            if self._pmid == MID_MTDATA:
+                self.b.sched.at(max(exit_, self.b.sched.now), self._frame_done, (ST_ERROR, 0, 0, 0, self._t_pre))
+                posted = True
+        j = raw.find(PREAMBLE, 1)
+        self.imu_junk_bytes += j if j > 0 else len(raw)
+        if j < 0:
+            return posted
+        for tb, bb in zip(times[j:], raw[j:]):
+            posted = self._imu_rx(tb, exit_, exit_, bb) or posted
+        return posted
 
     def _preamble(self, t: int, exit_: int) -> bool:
         """A preamble on the IMU line: open the cycle's acquisition (SONAR, IR launched now)."""
@@ -386,9 +415,13 @@ class FlightFirmware:
         self._job_done(t)
 
     def _frame_done(self, t: int, arg) -> None:
-        st, roll, pitch, yaw = arg
+        st, roll, pitch, yaw, t_pre = arg
         if self._acq is None or self._acq_imu_done:
-            return                              # the watchdog already closed this cycle's IMU part
+            # the cycle's IMU part was already closed (watchdog, or an earlier damaged frame whose
+            # bytes held this one, found by the rescan): a valid frame still runs its own cycle
+            if st != ST_NEW or self._acq is not None:
+                return
+            self._open_acq(t_pre - self.b.uart[pins.IMU_UART].line_byte_cycles, t)
         self._imu_part_done(t, st, roll, pitch, yaw)
 
     def _imu_part_done(self, t: int, st: int, roll: int, pitch: int, yaw: int) -> None:
@@ -570,7 +603,7 @@ class FlightFirmware:
         return {
             "cycles": self.cycles_run, "imu_frames": self.imu_frames, "imu_bad_frames": self.imu_bad,
             "imu_missed_frames": self.missed_frames, "imu_timeouts": self.imu_timeouts,
-            "imu_other_messages": self.imu_other_msgs,
+            "imu_other_messages": self.imu_other_msgs, "imu_junk_bytes": self.imu_junk_bytes,
             "overrun_acq": self.overruns[0], "overrun_ctrl": self.overruns[1],
             "overrun_pc": self.overruns[2], "overrun_cycle": self.overruns[3],
             "sonar_nacks": self.sonar_nacks, "sonar_timeouts": self.sonar_timeouts,

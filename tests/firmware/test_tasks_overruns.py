@@ -100,3 +100,33 @@ def test_an_imu_that_refuses_the_setup_is_retried_then_given_up_and_counted():
     c = b.counters()
     assert c["imu_setup_failed"] == 1 and c["imu_setup_errors"] == 3
     assert [v for t, e, k, v in b.trace if e == "imu_setup"] == [0x30, 0x30, 0x30, -1]
+
+
+def test_a_false_preamble_before_a_frame_costs_no_frame():
+    starts = [MS + k * 10 * MS for k in range(4)]
+    items = mtdata_schedule(starts, T_BYTE, 8 * MS, angles=(0x00FA00FA, 0xFAFF, -0xFA))
+    # junk "FA FF" just before frame 1's preamble: a parser that trusted it would read the real
+    # preamble as a MID and 0xFF as a LEN, and swallow the following frames
+    items += [(starts[1] - 3 * T_BYTE, 0xFA), (starts[1] - 2 * T_BYTE, 0xFF)]
+    b = Board()
+    b.attach_imu(ScriptedUart(items))
+    recs = records(b)
+    b.run_until(50 * MS)
+    assert [r.imu_status for r in recs[:4]] == [ST_NEW] * 4
+    assert all((r.roll_q20, r.pitch_q20, r.yaw_q20) == (0x00FA00FA, 0xFAFF, -0xFA) for r in recs[:4])
+    c = b.counters()
+    assert c["imu_bad_frames"] == 0 and c["imu_junk_bytes"] == 2
+
+
+def test_a_damaged_frame_is_an_error_and_the_next_frame_is_intact():
+    starts = [MS + k * 10 * MS for k in range(4)]
+    items = mtdata_schedule(starts, T_BYTE, 8 * MS, angles=(5 << 20, 0, 0))
+    # flip a data byte of frame 2 into a 0xFA: a stray preamble inside a damaged frame
+    i = 2 * 17 + 6
+    items[i] = (items[i][0], 0xFA)
+    b = Board()
+    b.attach_imu(ScriptedUart(items))
+    recs = records(b)
+    b.run_until(50 * MS)
+    assert [r.imu_status for r in recs[:4]] == [ST_NEW, ST_NEW, ST_ERROR, ST_NEW]
+    assert recs[3].roll_q20 == 5 << 20
