@@ -374,6 +374,8 @@ def summarise(cases: list[Case], docs: list[dict]) -> dict:
     return {
         "cases": len(cases), "right": int(sum(right)), "accuracy": sum(right) / len(cases),
         "clean_cases": len(clean), "clean_none": int(sum(clean)),
+        "clean_max_candidate_gain": max((r["gain"] for c, d in zip(cases, docs) if c.cause == "none"
+                                         for r in d["ranking"]), default=None),
         "parameters_within": int(sum(par_ok)), "parameters_checked": len(par_ok),
         "min_gain_hidden": min(gains) if gains else None, "gains_below_0_3": int(sum(g < 0.3 for g in gains)),
         "worst_parameter_error": worst,
