@@ -416,10 +416,17 @@ class FlightFirmware:
 
     def _frame_done(self, t: int, arg) -> None:
         st, roll, pitch, yaw, t_pre = arg
-        if self._acq is None or self._acq_imu_done:
+        acq = self._acq
+        if acq is None or self._acq_imu_done:
             # the cycle's IMU part was already closed (watchdog, or an earlier damaged frame whose
-            # bytes held this one, found by the rescan): a valid frame still runs its own cycle
-            if st != ST_NEW or self._acq is not None:
+            # bytes held this one, found by the rescan): a valid frame still counts
+            if st != ST_NEW:
+                return
+            if acq is not None:
+                if acq.imu_status != ST_NEW:       # still acquiring: the valid attitude replaces the error
+                    acq.imu_status = ST_NEW
+                    acq.roll_q20, acq.pitch_q20, acq.yaw_q20 = roll, pitch, yaw
+                    self.imu_frames += 1
                 return
             self._open_acq(t_pre - self.b.uart[pins.IMU_UART].line_byte_cycles, t)
         self._imu_part_done(t, st, roll, pitch, yaw)

@@ -1,0 +1,38 @@
+"""The firmware's MTData parser on damaged streams (hypothesis): junk between frames, stray
+preambles, never costs a valid frame its cycle."""
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from firmware.board import Board
+from firmware.controller import ST_NEW
+from tests.firmware._devices import ScriptedUart, mtdata_schedule
+
+MCLK = 32_000_000
+MS = MCLK // 1000
+T_BYTE = round(10 * MCLK / 115200)
+
+angle = st.integers(-(180 << 20), (180 << 20) - 1)
+
+
+@settings(max_examples=25, deadline=None)
+@given(angles=st.lists(st.tuples(angle, angle, angle), min_size=3, max_size=5),
+       junk=st.lists(st.lists(st.one_of(st.sampled_from([0xFA, 0xFF, 0x32, 0x0C, 0x04, 0x00]),
+                                        st.integers(0, 255)), max_size=6), min_size=5, max_size=5))
+def test_every_valid_frame_gets_its_cycle_with_its_angles(angles, junk):
+    starts = [MS + k * 10 * MS for k in range(len(angles))]
+    items = []
+    for k, (s, a) in enumerate(zip(starts, angles)):
+        items += mtdata_schedule([s], T_BYTE, 8 * MS, angles=a)
+        # junk bytes in the quiet 2 ms after the frame, back to back at the line rate
+        t0 = s + 8 * MS + 2 * T_BYTE
+        items += [(t0 + i * T_BYTE, b) for i, b in enumerate(junk[k])]
+    items.sort()
+    b = Board()
+    b.attach_imu(ScriptedUart(items))
+    recs = []
+    b.firmware.on_cycle = recs.append
+    b.run_until(starts[-1] + 30 * MS)
+    got = [(r.roll_q20, r.pitch_q20, r.yaw_q20) for r in recs if r.imu_status == ST_NEW]
+    assert got == [tuple(a) for a in angles]
+    assert b.counters()["imu_frames"] == len(angles)
