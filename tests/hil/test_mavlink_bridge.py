@@ -105,3 +105,36 @@ def test_ground_station_process_gets_heartbeat_attitude_and_the_parameter_list()
     assert set(out["params"]) == {t.name for t in tunables.TUNABLES}
     for t in tunables.TUNABLES:
         assert out["params"][t.name] == pytest.approx(t.to_value(t.default), rel=1e-6)
+
+
+def test_ground_station_sets_a_gain_and_the_flight_responds(tmp_path):
+    """quadhil board (emulated firmware flying the default scenario) publishing to a pymavlink
+    ground station in another process: the GCS lists the parameters, sets KD_ROLL to its maximum
+    (50, from 4.9) in hover, gets the PARAM_VALUE the firmware acknowledged, and sees the roll
+    loop go rough (the derivative amplifies the IMU noise; in-process measured: roll std 0.05 ->
+    1.1 deg within 1.5 s)."""
+    port = _free_udp_port()
+    gcs = subprocess.Popen([sys.executable, str(REPO / "tests/hil/gcs_client.py"), f"udpin:127.0.0.1:{port}",
+                            "--set", "KD_ROLL=50", "--set-after-ms", "6000", "--after", "1.5", "--timeout", "40"],
+                           env=ENV, stdout=subprocess.PIPE, text=True)
+    assert gcs.stdout.readline().strip() == "ready"
+    board = subprocess.run(
+        [sys.executable, "-m", "quadhil", "board", "--imu", "sim", "--pc", "sim", "--speed", "2", "--duration", "9",
+         "--mavlink", f"udpout:127.0.0.1:{port}", "--tlog", str(tmp_path / "b.tlog"),
+         "--report", str(tmp_path / "board.json")],
+        env=ENV, capture_output=True, text=True, timeout=60)
+    out = json.loads(gcs.communicate(timeout=40)[0].strip().splitlines()[-1])
+    assert board.returncode == 0, board.stderr
+    rep = json.loads((tmp_path / "board.json").read_text())
+    assert out["heartbeat"]["autopilot"] == 0 and out["heartbeat"]["compid"] == 1
+    assert len(out["params"]) == len(tunables.TUNABLES)
+    assert out["set_reply"] == ["KD_ROLL", pytest.approx(50.0)]         # the value the firmware acked
+    assert rep["counters"]["params_applied"] == 1                       # through a PC-link PARAM_SET
+    assert rep["mavlink"]["param_acks"] == 1
+    import numpy as np
+
+    before = np.array(out["attitude_before"])
+    after = np.array(out["attitude_after"])
+    hover = before[before[:, 0] > 4500]
+    assert len(hover) > 20 and len(after) > 20
+    assert np.std(after[:, 1]) > 5 * np.std(hover[:, 1]), (np.std(hover[:, 1]), np.std(after[:, 1]))
