@@ -1,6 +1,9 @@
 """The event trace: every phase boundary of the firmware, stamped in MCLK cycles.
 
-One record is a plain tuple (t_cycles, event, cycle, value) appended to a list: cheap enough to
+One record is a plain tuple (t_cycles, event, cycle, value) appended to a list in the order the
+model processed it (a UART batch handles bytes a little ahead of the scheduler's now, so times
+can be out of order by up to one batch; `timeline()` and the CSV are sorted by time, stably):
+cheap enough to
 record every boundary of every 10 ms cycle (about 12 records a cycle). `value` is an int whose
 meaning depends on the event (documented in EVENTS). The tests read block timings and the
 pipeline latencies off this list; `quadhil run` writes it as CSV (write_csv).
@@ -76,11 +79,15 @@ class Trace:
                 out[c] = t
         return out
 
+    def timeline(self) -> list[tuple[int, str, int, int]]:
+        """The records sorted by time (ties keep their processing order)."""
+        return sorted(self.records, key=lambda r: r[0])
+
     def write_csv(self, path: str | Path) -> None:
-        """Columns: t_cycles, t_s (exact decimal of t/MCLK to 9 places), event, cycle, value."""
+        """Columns: t_cycles, t_s (t/MCLK to 9 decimals), event, cycle, value; sorted by time."""
         with open(path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["t_cycles", "t_s", "event", "cycle", "value"])
             hz = self.mclk_hz
-            for t, e, c, v in self.records:
+            for t, e, c, v in self.timeline():
                 w.writerow([t, f"{t / hz:.9f}", e, c, v])
