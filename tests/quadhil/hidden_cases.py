@@ -123,7 +123,7 @@ NEUTRAL = {
 }
 
 
-def _references(rng: np.random.Generator, n: int):
+def _references(rng: np.random.Generator, n: int, low_segments: bool = True):
     """Random manoeuvres: height holds alternating high (0.5-1.2 m) and low (7-12 cm, the
     ground-effect regime), roll/pitch steps, yaw-rate segments, all repeated through the flight
     so that every cross-validation fold sees every regime."""
@@ -133,8 +133,8 @@ def _references(rng: np.random.Generator, n: int):
     i, high = 0, True
     while i < n:
         dur = int(rng.uniform(1.5, 3.0) / ROW_S) if high else int(rng.uniform(2.5, 4.0) / ROW_S)
-        z_ref[i:i + dur] = rng.uniform(0.5, 1.2) if high else rng.uniform(0.10, 0.14)
-        low[i:i + dur] = not high
+        z_ref[i:i + dur] = rng.uniform(0.5, 1.2) if high or not low_segments else rng.uniform(0.10, 0.14)
+        low[i:i + dur] = not high and low_segments
         i += dur
         high = not high
     z_ref[:150] = 0.8
@@ -235,7 +235,7 @@ class Controller:
 
 
 def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: float = 30.0,
-                     turbulence: bool = True) -> list[Case]:
+                     turbulence: bool = True, low_segments: bool = True) -> list[Case]:
     """Fly one vehicle per (seed, cause) at once with plant.batch and write one flight CSV each."""
     from plant.batch import advance_batch
     from plant.model import IDX, hover_state
@@ -248,7 +248,7 @@ def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: flo
     params = [draw_flight_effect(r, c) for r, (_, c) in zip(rngs, specs)]
     fx = {name: {k: np.array([float(p.get(k, v)) if c == name else v for p, (_, c) in zip(params, specs)])
                  for k, v in kv.items()} for name, kv in NEUTRAL.items()}
-    refs = [_references(r, n) for r in rngs]
+    refs = [_references(r, n, low_segments) for r in rngs]
     z_ref = np.stack([rf[1] for rf in refs], 1)
     att_ref = np.stack([rf[2] for rf in refs], 1)
     yaw_ref = np.stack([rf[3] for rf in refs], 1)
