@@ -409,6 +409,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--mavlink", metavar="URL", help="publish to a ground station, e.g. udpout:127.0.0.1:14550")
     ap.add_argument("--speed", type=float, default=None, metavar="X",
                     help="pace against the wall clock: 1 real time, 0.5 half speed, 0 as fast as possible (default)")
+    ap.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     ap.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return ap
@@ -469,6 +470,13 @@ def _json_default(o: Any) -> Any:
 
 def run_main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
+    if args.list:
+        from quadhil.scenario import shipped
+
+        for name in shipped():
+            sc = load_scenario(name)
+            print(f"{name:<16} {sc.duration_s:5.1f} s  {sc.description}")
+        return 0
     scenario = load_scenario(args.scenario)
     scenario_text, _ = resolve(args.scenario)
     if args.duration is not None and not (0.0 < args.duration <= 3600.0):

@@ -37,3 +37,11 @@ def test_default_directories_are_numbered_and_never_reused(tmp_path, monkeypatch
     printed = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("runs")]
     assert printed == ["runs/hover-5-1", "runs/hover-5-2"]
     assert (tmp_path / "runs" / "hover-5-2" / "flight.csv").is_file()
+
+
+def test_list_names_every_shipped_scenario(capsys):
+    from quadhil.scenario import shipped
+
+    assert main(["run", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines] == shipped()
