@@ -12,8 +12,14 @@ fixed CSV columns in `csv_columns` (rows are then streamed); otherwise each row 
 offset, its type name (`.name`) and its fields (a `.fields` dict or the dataclass fields), and
 the header is the union over all frames, in order of first appearance (empty cell = the frame
 has no such field). Adding a stream
-is one line in STREAMS; timestamped capture files (hil/capture.py) would add a reader in front
-of the same decoders.
+is one line in STREAMS.
+
+Timestamped captures (hil/capture.py, docs/capture-format.md) are recognised by their magic and
+decoded stream by stream with the same decoders: `imu` with mtdata, `pc` (both directions) with
+pc. Each CSV row then starts with stream, direction and t_s (the completion time of the frame's
+first byte, in seconds of the capture's clock), and the summary has one entry per stream plus the
+capture's damage report and link events. `--timed` does the same for a raw dump, with each
+frame's time rebuilt from the IMU's 100 Hz cadence.
 """
 
 from __future__ import annotations
@@ -117,10 +123,14 @@ def decode_main(argv: list[str]) -> int:
     ap.add_argument("--csv", metavar="OUT.csv", help="write one row per valid frame (offset and fields)")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON on standard output")
     ap.add_argument("--stream", default="mtdata", choices=sorted(STREAMS), help="what the line carries (default mtdata)")
+    ap.add_argument("--timed", action="store_true",
+                    help="a raw dump: rebuild each frame's time from the IMU's 100 Hz cadence (t_s column)")
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:       # argparse already printed its one-line usage error
         return int(exc.code or 0)
+    if args.timed or is_capture(args.file):
+        return decode_capture_main(args, explicit_stream="--stream" in argv)
 
     dec_cls = decoder_class(args.stream)
     out = None
@@ -165,4 +175,92 @@ def decode_main(argv: list[str]) -> int:
         print(f"{args.file}: {stats['frames']} frames in {stats['bytes']} bytes; discarded "
               + (", ".join(f"{k} {v}" for k, v in bad.items()) if bad else "none")
               + (f"; first error at byte {stats['first_error_offset']}" if stats.get("first_error_offset") is not None else ""))
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# timestamped captures (hil/capture.py)
+
+CAPTURE_DECODERS = {"imu": "mtdata", "pc": "pc"}      # capture stream name -> STREAMS entry
+
+
+def is_capture(path: str | Path) -> bool:
+    """True if the file starts with the capture magic (hil/capture.py)."""
+    from hil.capture import MAGIC
+
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(MAGIC))
+    except OSError:
+        return False
+    return head == MAGIC
+
+
+def decode_capture(path: str | Path, only: str | None = None) -> dict:
+    """Decode every stream of a capture. Returns {"capture", "damage", "events", "streams":
+    {"NAME/DIRECTION": {"decoder", "stats", "frames": [(t_s, frame)]}}}."""
+    import numpy as np
+
+    from hil.capture import read_capture
+
+    cap = read_capture(path)
+    keys = sorted({(r.stream, r.direction) for r in cap.records})
+    out: dict = {"capture": cap.header, "damage": cap.damage.summary(), "events": [
+        {"t_s": cap.seconds(e.t), "stream": e.stream, "event": e.event, **e.detail} for e in cap.events],
+        "streams": {}, "skipped_streams": []}
+    for stream, direction in keys:
+        name = CAPTURE_DECODERS.get(stream)
+        if only is not None:
+            name = only if (only == CAPTURE_DECODERS.get(stream) or stream not in CAPTURE_DECODERS) else None
+        if name is None:
+            out["skipped_streams"].append(f"{stream}/{direction}")
+            continue
+        data, times = cap.stream_bytes(stream, direction)
+        t = np.asarray(times, dtype=np.float64)
+        dec = decoder_class(name)()
+        frames = dec.feed(data) + dec.finish()
+        timed = [(cap.seconds(int(t[f.offset])) if f.offset < len(t) else float("nan"), f) for f in frames]
+        out["streams"][f"{stream}/{direction}"] = {"decoder": name, "stats": dict(dec.stats), "frames": timed}
+    return out
+
+
+def decode_capture_main(args, explicit_stream: bool = False) -> int:
+    res = decode_capture(args.file, args.stream if explicit_stream else None)
+    if args.csv:
+        rows = []
+        for key, s in res["streams"].items():
+            stream, direction = key.split("/")
+            for t_s, f in s["frames"]:
+                rows.append({"stream": stream, "direction": direction, "t_s": t_s, **_row(f)})
+        rows.sort(key=lambda r: (r["t_s"], r["stream"]))
+        cols: dict[str, None] = dict.fromkeys(("stream", "direction", "t_s", "offset"))
+        for r in rows:
+            cols.update(dict.fromkeys(r))
+        try:
+            with open(args.csv, "w", newline="", encoding="utf-8") as out:
+                out.write(",".join(cols) + "\n")
+                for r in rows:
+                    out.write(",".join(_cell(r[c]) if c in r else "" for c in cols) + "\n")
+        except OSError as exc:
+            raise InputError(f"cannot write: {exc.strerror}", where=args.csv) from None
+    summary = {
+        "file": str(args.file), "clock": res["capture"].get("clock"), "damage": res["damage"],
+        "events": res["events"], "skipped_streams": res["skipped_streams"],
+        "streams": {k: {"decoder": s["decoder"], **{x: s["stats"].get(x) for x in SUMMARY_KEYS},
+                        **({"by_type": s["stats"]["by_type"]} if "by_type" in s["stats"] else {})}
+                    for k, s in res["streams"].items()},
+    }
+    if args.json:
+        json.dump(summary, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(f"{args.file}: capture, clock {summary['clock']}; "
+              + ("intact" if res["damage"]["ok"] else f"damaged: {res['damage']['bytes_lost']} bytes lost"))
+        for key, s in summary["streams"].items():
+            bad = {k: v for k, v in (s["discarded"] or {}).items() if v}
+            types = f" ({', '.join(f'{k} {v}' for k, v in s['by_type'].items() if v)})" if s.get("by_type") else ""
+            print(f"  {key:<16} {s['frames']} frames{types} in {s['bytes']} bytes; discarded "
+                  + (", ".join(f"{k} {v}" for k, v in bad.items()) if bad else "none"))
+        for e in res["events"]:
+            print(f"  event at {e['t_s']:.6f} s: {e['stream']} {e['event']}")
     return 0
