@@ -500,19 +500,26 @@ class FlightFirmware:
             rec.references = ref
             rc_status = ST_NEW
         else:
+            # a new RC set = every channel has captured a new pulse since the last complete set
+            # (the receiver staggers its five pulses over up to 10 ms of each 20 ms frame, so a
+            # set often straddles two cycles)
             rc_list = []
+            counts = []
             fresh = True
             for i, name in enumerate(pins.RC_TIMERS):
                 tim = b.tim[name]
                 if tim.pin is None:
                     fresh = False
                     rc_list.append(0)
+                    counts.append(0)
                     continue
                 ticks = tim.regs.read("ICBR")
                 rc_list.append(ticks * 1_000_000 // self.cfg.rc_tick_hz)
-                if tim.captures == self._rc_counts[i]:
+                counts.append(tim.captures)
+                if tim.captures <= self._rc_counts[i]:
                     fresh = False
-                self._rc_counts[i] = tim.captures
+            if fresh:
+                self._rc_counts = counts
             rc = tuple(rc_list)
             rc_status = ST_NEW if fresh else ST_NONE
         rec.rc_us = rc

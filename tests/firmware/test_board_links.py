@@ -87,3 +87,23 @@ def test_chunk_taps_carry_the_same_bytes_and_times_as_the_log():
         log = b.uart_log[name]
         assert times == list(getattr(log, t_attr)) and data == bytes(getattr(log, b_attr)) and data
     assert all(len(c[0]) == len(c[3]) for c in chunks)
+
+
+def test_rc_pulses_reach_the_controller_in_microseconds_once_per_complete_set():
+    from firmware.controller import ST_NEW
+    from tests.firmware._devices import Pulses
+
+    b = Board()
+    b.attach_imu(MTiG(ConstTruth(), np.random.default_rng(0), phase_s=0.001))
+    widths_us = [1100, 1600, 1400, 1750, 1900]           # receiver order: throttle, roll, pitch, yaw, mode
+    start = 3 * MS
+    t = start
+    for ch, w in enumerate(widths_us, 1):                 # staggered like a PPM decoder
+        b.attach_rc(ch, Pulses(start=t, period=20 * MS, width=w * 32))
+        t += w * 32
+    recs = []
+    b.firmware.on_cycle = recs.append
+    b.run_until(200 * MS)
+    new = [r for r in recs if r.rc_status == ST_NEW]
+    assert all(r.rc_us == tuple(widths_us) for r in new)
+    assert abs(len(new) - len(recs) / 2) <= 1             # one set per 20 ms frame, cycles every 10 ms

@@ -99,7 +99,8 @@ def test_sticks_through_the_rc_receiver_fly_like_references():
 
     emu = Emulation(sticks=Sticks(), seed=2)
     rows = emu.run(5.0)
-    assert sum(r.rc_valid for r in rows[100:]) > 0.4 * len(rows[100:])    # 20 ms RC frames, 10 ms cycles
+    # one complete set of five pulses per 20 ms RC frame: every other 10 ms cycle
+    assert abs(sum(r.rc_valid for r in rows[100:]) - 0.5 * len(rows[100:])) <= 2
     assert abs(rows[-1].ref_height_m - 0.5) < 0.01
     assert abs(rows[-1].z_m - 0.5) < 0.08
 
