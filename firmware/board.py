@@ -56,7 +56,7 @@ class Board:
     def __init__(self, mclk_hz: int = DEFAULT_MCLK_HZ, controller: Controller | None = None,
                  config: TaskConfig | None = None, *, imu_baud: int = 115_200, pc_baud: int | None = None,
                  eic_latency_cycles: int = 40, trace_bytes: bool = False, i2c_hz: int = 100_000,
-                 start_firmware: bool = True) -> None:
+                 start_firmware: bool = True, priorities: dict[str, int] | None = None) -> None:
         pclink = _pclink()
         if pc_baud is None:      # the PC link's own choice (firmware/pclink.py: 500 kbaud, BR = 4)
             pc_baud = getattr(pclink, "PC_BAUD", 115_200) if pclink is not None else 115_200
@@ -67,7 +67,12 @@ class Board:
         self.trace = Trace(mclk_hz, bytes=trace_bytes)
         self.eic = Eic(eic_latency_cycles)
         self.eic.enable_irq()
-        for name, prio in PRIORITIES.items():
+        prios = dict(PRIORITIES)
+        for name, prio in (priorities or {}).items():
+            if name not in IRQ_CHANNELS or not 0 <= prio <= 15:
+                raise InputError(f"EIC priority {name}={prio}: expected a channel of {sorted(PRIORITIES)} and 0..15")
+            prios[name] = prio
+        for name, prio in prios.items():
             self.eic.configure(IRQ_CHANNELS[name], prio)
         self.uart: dict[str, Uart] = {}
         for name, baud in ((pins.IMU_UART, imu_baud), (pins.PC_UART, pc_baud)):

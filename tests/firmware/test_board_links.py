@@ -107,3 +107,23 @@ def test_rc_pulses_reach_the_controller_in_microseconds_once_per_complete_set():
     new = [r for r in recs if r.rc_status == ST_NEW]
     assert all(r.rc_us == tuple(widths_us) for r in new)
     assert abs(len(new) - len(recs) / 2) <= 1             # one set per 20 ms frame, cycles every 10 ms
+
+
+def test_a_masked_imu_interrupt_means_no_cycle_runs_on_frames_and_the_fifo_overruns():
+    b = Board(priorities={"UART0": 0})                    # priority 0 = the channel never interrupts
+    b.attach_imu(MTiG(ConstTruth(), np.random.default_rng(0), phase_s=0.001))
+    b.run_until(100 * MS)
+    c = b.counters()
+    assert c["imu_frames"] == 0 and c["imu_timeouts"] >= 5
+    assert c["uart0_overruns"] == 10 * 17 - 16            # the FIFO keeps its first 16 bytes
+
+
+def test_bad_priorities_are_input_errors():
+    import pytest
+
+    from quadhil.errors import InputError
+
+    with pytest.raises(InputError):
+        Board(priorities={"UART0": 16})
+    with pytest.raises(InputError):
+        Board(priorities={"NOPE": 3})
