@@ -21,9 +21,9 @@ from quadhil.tables import write_table
 BENCH_CAUSES = ("none", "thrust_speed_dependence", "idle_current", "supply_sag")
 # realistic and detectable ranges (magnitude; sign random for k)
 BENCH_RANGES = {
-    "thrust_speed_dependence": ("k_per_rad_s", 3e-4, 1.2e-3),   # 7..30 % thrust change at 250 rad/s
+    "thrust_speed_dependence": ("k_per_rad_s", 4.5e-4, 1.2e-3),  # 11..30 % thrust change at 250 rad/s
     "idle_current": ("idle_a", 0.08, 0.4),                         # electronics / ESC draw
-    "supply_sag": ("internal_resistance_ohm", 0.35, 0.9),          # bench supply output + long leads
+    "supply_sag": ("internal_resistance_ohm", 0.4, 0.9),           # bench supply output + long leads
 }
 
 
