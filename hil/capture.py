@@ -503,6 +503,8 @@ def capture_main(argv: list[str]) -> int:
     ap.add_argument("--duration", type=float, default=0.0, help="seconds to record (0: until Ctrl-C)")
     ap.add_argument("--reconnect", type=float, default=0.2,
                     help="seconds between reconnect attempts when a port disappears (default 0.2)")
+    ap.add_argument("--wait", action="store_true",
+                    help="a port that does not exist yet is waited for (default: an error)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     from hil.links import open_link, parse_named_link
@@ -513,7 +515,7 @@ def capture_main(argv: list[str]) -> int:
     links = []
     try:
         for n in named:
-            link = open_link(n.spec, reconnect=True)
+            link = open_link(n.spec, reconnect=True, retry_s=args.reconnect, wait=args.wait)
             if not args.quiet:
                 where = f" on {link.path}" if link.kind == "pty" else ""
                 state = "" if link.connected else " (not connected yet: retrying)"

@@ -478,8 +478,11 @@ PYSERIAL_URL_SCHEMES = ("loop://", "socket://", "rfc2217://", "spy://", "alt://"
 
 
 def open_link(spec: str, *, reconnect: bool = False, retry_s: float = 0.2, baud: int | None = None,
-              speed: float = 0.0) -> Link:
-    """Open one UART endpoint (see the module docstring for the forms of spec)."""
+              speed: float = 0.0, wait: bool = False) -> Link:
+    """Open one UART endpoint (see the module docstring for the forms of spec).
+
+    A port that cannot be opened now is an InputError, unless wait=True (with reconnect): then
+    the link starts disconnected and keeps trying (an adapter not plugged in yet)."""
     spec = spec.strip()
     kw = {"reconnect": reconnect, "retry_s": retry_s}
     if not spec:
@@ -526,7 +529,7 @@ def open_link(spec: str, *, reconnect: bool = False, retry_s: float = 0.2, baud:
     try:
         return SerialLink(spec, path, b, url=False, **kw)
     except OSError as exc:
-        if reconnect:
+        if reconnect and wait:
             # a USB adapter not plugged in yet: come up disconnected and keep trying
             link = SerialLink.__new__(SerialLink)
             Link.__init__(link, **kw)

@@ -40,12 +40,18 @@ def main() -> None:
     m.target_system, m.target_component = hb.get_srcSystem(), hb.get_srcComponent()
     m.mav.param_request_list_send(m.target_system, m.target_component)
     phase = "before"
+    last_msg = time.monotonic()
     set_sent_at = None
     after_end = None
     while time.monotonic() < t_end:
         msg = m.recv_match(blocking=True, timeout=0.2)
         if msg is None:
+            if after_end is not None and time.monotonic() > after_end:
+                break
+            if time.monotonic() - last_msg > 2.0 and out["heartbeat"]:
+                break                                   # the vehicle went quiet: it is done
             continue
+        last_msg = time.monotonic()
         kind = msg.get_type()
         out["types"][kind] = out["types"].get(kind, 0) + 1
         if kind == "ATTITUDE":

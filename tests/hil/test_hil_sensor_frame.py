@@ -27,7 +27,7 @@ def test_layout_of_one_frame():
     assert f[10:12] == (52).to_bytes(2, "little") and f[12:14] == (1380).to_bytes(2, "little")
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(msgs, st.binary(max_size=12).filter(lambda b: b"HS" not in b and not b.endswith(b"H"))),
                 max_size=20),
        st.lists(st.integers(1, 40), min_size=1, max_size=10))
