@@ -39,10 +39,13 @@ ALL_EFFECTS = Effects.parse([
 ])
 
 
-def best_of(fn, repeats=3):
+REPEATS = 7  # best of several short runs: catches the moments the shared machine is least loaded
+
+
+def best_of(fn, repeats=None):
     """Fastest of a few runs (seconds): the least disturbed by the other processes."""
     best = math.inf
-    for _ in range(repeats):
+    for _ in range(repeats or REPEATS):
         t0 = time.perf_counter()
         fn()
         best = min(best, time.perf_counter() - t0)
@@ -258,14 +261,14 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start "
           "(other processes slow every number below)")
     print("== scalar path (one vehicle, RK4, dt = 1 ms, codes changing every 10 ms)")
-    secs = 2.0 if args.quick else 10.0
+    secs = 1.0 if args.quick else 2.0
     bare = bare_reference(P, D, secs)
     print(f"  {'yardstick: plain pure-Python RK4, bare':<40} {bare:>12,.0f} steps/s")
     for k, v in bench_scalar(P, D, secs).items():
         print(f"  {k:<40} {v:>12,.0f} steps/s   ({v / 50_000:.2f} x the 50,000 target, "
               f"{v / bare:.2f} x the yardstick)")
     print("== batched path (N = 10,000, dt = 1 ms)")
-    for k, v in bench_batch(P, D, steps=20 if args.quick else 50).items():
+    for k, v in bench_batch(P, D, steps=10 if args.quick else 20).items():
         print(f"  {k:<40} {v:>12,.0f} vehicle-steps/s   ({v / 2_000_000:.2f} x the 2,000,000 target)")
     print("== RotorPy Multirotor.step, aero off, same propeller-speed commands (dt = 1 ms)")
     for k, v in rotorpy_comparison(P, D, 1.0 if args.quick else 2.0).items():
