@@ -190,3 +190,24 @@ def test_capture_command_killed_with_sigkill_keeps_every_chunk_it_read(tmp_path)
     assert c.streams["pc"]["baud"] == 115200
     assert not c.damage.skipped
     assert len(c.records) > 2                   # one record per chunk, not one per run
+
+
+def test_capture_link_hands_out_the_recorded_bytes_paced(tmp_path):
+    from hil.capture import CLOCK_HOST_NS, CaptureWriter
+
+    p = tmp_path / "c.qcap"
+    with CaptureWriter(p, CLOCK_HOST_NS) as w:
+        for k in range(20):
+            w.write(5_000_000_000 + k * 10_000_000, "imu", "to_board", bytes([k]) * 17)
+            w.write(5_000_000_000 + k * 10_000_000, "pc", "from_board", b"x")
+    fast = open_link(f"capture:{p}")
+    assert fast.read() == b"".join(bytes([k]) * 17 for k in range(20))
+    paced = open_link(f"capture:{p}#imu", speed=1.0)
+    t0 = time.monotonic()
+    got = bytearray(paced.read())
+    assert len(got) == 17                       # only what was due at the start
+    while len(got) < 20 * 17 and time.monotonic() - t0 < 2:
+        got += paced.read(0.01)
+        time.sleep(0.005)
+    assert time.monotonic() - t0 == pytest.approx(0.19, abs=0.05)
+    assert open_link(f"capture:{p}#pc:from_board").read() == b"x" * 20

@@ -129,3 +129,36 @@ def test_replay_command_exit_codes_and_first_divergence_line(recorded, tmp_path)
     bad = subprocess.run([sys.executable, "-m", "quadhil", "replay", str(tmp_path / "none.qcap")], env=ENV,
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "none.qcap" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_host_clock_capture_replays_with_divergence_statistics(recorded, tmp_path):
+    """The emulator's bytes re-recorded as `quadhil capture` would have them (one record per
+    2 ms read, stamped with the host clock): the replay maps the times, runs, and reports how
+    far the firmware's outputs are from the recorded ones."""
+    import numpy as np
+
+    from hil.capture import CLOCK_HOST_NS
+
+    cap = read_capture(recorded)
+    host = tmp_path / "host.qcap"
+    chunks = []
+    for key in (("imu", "to_board"), ("pc", "from_board")):
+        data, times = cap.stream_bytes(*key)
+        slot = np.asarray(times) // 64_000                                 # 2 ms reads
+        for s in np.unique(slot):
+            idx = np.flatnonzero(slot == s)
+            chunks.append((int((s + 1) * 64_000 * 1e9 / 32e6) + 7_000_000_000, key, data[idx[0]:idx[-1] + 1]))
+    chunks.sort(key=lambda c: c[0])
+    with CaptureWriter(host, CLOCK_HOST_NS) as w:
+        w.declare_stream("imu", baud=115200)
+        w.declare_stream("pc", baud=500000)
+        for t, (stream, direction), data in chunks:
+            w.write(t, stream, direction, data)
+    res = replay(read_capture(host))
+    assert not res.identical and any("host_monotonic_ns" in n for n in res.notes)
+    fd = res.first_divergence
+    assert fd["field"] and fd["recorded"] != fd["replayed"]
+    assert res.replayed_frames == res.recorded_frames
+    # the same flight within the reads' 2 ms timing: codes stay close, attitude inputs equal
+    assert res.field_stats.get("code1", {"max_abs": 0})["max_abs"] <= 20
+    assert "roll_q20" not in res.field_stats
