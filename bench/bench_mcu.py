@@ -50,6 +50,61 @@ def mcu_only(seconds: float) -> tuple[float, dict]:
     return time.perf_counter() - t0, b.counters()
 
 
+class _ListUart:
+    """A pre-computed MTData byte stream (bus.UartDevice) costing next to nothing per byte."""
+
+    def __init__(self, items):
+        self.t = [a for a, _ in items]
+        self.b = [b for _, b in items]
+        self.i = 0
+
+    def next_tx_time(self):
+        return self.t[self.i] if self.i < len(self.t) else None
+
+    def pop_tx(self, t):
+        self.i += 1
+        return self.b[self.i - 1]
+
+    def rx(self, t, b):
+        pass
+
+
+class _NoopController:
+    """A control law that costs nothing in Python (its 4 ms of MCU time is still modelled)."""
+
+    def __init__(self):
+        from firmware.controller import OUTPUT_FIELDS
+
+        self.params = [0] * 256
+        self.mode = 1
+        self.cycle = 0
+        self._n = len(OUTPUT_FIELDS)
+
+    def step(self, inp):
+        from firmware.controller import ControllerOutput
+
+        return ControllerOutput((100, 100, 100, 100), [0] * self._n)
+
+
+def mcu_alone(seconds: float) -> tuple[float, dict]:
+    """Only the STR730 model and the task pipeline: scripted IMU bytes, no-op control law, no PC link."""
+    from peripherals.xsens_protocol import build_mtdata_codes
+
+    b = Board(controller=_NoopController())
+    b.firmware.pc_link = None
+    ms = b.tb.cycles_ms(1.0)
+    t_byte = round(10 * b.tb.mclk_hz / 115200)
+    frame = build_mtdata_codes(0, 0, 0)
+    items = []
+    for k in range(int(seconds * 100)):
+        s0 = ms + k * 10 * ms
+        items += [(s0 + round(j * (8 * ms - t_byte) / 16) + t_byte, frame[j]) for j in range(17)]
+    b.attach_imu(_ListUart(items))
+    t0 = time.perf_counter()
+    b.run_until(b.tb.cycles(seconds))
+    return time.perf_counter() - t0, b.counters()
+
+
 def whole(seconds: float) -> tuple[float, dict, Emulation]:
     emu = Emulation(references=lambda t: (0.0, 0.0, 0.0, 0.5 if t > 0.5 else 0.0), seed=0)
     t0 = time.perf_counter()
@@ -75,19 +130,24 @@ def main(argv=None) -> int:
     s = a.seconds
     mclk = 32_000_000
     # the machine is shared: each case runs `repeat` times, the best wall time is reported
+    runs_alone = [mcu_alone(s) for _ in range(a.repeat)]
     runs_mcu = [mcu_only(s) for _ in range(a.repeat)]
     runs_all = [whole(s) for _ in range(a.repeat)]
+    w_alone, c_alone = min(runs_alone, key=lambda r: r[0])
     w_mcu, c_mcu = min(runs_mcu, key=lambda r: r[0])
     w_all, c_all, emu = min(runs_all, key=lambda r: r[0])
     w_ctl = min(controller_alone(c_mcu["cycles"]) for _ in range(a.repeat))
     print(f"simulated {s:g} s per case, MCLK {mclk / 1e6:g} MHz, best of {a.repeat} "
           f"(walls: no plant {[round(r[0], 3) for r in runs_mcu]}, whole {[round(r[0], 3) for r in runs_all]})")
     print(f"{'case':34} {'wall s':>8} {'sim s / wall s':>15} {'MCLK cycles / wall s':>22} {'events':>8}")
-    for name, w, c in (("MCU model + devices (no plant)", w_mcu, c_mcu), ("whole emulation (with plant)", w_all, c_all)):
+    for name, w, c in (("MCU model alone (scripted IMU)", w_alone, c_alone),
+                       ("MCU model + devices (no plant)", w_mcu, c_mcu), ("whole emulation (with plant)", w_all, c_all)):
         print(f"{name:34} {w:8.3f} {s / w:15.1f} {s * mclk / w:22.3e} {c['events']:8d}")
     rx = len(emu.uart_log["UART0"].rx_bytes)
     tx = len(emu.uart_log["UART1"].tx_bytes)
     print(f"10 ms cycles: {c_all['cycles']}, IMU bytes in: {rx}, PC-link bytes out: {tx}, plant RK4 steps: {c_all['plant_steps']}")
+    print(f"MCU model alone: {w_alone / c_alone['cycles'] * 1e6:.1f} us per 10 ms cycle "
+          "(no-op control law and no PC link: the STR730 blocks, scheduler and task pipeline only)")
     print(f"controller alone ({c_mcu['cycles']} steps): {w_ctl:.3f} s = {w_ctl / w_mcu:.0%} of the no-plant case")
     print(f"plant share of the whole emulation: {(w_all - w_mcu) / w_all:.0%} (difference of the two cases)")
     print(f"target: >= 100x real time for the whole emulation; measured {s / w_all:.1f}x")
