@@ -125,6 +125,11 @@ class Workspace:
         self.G = np.empty((cols, n))  # [Q = W^2 (or b_k W^2 and d_k W^2); W]
         self.U = np.empty((10, n))  # U1/m, U2/Ixx, U3/Iyy, U4/Izz, gx Omega, gy Omega, 4 motor terms
         self.M = self._movement_matrix(C)
+        # OpenBLAS runs a gemm on several threads once m n k > 262,144; for this thin product
+        # that is slower, and pathological on a loaded machine (measured 8 ms instead of 0.1 ms
+        # for 10 x 12 @ 12 x 10,000). Columns in chunks keep every call single-threaded.
+        step = max(1, 262_144 // (self.M.shape[0] * self.M.shape[1]) - 8)
+        self.chunks = [slice(a, min(a + step, n)) for a in range(0, n, step)]
         self.bmV = C.bm * V if C.sag_r is None and C.dz is None else None  # constant over a step
         if C.sag_r is not None:  # battery_sag: the duties and the denominator are constant over a step
             self.duty = V / vdd
@@ -186,7 +191,9 @@ def _deriv_t(X: np.ndarray, ws: Workspace, out: np.ndarray) -> np.ndarray:
         np.multiply(Q, ws.dk, out=G[4:8])
     else:
         np.multiply(W, W, out=G[0:4])
-    np.matmul(ws.M, G, out=U)
+    M = ws.M
+    for c in ws.chunks:
+        np.matmul(M, G[:, c], out=U[:, c])
     u1, u2, u3, u4, gom_x, gom_y = U[:6]  # U1/m, U2/Ixx, U3/Iyy, U4/Izz, gx Omega, gy Omega
     if C.ge_r is not None:  # ground_effect: every rotor's thrust x k(z)
         k = t[0]
