@@ -176,7 +176,10 @@ class FlightFirmware:
 
     # ------------------------------------------------------------------ start
     def start(self, t: int) -> None:
-        self.b.uart[pins.IMU_UART].rx_handler = self._imu_rx
+        u = self.b.uart[pins.IMU_UART]
+        u.rx_handler = self._imu_rx
+        u.rx_quiet = self._imu_quiet
+        u.rx_bulk = self._imu_bulk
         self.b.uart[pins.PC_UART].rx_handler = self._pc_rx
         self._arm_wdg(t)
         if self.cfg.imu_setup:
@@ -296,6 +299,20 @@ class FlightFirmware:
         yaw = int.from_bytes(d[8:12], "big", signed=True)
         self.b.sched.at(max(exit_, self.b.sched.now), self._frame_done, (ST_NEW, roll, pitch, yaw, self._t_pre))
         return True
+
+    def _imu_quiet(self) -> int:
+        """Bytes the parser will only store: the rest of a message's data but its last byte (the
+        last one moves the parser to the checksum state: it goes through _imu_rx)."""
+        if self._ps == 4:
+            return self._plen - len(self._pbuf) - 1
+        return 0
+
+    def _imu_bulk(self, times: list[int], data: bytearray) -> None:
+        """What _imu_rx does for each of these data bytes (state 4, not the last), at once."""
+        self._psum += sum(data)
+        self._pbuf += data
+        self._raw += data
+        self._raw_t += times
 
     def _resync(self, exit_: int, bad_frame: bool = False) -> bool:
         """A false preamble or a damaged frame: advance one byte past the preamble and rescan

@@ -74,7 +74,8 @@ class Uart:
     __slots__ = ("name", "index", "sched", "eic", "irq_channel", "mclk_hz", "regs", "log",
                  "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
                  "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
-                 "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud", "chunk_taps")
+                 "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud", "chunk_taps",
+                 "rx_quiet", "rx_bulk")
 
     def __init__(self, name: str, index: int, sched, eic, irq_channel: int, mclk_hz: int,
                  trace=None, rx_isr_cycles: int = 60, tx_isr_cycles: int = 120) -> None:
@@ -92,6 +93,10 @@ class Uart:
         self.log = UartLog(name)
         self.device = None
         self.rx_handler: RxHandler | None = None
+        # optional, with rx_handler: rx_quiet() -> how many next bytes the handler would take with
+        # no effect but storing them (e.g. the data of a message); rx_bulk(times, data) takes them
+        self.rx_quiet = None
+        self.rx_bulk = None
         self.rx_isr_cycles = rx_isr_cycles        # RX ISR body: read RxBUFR, feed the parser
         self.tx_isr_cycles = tx_isr_cycles        # TX half-empty ISR: refill 8 bytes
         self.taps: list = []
@@ -187,6 +192,7 @@ class Uart:
         busy = eic._busy
         if eic.max_nesting == 0:
             eic.max_nesting = 1
+        quiet = self.rx_quiet if (self.rx_bulk is not None and not taps and trace is None) else None
         n0 = len(log.rx_bytes)
         n = 0
         while True:
@@ -214,6 +220,33 @@ class Uart:
                 self._last_rx = b
                 if handler is not None:
                     posted = handler(t, entry, exit_, b)
+                    if quiet is not None and not posted:
+                        q = quiet()
+                        if q:
+                            # a run of bytes the handler only stores: same timing, same ISR
+                            # bookings, one call (the data of an MTData frame)
+                            qt: list[int] = []
+                            qb = bytearray()
+                            while q:
+                                nt = nxt()
+                                if nt is None or nt >= horizon or nt < eic.free_at:
+                                    break
+                                t = nt
+                                b = pop(t)
+                                rx_t(t)
+                                rx_b(b)
+                                n += 1
+                                exit_ = t + lat + cost
+                                busy.append((t, exit_))
+                                eic.free_at = exit_
+                                qt.append(t)
+                                qb.append(b)
+                                q -= 1
+                            if qt:
+                                eic.requests += len(qt)
+                                eic._active = [[prio, t, exit_ - cost, exit_]]
+                                self._last_rx = b
+                                self.rx_bulk(qt, qb)
             else:
                 while pending and pending[0] <= t:
                     pending.popleft()

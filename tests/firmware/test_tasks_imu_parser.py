@@ -36,3 +36,25 @@ def test_every_valid_frame_gets_its_cycle_with_its_angles(angles, junk):
     got = [(r.roll_q20, r.pitch_q20, r.yaw_q20) for r in recs if r.imu_status == ST_NEW]
     assert got == [tuple(a) for a in angles]
     assert b.counters()["imu_frames"] == len(angles)
+
+
+def test_the_bulk_data_path_is_bit_identical_to_byte_by_byte():
+    import numpy as np
+
+    from peripherals.xsens_mtig import MTiG
+    from tests.firmware._devices import ConstTruth
+
+    def run(bulk):
+        b = Board()
+        b.attach_imu(MTiG(ConstTruth(roll=0.1, yaw=2.0), np.random.default_rng(3), phase_s=0.001))
+        b.run_until(0)                               # power-on wires the parser's bulk entry
+        if not bulk:
+            b.uart["UART0"].rx_bulk = None
+        recs = []
+        b.firmware.on_cycle = recs.append
+        b.run_until(MCLK // 5)
+        return (b.trace.records, [(r.roll_q20, r.pitch_q20, r.yaw_q20, r.t_ctrl_end) for r in recs],
+                b.eic.isr_cycles_total, b.eic.requests, list(b.uart_log["UART0"].rx_t))
+
+    fast, slow = run(True), run(False)
+    assert fast == slow and len(fast[1]) >= 15
