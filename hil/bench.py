@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil.hil_sensor import HilSensor, encode as encode_hil
 from hil.links import open_link
 from hil.pacing import (Pacer, add_priority_argument, add_speed_argument, gc_paused, lateness_stats,
                         raise_priority)
@@ -51,7 +52,6 @@ class BenchHil:
                  params=None, effects=None, pc_prep_us: float = 150.0, mavlink: str | None = None,
                  mavlink_sysid: int = 1, tlog: str | None = None) -> None:
         from firmware.pclink import PC_BAUD, TELEMETRY_FRAME_LEN, PcLinkStreamDecoder
-        from hil.hil_sensor import HilSensor, encode
         from peripherals.sharp_ir import SharpGP2D12
         from peripherals.srf08 import SRF08
         from peripherals.xsens_mtig import MTiG
@@ -86,8 +86,8 @@ class BenchHil:
         self.imu_link = open_link(imu_spec, reconnect=True, baud=115_200)
         self.pc_link = open_link(pc_spec, reconnect=True, baud=PC_BAUD)
         self.pc_dec = PcLinkStreamDecoder()
-        self._encode_hil, self._HilSensor = encode, HilSensor
         self.hil_seq = 0
+        self.hil_frames_sent = 0
         self.speed = speed
         self.pacer = Pacer(speed=speed, spin_s=0.0)
         self.vdd = float(P.VDD)
@@ -153,9 +153,10 @@ class BenchHil:
         return hi << 8 | lo
 
     def _send_hil(self, t: int, sonar_cm: int | None, ir_mv: int | None) -> None:
-        msg = self._HilSensor(self.hil_seq, int(t * 1_000_000 // self.tb.mclk_hz), sonar_cm, ir_mv)
+        msg = HilSensor(self.hil_seq, int(t * 1_000_000 // self.tb.mclk_hz), sonar_cm, ir_mv)
         self.hil_seq = (self.hil_seq + 1) & 0xFFFF
-        self.pc_link.write(self._encode_hil(msg))
+        self.hil_frames_sent += 1
+        self.pc_link.write(encode_hil(msg))
 
     # ---------------------------------------------------------------- telemetry
     def _read_pc(self, t: int) -> None:
@@ -279,7 +280,7 @@ class BenchHil:
             "telemetry_cycle_gaps": self.cycle_gaps,
             "telemetry_cycles_lost": self.cycles_lost,
             "pc_link": {"bytes": st["bytes"], "discarded": st["discarded"], "by_type": st["by_type"]},
-            "hil_sensor_frames_sent": self.hil_seq,
+            "hil_sensor_frames_sent": self.hil_frames_sent,
             "late_codes": self.late_codes,
             "pacing": self.pacer.stats(),
             "links": {"imu": {"lost": self.imu_link.lost_count}, "pc": {"lost": self.pc_link.lost_count}},

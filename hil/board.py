@@ -139,7 +139,6 @@ class BoardOnSerial:
             self._param_client = PcParamClient()
             self.bridge = MavlinkBridge(mavlink, sysid=mavlink_sysid, send_param=self._param_client.send, tlog=tlog)
             self._param_client.bridge = self.bridge
-            self._pc_decoder_for_bridge = None
         self._rows_seen = 0
         self.t_wait_s = 0.0
 

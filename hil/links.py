@@ -80,9 +80,8 @@ class Link:
             return
         try:
             self._open()
-        except (OSError, LinkLost) as exc:
+        except (OSError, LinkLost):
             self._next_try = time.monotonic() + self.retry_s
-            _ = exc
             return
         self.connected = True
         self.lost_events.append((time.monotonic_ns(), "link_restored", self.describe()))

@@ -47,6 +47,7 @@ RATES_HZ = {
     "SERVO_OUTPUT_RAW": 10.0,
     "DISTANCE_SENSOR": 10.0,
 }
+PARAM_ACK_TIMEOUT_S = 1.0        # virtual s to wait for the firmware's ACK of a PARAM_SET
 SONAR_RANGE_CM = (3, 600)        # SRF08: ~3 cm to 6 m (facts.md)
 IR_RANGE_CM = (10, 80)           # GP2D12: 10..80 cm (facts.md)
 
@@ -132,7 +133,6 @@ class MavlinkBridge:
         self._pending_sets: dict[int, float] = {}      # tunable id -> virtual time requested
         self.stats = {"sent": 0, "received": 0, "param_sets": 0, "param_acks": 0, "param_nacks": 0}
         self._list_queue: list[int] = []               # indexes still to send for a LIST request
-        self._snap: Snapshot | None = None
 
     # -- output -------------------------------------------------------------------------------
     def _send(self, msg) -> None:
@@ -151,7 +151,6 @@ class MavlinkBridge:
     def update(self, snap: Snapshot) -> None:
         """Publish what is due at snap.t_s, then serve what the ground station sent."""
         self.t_s = snap.t_s
-        self._snap = snap
         t = snap.t_s
         boot_ms = int(t * 1000) & 0xFFFFFFFF
         for name, hz in RATES_HZ.items():
@@ -209,6 +208,12 @@ class MavlinkBridge:
             self.stats["received"] += 1
             self._log(msg.get_msgbuf())
             self._handle(msg)
+        # a set the firmware never answered (board not listening): report the value in force
+        for id_, t_req in list(self._pending_sets.items()):
+            if self.t_s - t_req > PARAM_ACK_TIMEOUT_S:
+                del self._pending_sets[id_]
+                self.stats["param_timeouts"] = self.stats.get("param_timeouts", 0) + 1
+                self._param_value(tunables.TUNABLES.index(tunables.BY_ID[id_]))
         # a PARAM_REQUEST_LIST answer goes out a few values per call, so a GCS on UDP keeps up
         for _ in range(min(8, len(self._list_queue))):
             self._param_value(self._list_queue.pop(0))

@@ -195,3 +195,25 @@ class gc_paused:
         gc.unfreeze()
         if self._was:
             gc.enable()
+
+
+def wakeup_baseline(seconds: float = 2.0, period_s: float = 0.0005, priority: str = "rt") -> dict:
+    """How late this host wakes a sleeping process that does nothing else: the floor under any
+    paced loop's lateness (CPU steal on a VM, other real-time work). Same waits as the HIL loops:
+    select()/sleep to each deadline of a fixed anchor."""
+    got = raise_priority(priority)
+    p = Pacer(speed=1.0, spin_s=0.0)
+    p.start(0.0)
+    n = max(1, int(seconds / period_s))
+    with gc_paused():
+        for k in range(1, n + 1):
+            p.wait_io(k * period_s, [])
+            p.lateness_s.append(p.clock() - p.target(k * period_s))
+    return lateness_stats(p.lateness_s) | {"priority": got, "period_ms": period_s * 1e3}
+
+
+if __name__ == "__main__":   # python -m hil.pacing SECONDS: print the host's wakeup baseline as JSON
+    import json
+    import sys
+
+    print(json.dumps(wakeup_baseline(float(sys.argv[1]) if len(sys.argv) > 1 else 2.0)))
