@@ -239,7 +239,7 @@ class Controller:
 
         # --- tilt and the height MIXER (slant readings to the earth frame) ---
         cc = asr(cos_q30(self.meas[0]) * cos_q30(self.meas[1]), 30)
-        src = mixer(ir_ok, self.sonar_mm, sonar_ok, p[27])
+        src = mixer(ir_ok, self.sonar_mm, sonar_ok, p[38], p[27], self.z_src)
         z_new = 0
         if src != SRC_NONE:
             z_new = (self.ir_age == 0) if src == SRC_IR else (self.sonar_age == 0)
@@ -269,6 +269,7 @@ class Controller:
                 for st in self.pid:
                     st.reset()
                 self.ref_yaw = self.meas[2]
+                self.ref_z = self.meas[3] if src != SRC_NONE else 0   # then rate-limited to the stick
         elif mode in (FLY, DESCENT):
             if imu_silent:
                 mode = RAMPDOWN
@@ -281,6 +282,7 @@ class Controller:
         self.mode = mode
 
         # --- references (RC sticks, or the descent) ---
+        ref_z_old = self.ref_z
         if mode == DESCENT:
             ref_roll = ref_pitch = ref_yawrate = 0
             self.ref_z = max(self.ref_z - div_trunc(p[33] * 65536, 1000 * K.DT_HZ), 0)
@@ -289,7 +291,12 @@ class Controller:
             ref_pitch = sat(div_trunc((self.rc[1] - RC_MID_US) * p[23], 500), -p[23], p[23])
             ref_yawrate = sat(div_trunc((self.rc[3] - RC_MID_US) * p[24], 500), -p[24], p[24])
             if mode == FLY:
-                self.ref_z = sat(div_trunc((self.rc[2] - 1000) * p[25], 1000), 0, p[25])
+                # the throttle sets the target; the reference moves to it at most Z_RATE_MAX
+                target = sat(div_trunc((self.rc[2] - 1000) * p[25], 1000), 0, p[25])
+                step = div_trunc(p[39] * 65536, 1000 * K.DT_HZ)
+                self.ref_z = sat(target, ref_z_old - step, ref_z_old + step)
+        # the height reference's own rate (m/s Q16), for the D term (as the yaw rate for yaw)
+        ref_zrate = sat32((self.ref_z - ref_z_old) * K.DT_HZ) if mode in (FLY, DESCENT) else 0
         if mode in (FLY, DESCENT):
             # the yaw-rate reference integrated into the yaw reference: deg/s Q16 -> deg Q20 per cycle
             self.ref_yaw = folder(self.ref_yaw + div_trunc(ref_yawrate * 16, K.DT_HZ))
@@ -310,7 +317,8 @@ class Controller:
                          ref_yawrate)
         new_z = z_new and not switched and active
         e_z = sat32(self.ref_z - self.meas[3])
-        a_z = pid_step(pz, e_z, d_z, ncyc_z, new_z, 16, p[13], p[14], p[15], p[16], p[19], p[22])
+        a_z = pid_step(pz, e_z, d_z, ncyc_z, new_z, 16, p[13], p[14], p[15], p[16], p[19], p[22],
+                       ref_zrate)
 
         # --- U1..U4: thesis ch. 4.2 block diagrams (x Ixx, Iyy, Izz; m (g + a) / (c_phi c_theta)) ---
         u2 = sat32(asr(K.IXX_Q32 * a_roll, 24))

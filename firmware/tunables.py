@@ -42,8 +42,8 @@ def _t(id_: int, name: str, unit: str, q: int, lo: float, hi: float, default: fl
 
 
 # Default gains: pole placement on a / (s (s + a)) e^{-sT} / s with a = 22.5 1/s (eq. 3.50) and
-# T = 12 ms pipeline + 5 ms zero-order hold; crossover 5 rad/s for attitude, 3 rad/s for height
-# (whose sensors add ~30 ms); see docs/controller.md. Phase margins 48 and 50 degrees.
+# T = 12 ms pipeline + 5 ms zero-order hold; crossover 5 rad/s for attitude, 1.7 rad/s for height
+# (whose SONAR adds ~100 ms); see docs/controller.md. Phase margins 48 and 49 degrees.
 TUNABLES: tuple[Tunable, ...] = (
     _t(1, "KP_ROLL", "s^-2", 16, 0, 200, 8.1, "roll proportional gain"),
     _t(2, "KI_ROLL", "s^-3", 16, 0, 200, 4.0, "roll integral gain"),
@@ -57,13 +57,13 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(10, "KI_YAW", "s^-3", 16, 0, 200, 4.0, "yaw integral gain"),
     _t(11, "KD_YAW", "s^-1", 16, 0, 50, 4.9, "yaw derivative gain (on the measured yaw, sign-coherent)"),
     _t(12, "TF_YAW", "ms", 0, 0, 1000, 20, "yaw derivative filter time constant"),
-    _t(13, "KP_Z", "s^-2", 16, 0, 200, 2.9, "height proportional gain"),
-    _t(14, "KI_Z", "s^-3", 16, 0, 200, 0.87, "height integral gain"),
-    _t(15, "KD_Z", "s^-1", 16, 0, 50, 2.9, "height derivative gain (on the estimated height)"),
-    _t(16, "TF_Z", "ms", 0, 0, 1000, 30, "height derivative filter time constant"),
+    _t(13, "KP_Z", "s^-2", 16, 0, 200, 1.0, "height proportional gain"),
+    _t(14, "KI_Z", "s^-3", 16, 0, 200, 0.15, "height integral gain"),
+    _t(15, "KD_Z", "s^-1", 16, 0, 50, 1.6, "height derivative gain (on the estimated height)"),
+    _t(16, "TF_Z", "ms", 0, 0, 1000, 50, "height derivative filter time constant"),
     _t(17, "ILIM_ATT", "deg s", 20, 0, 100, 10.0, "roll/pitch integrator clamp |integral of error|"),
     _t(18, "ILIM_YAW", "deg s", 20, 0, 100, 20.0, "yaw integrator clamp"),
-    _t(19, "ILIM_Z", "m s", 16, 0, 10, 0.5, "height integrator clamp"),
+    _t(19, "ILIM_Z", "m s", 16, 0, 10, 6.0, "height integrator clamp (KI_Z x 6 m s: 0.9 m/s^2, 9 % of g)"),
     _t(20, "ALIM_ATT", "deg s^-2", 16, 0, 20000, 1500, "roll/pitch output clamp (angular acceleration)"),
     _t(21, "ALIM_YAW", "deg s^-2", 16, 0, 20000, 200, "yaw output clamp (angular acceleration)"),
     _t(22, "ALIM_Z", "m s^-2", 16, 0, 9.8, 4.0, "height output clamp (vertical acceleration beyond g)"),
@@ -82,6 +82,8 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(35, "OC_CODE_MAX", "code", 0, 0, 255, 100, "over-current: a motor with its alarm raised is limited to this code"),
     _t(36, "ARM_THR_MAX", "us", 0, 1000, 1500, 1100, "arming needs the throttle pulse at or below this"),
     _t(37, "PWM_DITHER", "-", 0, 0, 1, 1, "1: carry the PWM code's rounding remainder to the next cycle"),
+    _t(38, "Z_IR_MIN", "mm", 0, 100, 800, 200, "MIXER: slant range below which the SONAR is trusted over the IR"),
+    _t(39, "Z_RATE_MAX", "mm s^-1", 0, 10, 5000, 500, "the height reference follows the throttle at most this fast"),
 )
 
 BY_ID: dict[int, Tunable] = {t.id: t for t in TUNABLES}

@@ -96,12 +96,14 @@ static int64_t qc_cos_q30(int32_t angle_q20)
     return c0 + qc_asr64((c1 - c0) * frac, 20);
 }
 
-static int32_t qc_mixer(int ir_ok, int32_t sonar_mm, int sonar_ok, int32_t z_cross_mm)
+static int32_t qc_mixer(int ir_ok, int32_t sonar_mm, int sonar_ok, int32_t z_ir_min_mm, int32_t z_cross_mm,
+                        int32_t prev_src)
 {
     if (ir_ok && sonar_ok) {
-        if (sonar_mm < QC_IR_MIN_MM || sonar_mm > z_cross_mm)
-            return SRC_SONAR;
-        return SRC_IR;
+        int32_t margin = prev_src == SRC_IR ? 0 : QC_MIXER_HYST_MM;
+        if (z_ir_min_mm + margin <= sonar_mm && sonar_mm <= z_cross_mm - margin)
+            return SRC_IR;
+        return SRC_SONAR;
     }
     if (sonar_ok)
         return SRC_SONAR;
@@ -205,7 +207,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     int imu_new, first_imu, imu_silent, sonar_ok, ir_ok, rc_valid, rc_lost, switched, switch_on;
     int active, new_att, new_z, all_zero;
     int64_t cc, ccf, ref_roll, ref_pitch, ref_yawrate;
-    int32_t d_roll, d_pitch, d_yaw, e_roll, e_pitch, e_yaw, e_z;
+    int32_t d_roll, d_pitch, d_yaw, e_roll, e_pitch, e_yaw, e_z, ref_z_old, ref_zrate;
     int32_t a_roll, a_pitch, a_yaw, a_z, u1, u2, u3, u4, flags, codes[4];
     qc_pid_t *pr = &s->pid[0], *pp = &s->pid[1], *py = &s->pid[2], *pz = &s->pid[3];
 
@@ -284,7 +286,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
 
     /* tilt and the height MIXER */
     cc = qc_asr64(qc_cos_q30(s->meas[0]) * qc_cos_q30(s->meas[1]), 30);
-    src = qc_mixer(ir_ok, s->sonar_mm, sonar_ok, p[QC_P_Z_CROSS]);
+    src = qc_mixer(ir_ok, s->sonar_mm, sonar_ok, p[QC_P_Z_IR_MIN], p[QC_P_Z_CROSS], s->z_src);
     z_new = 0;
     if (src != SRC_NONE) {
         int32_t slant = src == SRC_IR ? s->ir_mm : s->sonar_mm;
@@ -314,6 +316,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
             for (k = 0; k < 4; k++)
                 qc_pid_reset(&s->pid[k]);
             s->ref_yaw = s->meas[2];
+            s->ref_z = src != SRC_NONE ? s->meas[3] : 0; /* then rate-limited to the stick */
         }
     } else if (mode == QC_MODE_FLY || mode == QC_MODE_DESCENT) {
         if (imu_silent)
@@ -328,6 +331,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     s->mode = mode;
 
     /* references */
+    ref_z_old = s->ref_z;
     if (mode == QC_MODE_DESCENT) {
         ref_roll = ref_pitch = ref_yawrate = 0;
         s->ref_z = (int32_t)qc_max((int64_t)s->ref_z - ((int64_t)p[QC_P_DESCENT_RATE] * 65536) / (1000 * QC_DT_HZ), 0);
@@ -338,10 +342,14 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
                            -(int64_t)p[QC_P_REF_ATT_MAX], p[QC_P_REF_ATT_MAX]);
         ref_yawrate = qc_sat(((int64_t)(s->rc[3] - QC_RC_MID_US) * p[QC_P_REF_YAWR_MAX]) / 500,
                              -(int64_t)p[QC_P_REF_YAWR_MAX], p[QC_P_REF_YAWR_MAX]);
-        if (mode == QC_MODE_FLY)
-            s->ref_z = (int32_t)qc_sat(((int64_t)(s->rc[2] - 1000) * p[QC_P_REF_Z_MAX]) / 1000, 0,
-                                       p[QC_P_REF_Z_MAX]);
+        if (mode == QC_MODE_FLY) {
+            /* the throttle sets the target; the reference moves to it at most Z_RATE_MAX */
+            int64_t target = qc_sat(((int64_t)(s->rc[2] - 1000) * p[QC_P_REF_Z_MAX]) / 1000, 0, p[QC_P_REF_Z_MAX]);
+            int64_t step = ((int64_t)p[QC_P_Z_RATE_MAX] * 65536) / (1000 * QC_DT_HZ);
+            s->ref_z = (int32_t)qc_sat(target, (int64_t)ref_z_old - step, (int64_t)ref_z_old + step);
+        }
     }
+    ref_zrate = (mode == QC_MODE_FLY || mode == QC_MODE_DESCENT) ? qc_sat32(((int64_t)s->ref_z - ref_z_old) * QC_DT_HZ) : 0;
     if (mode == QC_MODE_FLY || mode == QC_MODE_DESCENT)
         s->ref_yaw = (int32_t)qc_folder((int64_t)s->ref_yaw + (ref_yawrate * 16) / QC_DT_HZ);
 
@@ -364,7 +372,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     new_z = z_new && !switched && active;
     e_z = qc_sat32((int64_t)s->ref_z - s->meas[3]);
     a_z = qc_pid(pz, e_z, d_z, ncyc_z, new_z, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z],
-                 p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z], 0);
+                 p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z], ref_zrate);
 
     /* U1..U4 */
     u2 = qc_sat32(qc_asr64((int64_t)QC_IXX_Q32 * a_roll, 24));

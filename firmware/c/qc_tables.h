@@ -25,6 +25,7 @@
 #define QC_SONAR_MIN_CM 3
 #define QC_SONAR_MAX_CM 600
 #define QC_N_IR 34
+#define QC_MIXER_HYST_MM 20
 
 static const int32_t QC_IR_CODE[34] = {
     501, 465, 435, 406, 381, 359, 340, 324, 311, 296, 282, 233,
@@ -79,7 +80,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_RESID0 5500
 
 /* tunables: raw int32, index = PC-link id (0 unused) */
-#define QC_N_PARAMS 38
+#define QC_N_PARAMS 40
 #define QC_P_KP_ROLL 1  /* s^-2, Q16: roll proportional gain */
 #define QC_P_KI_ROLL 2  /* s^-3, Q16: roll integral gain */
 #define QC_P_KD_ROLL 3  /* s^-1, Q16: roll derivative gain (on the measured roll) */
@@ -98,7 +99,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_TF_Z 16  /* ms, Q0: height derivative filter time constant */
 #define QC_P_ILIM_ATT 17  /* deg s, Q20: roll/pitch integrator clamp |integral of error| */
 #define QC_P_ILIM_YAW 18  /* deg s, Q20: yaw integrator clamp */
-#define QC_P_ILIM_Z 19  /* m s, Q16: height integrator clamp */
+#define QC_P_ILIM_Z 19  /* m s, Q16: height integrator clamp (KI_Z x 6 m s: 0.9 m/s^2, 9 % of g) */
 #define QC_P_ALIM_ATT 20  /* deg s^-2, Q16: roll/pitch output clamp (angular acceleration) */
 #define QC_P_ALIM_YAW 21  /* deg s^-2, Q16: yaw output clamp (angular acceleration) */
 #define QC_P_ALIM_Z 22  /* m s^-2, Q16: height output clamp (vertical acceleration beyond g) */
@@ -117,31 +118,33 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_OC_CODE_MAX 35  /* code, Q0: over-current: a motor with its alarm raised is limited to this code */
 #define QC_P_ARM_THR_MAX 36  /* us, Q0: arming needs the throttle pulse at or below this */
 #define QC_P_PWM_DITHER 37  /* -, Q0: 1: carry the PWM code's rounding remainder to the next cycle */
-static const int32_t QC_P_DEFAULT[38] = {
+#define QC_P_Z_IR_MIN 38  /* mm, Q0: MIXER: slant range below which the SONAR is trusted over the IR */
+#define QC_P_Z_RATE_MAX 39  /* mm s^-1, Q0: the height reference follows the throttle at most this fast */
+static const int32_t QC_P_DEFAULT[40] = {
     0, 530842, 262144, 321126, 20, 530842, 262144, 321126,
-    20, 530842, 262144, 321126, 20, 190054, 57016, 190054,
-    30, 10485760, 20971520, 32768, 98304000, 13107200, 262144, 20971520,
+    20, 530842, 262144, 321126, 20, 65536, 9830, 104858,
+    50, 10485760, 20971520, 393216, 98304000, 13107200, 262144, 20971520,
     5898240, 65536, 536870912, 600, 10, 15, 3, 2,
-    10, 200, 30, 100, 1100, 1,
+    10, 200, 30, 100, 1100, 1, 200, 500,
 };
-static const int32_t QC_P_MIN[38] = {
+static const int32_t QC_P_MIN[40] = {
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 107374182, 100, 1, 1, 1, 1,
-    1, 10, 0, 0, 1000, 0,
+    1, 10, 0, 0, 1000, 0, 100, 10,
 };
-static const int32_t QC_P_MAX[38] = {
+static const int32_t QC_P_MAX[40] = {
     0, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 104857600, 104857600, 655360, 1310720000, 1310720000, 642253, 62914560,
     47185920, 393216, 1073741824, 800, 255, 255, 100, 255,
-    255, 2000, 500, 255, 1500, 1,
+    255, 2000, 500, 255, 1500, 1, 800, 5000,
 };
-static const uint8_t QC_P_KNOWN[38] = {
+static const uint8_t QC_P_KNOWN[40] = {
     0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
     1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
-    1, 1, 1, 1, 1, 1,
+    1, 1, 1, 1, 1, 1, 1, 1,
 };
 
 /* the flat input and output records (order of the vectors CSV) */

@@ -14,6 +14,7 @@ from pathlib import Path
 from firmware import controller as C
 from firmware import tunables
 from firmware.control import consts as K
+from firmware.control.height import MIXER_HYST_MM
 
 HEADER = Path(__file__).resolve().parent.parent / "c" / "qc_tables.h"
 
@@ -37,6 +38,7 @@ def render() -> str:
     for name in _CONSTS:
         L.append(f"#define QC_{name} {getattr(K, name)}")
     L.append(f"#define QC_N_IR {len(K.IR_TABLE)}")
+    L.append(f"#define QC_MIXER_HYST_MM {MIXER_HYST_MM}")
     L.append("")
     L += _array("int32_t", "QC_IR_CODE", [c for c, _ in K.IR_TABLE], 12)
     L += _array("int32_t", "QC_IR_MM", [m for _, m in K.IR_TABLE], 12)

@@ -9,8 +9,10 @@ and a pure delay:
     L(s) = C(s) * a / (s + a) * exp(-s T) / s^2,   C(s) = KP + KI / s + KD s / (1 + s Tf)
 
 a = -A_P = 22.5 1/s (the linearised motor, eq. 3.50); T = 12 ms (IMU frame start to new PWM,
-thesis ch. 9.3) + 5 ms (half the 10 ms sample-and-hold). The height loop adds ~30 ms for its
-sensors (IR every ~40 ms, SONAR every ~70 ms: a sample is on average half a period old). The
+thesis ch. 9.3) + 5 ms (half the 10 ms sample-and-hold). The height loop adds ~100 ms for the
+SONAR it flies on near the ground: an echo describes the instant of its ping, ~70 ms before
+the reading arrives (the SRF08 needs 65 ms to range, read every 7th cycle), and a reading is
+then used for ~70 ms, on average half of that. The
 derivative on the measurement changes the response to the reference, not the loop gain, so the
 margins are those of C(s) as written.
 """
@@ -25,7 +27,7 @@ from firmware import tunables
 
 MOTOR_POLE = 22.45          # -A_P, 1/s (eq. 3.50 with the thesis parameter set)
 DELAY_S = 0.012 + 0.005     # pipeline + half a sample
-HEIGHT_SENSOR_DELAY_S = 0.030
+HEIGHT_SENSOR_DELAY_S = 0.100
 
 
 def margins(kp: float, ki: float, kd: float, tf_s: float, delay_s: float = DELAY_S,

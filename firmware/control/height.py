@@ -9,22 +9,26 @@
 - Tilt: both are slant distances along the body's down axis; the earth-frame height is
   slant * cos(phi) cos(theta) (ch. 7.2), the cosines from a 1-degree Q30 table interpolated
   linearly; beyond 90 degrees of tilt the factor is 0 (and the thrust compensation is floored).
-- MIXER: which sensor to trust where. With both fresh: SONAR when it reads below 10 cm (the IR
-  is folded back there) or beyond Z_CROSS; otherwise the IR (finer, faster). With one fresh:
-  that one. With none: the last estimate is held and the HEIGHT_LOST flag raised.
+- MIXER: which sensor to trust where. With both fresh, the IR (finer, faster) only while the
+  SONAR reads inside [Z_IR_MIN, Z_CROSS], the SONAR otherwise: below Z_IR_MIN (200 mm) the IR
+  is near its fold-back peak (10 cm), where a reading has two heights, and a SONAR with a few
+  cm of noise cannot say which side of 10 cm it is on; beyond Z_CROSS the IR is coarse. Switching
+  from the SONAR to the IR needs the SONAR MIXER_HYST_MM inside that window (hysteresis, so
+  that noise does not toggle the source). With one fresh: that one. With none: the last
+  estimate is held and the HEIGHT_LOST flag raised.
 """
 
 from __future__ import annotations
 
 from firmware.fixed import asr, div_trunc
-from firmware.control.consts import (COS_Q30, IR_MIN_MM, IR_TABLE, SONAR_MAX_CM,
-                                     SONAR_MIN_CM)
+from firmware.control.consts import COS_Q30, IR_TABLE, SONAR_MAX_CM, SONAR_MIN_CM
 
 _IR_CODES = tuple(c for c, _ in IR_TABLE)
 _IR_MM = tuple(mm for _, mm in IR_TABLE)
 _IR_FAR_CODE = _IR_CODES[-1]
 
 SRC_NONE, SRC_IR, SRC_SONAR = 0, 1, 2
+MIXER_HYST_MM = 20
 
 
 def ir_code_to_mm(code: int) -> int:
@@ -61,12 +65,15 @@ def cos_q30(angle_q20: int) -> int:
     return c0 + asr((c1 - c0) * frac, 20)
 
 
-def mixer(ir_ok: int, sonar_mm: int, sonar_ok: int, z_cross_mm: int) -> int:
-    """Which source the height comes from this cycle (SRC_*), from the fresh slant readings."""
+def mixer(ir_ok: int, sonar_mm: int, sonar_ok: int, z_ir_min_mm: int, z_cross_mm: int,
+          prev_src: int) -> int:
+    """Which source the height comes from this cycle (SRC_*), from the fresh slant readings and
+    the previous cycle's source."""
     if ir_ok and sonar_ok:
-        if sonar_mm < IR_MIN_MM or sonar_mm > z_cross_mm:
-            return SRC_SONAR
-        return SRC_IR
+        margin = 0 if prev_src == SRC_IR else MIXER_HYST_MM
+        if z_ir_min_mm + margin <= sonar_mm <= z_cross_mm - margin:
+            return SRC_IR
+        return SRC_SONAR
     if sonar_ok:
         return SRC_SONAR
     if ir_ok:

@@ -117,10 +117,12 @@ def test_rc_loss_gives_a_controlled_descent_to_the_ground():
     first = modes.index(DESCENT)
     # RC frames come every 2 cycles; lost means > 10 cycles (100 ms) without one
     assert 1.09 <= log[first][0] <= 1.13
-    z = [r[4] for r in log[first:]]
+    descent = [r for r in log[first:] if r[5].mode == DESCENT]
+    z = [r[4] for r in descent]
     vz = np.diff(z) * 100
-    assert vz.min() > -0.6            # no free fall: at most 0.6 m/s down
-    assert z[-1] < 0.05               # reached the ground
+    assert vz.min() > -0.4            # no free fall: at most 0.4 m/s down (DESCENT_RATE 0.2)
+    assert abs(np.mean(vz[50:-20]) + 0.2) < 0.05      # the descent follows 200 mm/s
+    assert log[-1][4] < 0.05          # reached the ground, motors off
     assert log[-1][5].codes == (0, 0, 0, 0)
 
 

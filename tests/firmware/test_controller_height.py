@@ -14,13 +14,27 @@ def step(sonar_cm: int, ir_code: int, **kw):
     return c.step(ControllerInputs(**base))
 
 
-def test_ir_is_used_in_its_range_and_sonar_beyond_the_crossover():
-    assert mixer(1, 300, 1, 600) == SRC_IR
-    assert mixer(1, 601, 1, 600) == SRC_SONAR
+def test_ir_is_used_between_z_ir_min_and_z_cross_and_sonar_outside():
+    # mixer(ir_ok, sonar_mm, sonar_ok, Z_IR_MIN, Z_CROSS, previous source)
+    assert mixer(1, 300, 1, 200, 600, SRC_IR) == SRC_IR
+    assert mixer(1, 601, 1, 200, 600, SRC_IR) == SRC_SONAR
+    assert mixer(1, 199, 1, 200, 600, SRC_IR) == SRC_SONAR
     out = step(30, 199)                       # both read 30 cm
     assert out.z_src == SRC_IR and out.z_q16 == 300 * 65536 // 1000
     out = step(70, 98)                        # 70 cm: beyond Z_CROSS 600 mm
     assert out.z_src == SRC_SONAR and out.z_q16 == 700 * 65536 // 1000
+    out = step(15, 381)                       # 15 cm: below Z_IR_MIN, near the IR's fold-back
+    assert out.z_src == SRC_SONAR and out.z_q16 == 150 * 65536 // 1000
+
+
+def test_the_switch_from_sonar_to_ir_has_hysteresis():
+    # from the SONAR, the IR is taken only 20 mm inside the window; from the IR it is kept to the edge
+    assert mixer(1, 210, 1, 200, 600, SRC_SONAR) == SRC_SONAR
+    assert mixer(1, 220, 1, 200, 600, SRC_SONAR) == SRC_IR
+    assert mixer(1, 200, 1, 200, 600, SRC_IR) == SRC_IR
+    assert mixer(1, 590, 1, 200, 600, SRC_SONAR) == SRC_SONAR
+    assert mixer(0, 300, 1, 200, 600, SRC_IR) == SRC_SONAR     # the IR lost: the SONAR alone
+    assert mixer(1, 50, 0, 200, 600, SRC_SONAR) == SRC_IR      # the SONAR lost: the IR alone
 
 
 def test_below_10cm_the_folded_back_ir_is_ignored_for_the_sonar():
