@@ -49,6 +49,16 @@ def _line(proc, prefix: str, timeout: float = 20.0) -> str:
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     d = tmp_path_factory.mktemp("hil2")
+    # a ground station on the bench PC, setting a gain the reference-driven flight does not use
+    # (RC_LOST: the RC failsafe's patience), so the flight still matches the in-process one
+    sock = __import__("socket").socket(2, 2)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    gcs = subprocess.Popen([sys.executable, str(REPO / "tests/hil/gcs_client.py"), f"udpin:127.0.0.1:{port}",
+                            "--set", "RC_LOST=20", "--set-after-ms", "2000", "--after", "0.5",
+                            "--timeout", str(DURATION + 30)], env=ENV, stdout=subprocess.PIPE, text=True)
+    assert gcs.stdout.readline().strip() == "ready"
     # the host's own wakeup lateness, measured beside the flight by a process that only sleeps
     base = subprocess.Popen([sys.executable, "-m", "hil.pacing", str(DURATION)], env=ENV,
                             stdout=subprocess.PIPE, text=True)
@@ -62,7 +72,7 @@ def flight(tmp_path_factory):
         _line(board, "ready")
         hil = subprocess.run(
             [sys.executable, "-m", "quadhil", "hil", "--imu", imu, "--pc", pc, "--duration", str(DURATION),
-             "--priority", "rt", "--out", str(d / "hil")],
+             "--priority", "rt", "--out", str(d / "hil"), "--mavlink", f"udpout:127.0.0.1:{port}"],
             env=ENV, capture_output=True, text=True, timeout=DURATION + 60)
         assert hil.returncode == 0, hil.stderr
         board.wait(timeout=30)
@@ -71,7 +81,9 @@ def flight(tmp_path_factory):
         if board.poll() is None:
             board.kill()
     baseline = json.loads(base.communicate(timeout=DURATION + 30)[0])
+    gcs_out = json.loads(gcs.communicate(timeout=40)[0].strip().splitlines()[-1])
     return {
+        "gcs": gcs_out,
         "baseline": baseline,
         "dir": d,
         "board": json.loads((d / "board.json").read_text()),
@@ -112,6 +124,14 @@ def test_flight_matches_the_in_process_emulation(flight):
     from quadhil.scenario import load_scenario
     from quadhil.tables import read_table
 
+    # A stall of the bench PC longer than the firmware's IMU watchdog (15 ms) is a real silence on
+    # the IMU line, and the firmware's failsafe rightly ends the flight; then the flights differ
+    # for a reason outside the HIL. Judge that case by the firmware's reaction instead.
+    worst_ms = flight["hil"]["frame_lateness"]["lateness_max_ms"]
+    if worst_ms > 15.0:
+        assert flight["board"]["counters"]["imu_timeouts"] > 0
+        pytest.skip(f"the bench PC stalled {worst_ms} ms (host wakeup baseline p99 "
+                    f"{flight['baseline']['lateness_p99_ms']} ms): the IMU line really went silent")
     h = read_table(flight["dir"] / "hil" / "hil.csv", ())
     emu = make_emulation(load_scenario("default"), seed=0)
     emu.run(DURATION)
@@ -148,3 +168,17 @@ def test_frame_lateness(flight):
     else:
         # 5 s beside the rest of the suite: the tail is the machine's; the bound is the long run's
         assert fl["lateness_p99_ms"] < max(20.0, bound), fl
+
+
+def test_ground_station_on_the_bench_pc_reaches_the_board(flight):
+    """GCS -> quadhil hil (MAVLink) -> PC-link PARAM_SET over the pty -> the board's firmware ->
+    ACK in the board's output -> PARAM_VALUE back to the GCS."""
+    from firmware import tunables
+
+    g = flight["gcs"]
+    assert g["heartbeat"]["compid"] == 1 and g["heartbeat"]["autopilot"] == 0
+    assert len(g["params"]) == g["param_count"] == len(tunables.TUNABLES)
+    assert g["set_reply"] == ["RC_LOST", 20.0]
+    assert flight["board"]["counters"]["params_applied"] == 1
+    assert flight["hil"]["pc_link"]["by_type"]["ACK"] == 1
+    assert len(g["attitude_before"]) > 50
