@@ -3,7 +3,9 @@
 Reports, measured in this one run:
 - pty throughput read in chunks (read(in_waiting)) against byte by byte, and their ratio;
 - capture writer throughput (durable = one os.write per record, and buffered) and the reader's;
-- pacer lateness at 100 Hz deadlines for 2 s (p50, p99, max).
+- pacer lateness at 100 Hz deadlines for 2 s (p50, p99, max);
+- the host's wakeup baseline: a process that only sleeps to 2 kHz deadlines (SCHED_FIFO when
+  allowed) for 2 s, the floor under the HIL loops' lateness (CPU steal shows here).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hil.capture import CLOCK_HOST_NS, CLOCK_MCLK, CaptureWriter, read_capture  # noqa: E402
 from hil.links import open_link  # noqa: E402
-from hil.pacing import Pacer  # noqa: E402
+from hil.pacing import Pacer, wakeup_baseline  # noqa: E402
 
 
 def pty_rate(chunked: bool, nbytes: int) -> float:
@@ -77,6 +79,9 @@ def main() -> None:
     s = p.stats()
     print(f"pacer 100 Hz x 200: lateness p50 {s['lateness_p50_ms']:.3f} ms, p99 {s['lateness_p99_ms']:.3f} ms, "
           f"max {s['lateness_max_ms']:.3f} ms, slips {s['slips']}")
+    b = wakeup_baseline(2.0)
+    print(f"host wakeup baseline ({b['priority']}, {b['period_ms']} ms deadlines): p50 {b['lateness_p50_ms']:.3f} ms, "
+          f"p99 {b['lateness_p99_ms']:.3f} ms, max {b['lateness_max_ms']:.3f} ms")
 
 
 if __name__ == "__main__":
