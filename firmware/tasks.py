@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from firmware import pins
 from firmware.controller import ST_ERROR, ST_NEW, ST_NONE, Controller, ControllerInputs
 from firmware.mcu.adc import FULL_SCALE
+from firmware.mcu.tim import pwm_write_group
 
 PREAMBLE, BID, MID_MTDATA = 0xFA, 0xFF, 0x32
 MAX_LEN = 32                     # the longest message this firmware accepts (MTData is 12, DeviceID 4)
@@ -124,6 +125,7 @@ class FlightFirmware:
                        tb.cycles_ms(c.pc_budget_ms))
         self.wdg_window = tb.cycles_ms(c.imu_watchdog_ms)
         self.trace = board.trace
+        self._motor_tims = [board.tim[name] for name in pins.MOTOR_TIMERS]
         # counters (summary_counters)
         self.overruns = [0, 0, 0, 0]
         self.missed_frames = 0
@@ -590,9 +592,7 @@ class FlightFirmware:
         codes = rec.codes
         packed = codes[0] | codes[1] << 8 | codes[2] << 16 | codes[3] << 24
         self.trace.add(t, "pwm_write", rec.k, packed)
-        t_apply = t
-        for name, code in zip(pins.MOTOR_TIMERS, codes):
-            t_apply = self.b.tim[name].pwm_write(t, code)
+        t_apply = pwm_write_group(self._motor_tims, codes, t)
         rec.t_pwm_applied = t_apply
         self.trace.add(t_apply, "pwm_applied", rec.k, packed)
         if self.on_pwm is not None:

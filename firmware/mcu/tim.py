@@ -132,6 +132,7 @@ class Tim:
         self.applied_code = ocar
         self.sink.set_duty(t, ocar)
 
+
     def duty(self) -> float:
         return min(self.regs.values["OCAR"], self.regs.values["OCBR"] + 1) / (self.regs.values["OCBR"] + 1)
 
@@ -179,3 +180,34 @@ class Tim:
 
     def clear_flags(self, mask: int) -> None:
         self.regs.values["SR"] &= ~mask & 0xFFFF
+
+
+def pwm_write_group(timers: list[Tim], values, t: int) -> int:
+    """Write the OCAR of several PWM timers at t (the four motors): as Tim.pwm_write each, with
+    one scheduler event for the group when they share their period grid (the same start and
+    period: the motor timers are set up together). Returns the instant the values take effect."""
+    t0 = timers[0].t_start
+    p = timers[0].period_cycles
+    if any(tm.t_start != t0 or tm.period_cycles != p for tm in timers):
+        t_apply = t
+        for tm, v in zip(timers, values):
+            t_apply = tm.pwm_write(t, v)
+        return t_apply
+    for tm, v in zip(timers, values):
+        if not 0 <= v <= 0xFFFF:
+            raise ValueError(f"{tm.name}.OCAR: {v} does not fit 16 bits")
+        tm.regs.values["OCAR"] = v
+    t_apply = t0 - (-(t - t0) // p) * p
+    with_sink = [(tm, v) for tm, v in zip(timers, values) if tm.sink is not None]
+    for tm, v in zip(timers, values):
+        if tm.sink is None:
+            tm.applied_code = v
+    if with_sink:
+        timers[0].sched.at(t_apply, _apply_group, with_sink)
+    return t_apply
+
+
+def _apply_group(t: int, items) -> None:
+    for tm, v in items:
+        tm.applied_code = v
+        tm.sink.set_duty(t, v)

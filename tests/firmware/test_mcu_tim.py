@@ -66,3 +66,26 @@ def test_a_silent_rc_pin_sets_the_overflow_flag():
     t.setup_pwm_input(31, Pulses(start=0, period=640000, width=48000, stop=640000))
     s.run_until(640000 + 70_000 * 32)                      # > 65.536 ms without a rising edge
     assert t.regs.read("SR") & SR_TOF
+
+
+def test_a_group_write_applies_like_four_single_writes():
+    from firmware.mcu.tim import pwm_write_group
+
+    got = {}
+
+    class Sink:
+        def __init__(self, i):
+            self.i = i
+
+        def set_duty(self, tt, code):
+            got.setdefault(self.i, []).append((tt, code))
+
+    s = Scheduler()
+    tims = [Tim(f"TIM{n}", s) for n in (6, 7, 8, 9)]
+    for i, tm in enumerate(tims):
+        tm.setup_pwm(7, 254, Sink(i))
+    s.run_until(5000)
+    assert pwm_write_group(tims, (10, 20, 30, 40), 5000) == 6120
+    s.run_until(7000)
+    assert got == {0: [(6120, 10)], 1: [(6120, 20)], 2: [(6120, 30)], 3: [(6120, 40)]}
+    assert [tm.regs.read("OCAR") for tm in tims] == [10, 20, 30, 40]
