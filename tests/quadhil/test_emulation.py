@@ -144,3 +144,13 @@ def test_every_telemetry_field_is_available_per_row(flight):
     assert np.array_equal(tel["code1"], [r.out_code_1 for r in rows])
     late = tel["u1_q16"][-100:] / 65536.0
     assert np.all(np.abs(late - 9.81) < 2.0)          # U1 ~ m g in hover (N)
+
+
+def test_wind_pushes_along_the_earth_axis_it_is_given():
+    calm = Emulation(references=hover_refs, seed=3, initial="hover", initial_height_m=0.5)
+    windy = Emulation(references=hover_refs, seed=3, initial="hover", initial_height_m=0.5,
+                      wind=lambda t: (0.0, 0.3, 0.0))          # 0.3 N towards +y (left)
+    rc, rw = calm.run(3.0), windy.run(3.0)
+    dy = rw[-1].y_m - rc[-1].y_m
+    dx = rw[-1].x_m - rc[-1].x_m
+    assert dy > 0.05 and abs(dx) < dy / 3
