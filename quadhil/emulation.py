@@ -49,7 +49,7 @@ class LazyPlant:
     """The plant as a bus.TruthSource: advanced on demand, voltages piecewise constant."""
 
     __slots__ = ("step", "s", "t_c", "dt", "hz", "v", "vdd", "changes", "ahead", "history",
-                 "wind", "disturbance", "steps", "_sched", "motor", "_last")
+                 "wind", "disturbance", "steps", "_sched", "motor", "_last", "_recent")
 
     def __init__(self, stepper, state, dt_cycles: int, mclk_hz: int, vdd: float, sched,
                  wind=None, disturbance=None, motor=None) -> None:
@@ -70,6 +70,7 @@ class LazyPlant:
         self._sched = sched
         self.motor = motor        # (am, (d_k / J_TP) x 4, bm, deadzone_v) of eq. 3.47, for interpolation
         self._last: VehicleTruth | None = None   # several devices sample the same instant (4 boards at a PWM update)
+        self._recent: dict[int, VehicleTruth] = {}   # instants asked lately (the flight rows reuse the IMU's)
 
     def set_volts(self, t: int, volts: tuple) -> None:
         """From t on (t >= now) the motors see `volts`."""
@@ -141,9 +142,16 @@ class LazyPlant:
         last = self._last
         if last is not None and last.t == t:
             return last      # the state at an instant does not change once asked (changes apply at >= now)
+        v = self._recent.get(t)
+        if v is not None:
+            return v
         s = self.state_at(t)
         v = self._last = VehicleTruth(t, s[0], s[1], s[2], s[6], s[7], s[8], s[9], s[10], s[11],
                                       (s[12], s[13], s[14], s[15]))
+        rec = self._recent
+        if len(rec) > 64:
+            rec.clear()
+        rec[t] = v
         return v
 
 
@@ -380,7 +388,7 @@ class Emulation:
         if r.imu_status == ST_NEW:
             self._last_angles = (r.roll_q20 / 1048576.0, r.pitch_q20 / 1048576.0, r.yaw_q20 / 1048576.0)
         roll, pitch, yaw = self._last_angles
-        s = self.plant.state_at(t_row)
+        tr = self.plant.at(t_row)        # the instant the MTi-G sampled: usually already asked
         codes = self._codes_at(t_row + half)
         ir_m = math.nan
         if r.ir_status == ST_NEW:
@@ -396,9 +404,10 @@ class Emulation:
             height_sonar_m=math.nan, height_ir_m=ir_m,
             code_1=codes[0], code_2=codes[1], code_3=codes[2], code_4=codes[3], vdd_v=self.vdd_v,
             ref_roll_deg=ref_roll, ref_pitch_deg=ref_pitch, ref_yaw_rate_dps=ref_rate, ref_height_m=ref_z,
-            x_m=s[0], y_m=s[1], z_m=s[2], roll_true_deg=s[6] * DEG, pitch_true_deg=s[7] * DEG,
-            yaw_true_deg=s[8] * DEG, omega_1_rad_s=s[12], omega_2_rad_s=s[13], omega_3_rad_s=s[14],
-            omega_4_rad_s=s[15],
+            x_m=tr.x_m, y_m=tr.y_m, z_m=tr.z_m, roll_true_deg=tr.roll_rad * DEG,
+            pitch_true_deg=tr.pitch_rad * DEG, yaw_true_deg=tr.yaw_rad * DEG,
+            omega_1_rad_s=tr.omega_rad_s[0], omega_2_rad_s=tr.omega_rad_s[1],
+            omega_3_rad_s=tr.omega_rad_s[2], omega_4_rad_s=tr.omega_rad_s[3],
             mode=tel[O["mode"]] if tel else 0, flags=tel[O["flags"]] if tel else 0,
             z_est_m=tel[O["z_q16"]] / 65536.0 if tel else 0.0,
             out_code_1=r.codes[0], out_code_2=r.codes[1], out_code_3=r.codes[2], out_code_4=r.codes[3],
