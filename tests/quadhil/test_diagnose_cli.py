@@ -28,7 +28,7 @@ def test_flight_json_names_the_hidden_cause_and_the_gain_is_one_minus_the_error_
     assert main(["diagnose", str(flight_case.path), "--json", str(out), "--report", str(rep)]) == 0
     err = capsys.readouterr().err
     assert "fitting thrust_scale" in err and "done" in err      # progress on stderr
-    doc = json.loads(out.read_text())
+    doc = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     for k in KEYS:
         assert k in doc
     assert doc["family"] == "flight" and doc["cause"] == "thrust_scale"
