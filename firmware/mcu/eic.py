@@ -60,7 +60,7 @@ class Eic:
     """Interrupt arbitration, nesting and latency; books ISR CPU time."""
 
     __slots__ = ("regs", "latency_cycles", "_active", "_busy", "requests", "preemptions",
-                 "max_nesting", "_prio", "free_at", "_en", "_isr_fixed")
+                 "max_nesting", "_prio", "free_at", "_en", "_isr_fixed", "_periodic")
 
     def __init__(self, latency_cycles: int = 40) -> None:
         self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
@@ -71,6 +71,7 @@ class Eic:
         self._en = [False] * 64                 # enabled(channel), cached
         self.free_at = 0                        # every booked ISR has returned by then
         self._isr_fixed = 0                     # CPU cycles of booked ISRs already forgotten (see window_start)
+        self._periodic: list[tuple[int, int, int, int]] = []   # (t_first, spacing, count, cycles) ISR trains
         self.requests = 0
         self.preemptions = 0
         self.max_nesting = 0
@@ -154,6 +155,12 @@ class Eic:
         self._busy.append((start, exit_))
         return entry, exit_
 
+    def account_train(self, t_first: int, spacing: int, count: int, cycles: int) -> None:
+        """`count` ISRs of `cycles` (+ latency) at t_first + k * spacing, accounted as account()
+        does each (the UART TX refill every 8 bytes of a frame), in one entry."""
+        if count > 0:
+            self._periodic.append((t_first, spacing, count, cycles + self.latency_cycles))
+
     def account(self, t: int, cycles: int) -> None:
         """CPU time of a short low-priority ISR booked for thread-time accounting only (the
         UART TX refill), without entering the nesting model: it may lie in the future."""
@@ -171,15 +178,31 @@ class Eic:
                 gone += iv[1] - iv[0]
         self._isr_fixed += gone
         self._busy[:] = keep          # in place: the UART holds a reference
+        trains = []
+        for tr in self._periodic:
+            t1, sp, n, d = tr
+            if t1 + (n - 1) * sp + d <= t0:
+                self._isr_fixed += n * d
+            else:
+                trains.append(tr)
+        self._periodic = trains
 
     @property
     def isr_cycles_total(self) -> int:
         """CPU cycles booked in ISRs so far (latency included; ISRs booked ahead of now counted)."""
-        return self._isr_fixed + sum(e - s for s, e in self._busy)
+        return (self._isr_fixed + sum(e - s for s, e in self._busy)
+                + sum(n * d for _, _, n, d in self._periodic))
 
     def busy_between(self, a: int, b: int) -> int:
         """CPU cycles spent in ISRs (latency included) within [a, b), a >= the last window_start."""
         total = 0
+        for t1, sp, n, d in self._periodic:
+            # ISR k busy over [t1 + k sp, t1 + k sp + d): only those overlapping [a, b) count
+            k0 = max(0, -(-(a - t1 - d + 1) // sp))
+            k1 = min(n - 1, (b - 1 - t1) // sp)
+            for k in range(k0, k1 + 1):
+                s0 = t1 + k * sp
+                total += min(s0 + d, b) - max(s0, a)
         for s, e in self._busy:
             if e <= a or s >= b:
                 continue

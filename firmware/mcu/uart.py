@@ -337,8 +337,9 @@ class Uart:
             for tap in self.chunk_taps:
                 tap(times, self.name, "tx", bytes(data))
         # the TX half-empty ISR refills the FIFO every 8 bytes: CPU time taken from the thread
-        for k in range(7, n - 1, 8):
-            self.eic.account(start + (k + 1) * bc, self.tx_isr_cycles)
+        if n > 8:
+            # at the completion of bytes 8, 16, ... (not the last): one train entry
+            self.eic.account_train(start + 8 * bc, 8 * bc, (n - 1) // 8, self.tx_isr_cycles)
         if dev is not None or taps or trace is not None:
             for k, b in enumerate(data):
                 tb = start + (k + 1) * bc

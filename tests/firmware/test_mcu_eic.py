@@ -51,3 +51,13 @@ def test_priorities_live_in_the_sir_registers():
     e = make()
     assert e.regs.read(f"SIR{IRQ_CHANNELS['UART0']}") & 0xF == 10
     assert e.regs.read("IER1") >> (IRQ_CHANNELS["UART0"] - 32) & 1
+
+
+def test_an_isr_train_is_accounted_like_its_isrs_one_by_one():
+    a, b = make(), make()
+    for k in range(19):
+        a.account(1000 + k * 5120, 120)
+    b.account_train(1000, 5120, 19, 120)
+    for lo, hi in ((0, 10**6), (3000, 9000), (1000, 1001), (1159, 1161), (6120, 6121), (50_000, 96_000)):
+        assert a.busy_between(lo, hi) == b.busy_between(lo, hi), (lo, hi)
+    assert a.isr_cycles_total == b.isr_cycles_total == 19 * (120 + LAT)
