@@ -275,6 +275,10 @@ class BenchHil:
             "speed": self.speed,
             "mtdata_frames_sent": self.frames_sent,
             "frame_lateness": lateness_stats(self.frame_lateness),
+            # frames whose last byte left later than this many ms (5 ms late: the firmware's 15 ms
+            # IMU watchdog can cut the frame; 30 ms: its IMU-silent failsafe can act)
+            "frames_later_than_ms": {str(ms): int(sum(1 for x in self.frame_lateness if x > ms / 1e3))
+                                     for ms in (1, 5, 15, 30)},
             "byte_lateness": lateness_stats(self.byte_lateness),
             "telemetry_frames": self.telemetry,
             "telemetry_cycle_gaps": self.cycle_gaps,

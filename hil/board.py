@@ -264,6 +264,10 @@ class BoardOnSerial:
             "pacing": self.pacer.stats(),
             "output_lateness": lateness_stats(self.out_lateness),
             "host_stalls": self.stalls,
+            "modes_seen": sorted({r.mode for r in self.emu.rows}),
+            # failsafe flags raised while the IMU was still streaming (not its silence after the
+            # far end stopped)
+            "flags_seen": _or(r.flags for r in self.emu.rows if r.t_s <= self._last_imu_s()),
             "host_stall_max_s": round(self.max_stall_s, 4),
             "imu_bytes_in": self.imu_dev.bytes_in if self.imu_dev else 0,
             "imu_bytes_out": self.imu_dev.bytes_out if self.imu_dev else 0,
@@ -278,12 +282,23 @@ class BoardOnSerial:
             rep["mavlink"] = dict(self.bridge.stats)
         return rep
 
+    def _last_imu_s(self) -> float:
+        rx = self.board.uart_log[self.pins.IMU_UART].rx_t
+        return (rx[-1] / self.tb.mclk_hz) if len(rx) else float("inf")
+
     def close(self) -> None:
         for link in (self.imu_link, self.pc_link):
             if link is not None:
                 link.close()
         if self.bridge is not None:
             self.bridge.close()
+
+
+def _or(values) -> int:
+    out = 0
+    for v in values:
+        out |= int(v)
+    return out
 
 
 class _CodeSink:

@@ -127,11 +127,14 @@ def test_flight_matches_the_in_process_emulation(flight):
     # A stall of the bench PC longer than the firmware's IMU watchdog (15 ms) is a real silence on
     # the IMU line, and the firmware's failsafe rightly ends the flight; then the flights differ
     # for a reason outside the HIL. Judge that case by the firmware's reaction instead.
+    from firmware.controller import F_IMU_SILENT
+
     worst_ms = flight["hil"]["frame_lateness"]["lateness_max_ms"]
-    if worst_ms > 15.0:
-        assert flight["board"]["counters"]["imu_timeouts"] > 0
+    if flight["board"]["flags_seen"] & F_IMU_SILENT:
+        assert flight["hil"]["frames_later_than_ms"]["15"] > 0, "IMU-silent failsafe without a sender stall"
         pytest.skip(f"the bench PC stalled {worst_ms} ms (host wakeup baseline p99 "
-                    f"{flight['baseline']['lateness_p99_ms']} ms): the IMU line really went silent")
+                    f"{flight['baseline']['lateness_p99_ms']} ms): the IMU line really went silent and the "
+                    "firmware's failsafe ended the flight")
     h = read_table(flight["dir"] / "hil" / "hil.csv", ())
     emu = make_emulation(load_scenario("default"), seed=0)
     emu.run(DURATION)
@@ -162,9 +165,12 @@ def test_frame_lateness(flight):
     if LONG:
         assert fl["lateness_p99_ms"] < bound, (fl, flight["baseline"])
         assert out["lateness_p99_ms"] < bound, (out, flight["baseline"])
+        # every frame the firmware did not take whole is one the bench PC sent late enough for its
+        # 15 ms IMU watchdog to cut (a stall of the PC, > 5 ms), at most two per late frame
         c = flight["board"]["counters"]
-        assert c["imu_bad_frames"] == 0 and c["imu_missed_frames"] == 0
-        assert c["imu_frames"] == flight["hil"]["mtdata_frames_sent"]
+        late5 = flight["hil"]["frames_later_than_ms"]["5"]
+        assert c["imu_bad_frames"] + c["imu_missed_frames"] <= 2 * late5, (c, flight["hil"]["frames_later_than_ms"])
+        assert c["imu_frames"] >= flight["hil"]["mtdata_frames_sent"] - 2 * late5
     else:
         # 5 s beside the rest of the suite: the tail is the machine's; the bound is the long run's
         assert fl["lateness_p99_ms"] < max(20.0, bound), fl
