@@ -381,3 +381,51 @@ def snapshot_from_telemetry(t_s: float, f) -> Snapshot:
         sonar_m=sonar, ir_m=ir, armed=f.mode != 0, load_permille=min(1000, f.t_ctrl_us * 1000 // 10000),
         errors=f.imu_errors + f.sonar_errors + f.ir_errors + f.rc_errors + f.overruns,
     )
+
+
+class EmulationMavlink:
+    """`--mavlink` for a quadhil.emulation.Emulation, with the whole parameter protocol.
+
+    Attaches a PC-link tool to the emulation's PC UART (unless one is attached already, then
+    parameters stay read-only): PARAM_SET from the ground station becomes PC-link PARAM_SET bytes
+    arriving on that UART at the present instant; the ACK the firmware sends after the next
+    cycle's telemetry becomes the PARAM_VALUE. Call `update()` between emulation steps.
+    """
+
+    def __init__(self, emu, conn: str, *, sysid: int = 1, tlog: str | None = None) -> None:
+        from firmware import pins
+        from firmware.pclink import PC_BAUD
+        from hil.uart_bridge import TimedBytes
+
+        self.emu = emu
+        self.uart = pins.PC_UART
+        free = emu.board.uart[self.uart].device is None
+        self.client = PcParamClient() if free else None
+        self.bridge = MavlinkBridge(conn, sysid=sysid, tlog=tlog,
+                                    send_param=self.client.send if self.client is not None else None)
+        if self.client is not None:
+            self.client.bridge = self.bridge
+            self.pc = TimedBytes()
+            emu.board.attach_pc(self.pc)
+            self.t_byte = emu.board.tb.cycles(10 / PC_BAUD)
+        self._rows = 0
+
+    def update(self) -> None:
+        rows = self.emu.rows
+        if len(rows) > self._rows:
+            self._rows = len(rows)
+            self.bridge.update(snapshot_from_row(rows[-1]))
+        else:
+            self.bridge.poll()
+        if self.client is None:
+            return
+        out = self.client.take_outgoing()
+        if out:
+            b = self.emu.board
+            t0 = max(b.now, self.pc.last_time)
+            self.pc.extend(out, [t0 + (i + 1) * self.t_byte for i in range(len(out))])
+            b.poll_uart(self.uart)
+        self.client.watch(self.emu.board.uart_log[self.uart])
+
+    def close(self) -> None:
+        self.bridge.close()

@@ -56,6 +56,11 @@ class TimedBytes:
         self.received.append((t, byte))
 
     @property
+    def last_time(self) -> int:
+        """Completion time of the last byte queued (or -1)."""
+        return self._q[-1][0] if self._q else -1
+
+    @property
     def pending(self) -> int:
         return len(self._q)
 

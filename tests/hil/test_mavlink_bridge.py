@@ -138,3 +138,36 @@ def test_ground_station_sets_a_gain_and_the_flight_responds(tmp_path):
     hover = before[before[:, 0] > 4500]
     assert len(hover) > 20 and len(after) > 20
     assert np.std(after[:, 1]) > 5 * np.std(hover[:, 1]), (np.std(hover[:, 1]), np.std(after[:, 1]))
+
+
+def test_emulation_mavlink_serves_parameter_sets_in_process():
+    """EmulationMavlink (for `quadhil run --mavlink`): a PARAM_SET from a GCS socket reaches the
+    emulated firmware as a PC-link command and comes back as the acknowledged PARAM_VALUE."""
+    from pymavlink import mavutil
+
+    from hil.mavlink import EmulationMavlink
+    from quadhil.run import make_emulation
+    from quadhil.scenario import load_scenario
+
+    port = _free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, dialect="common")
+    emu = make_emulation(load_scenario("default"), seed=0)
+    live = EmulationMavlink(emu, f"udpout:127.0.0.1:{port}")
+    reply = None
+    try:
+        for k in range(300):                       # 3 s of virtual time in 10 ms steps
+            emu.run(0.01)
+            live.update()
+            if k == 50:
+                gcs.mav.param_set_send(1, 1, b"KD_PITCH", 7.5, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+            while (m := gcs.recv_match(type="PARAM_VALUE", blocking=False)) is not None:
+                reply = m
+            if reply is not None:
+                break
+    finally:
+        live.close()
+    assert reply is not None and reply.param_id == "KD_PITCH" and reply.param_value == pytest.approx(7.5)
+    c = emu.summary_counters()
+    assert c["params_applied"] == 1
+    t = tunables.BY_NAME["KD_PITCH"]
+    assert emu.board.firmware.ctrl.params[t.id] == t.to_raw(7.5)
