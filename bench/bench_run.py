@@ -47,17 +47,25 @@ def main() -> int:
           f"(target >= 100x: {'met' if statistics.median(rtf) >= 100 else 'NOT met'})")
 
     # the whole command as a user runs it: emulation + flight.csv, capture, trace, summary, plots
+    import contextlib
+    import io as _io
+    import json
+    import os
     import tempfile
 
     from quadhil.cli import main as cli_main
 
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        cli_main(["run", args.scenario, "--duration", str(dur), "--out", f"{d}/run", "--quiet"])
+        with contextlib.redirect_stdout(_io.StringIO()):
+            cli_main(["run", args.scenario, "--duration", str(dur), "--out", f"{d}/run", "--quiet"])
         whole = time.perf_counter() - t0
-    emu_wall = dur / statistics.median(rtf)
+        with open(f"{d}/run/summary.json") as fh:
+            emu_wall = json.load(fh)["run"]["wall_s"]
     print(f"`quadhil run {args.scenario}` with every file and plot: {whole:.2f} s wall "
-          f"({dur / whole:.1f}x real time), of which the emulation ~{emu_wall:.2f} s")
+          f"({dur / whole:.1f}x real time), of which the emulation {emu_wall:.2f} s")
+    if hasattr(os, "getloadavg"):
+        print(f"load average during the bench (2 cores shared): {os.getloadavg()[0]:.2f}")
 
     prof = cProfile.Profile()
     prof.enable()
