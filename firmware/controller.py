@@ -311,14 +311,16 @@ class Controller:
         e_roll = sat32(ref_roll - self.meas[0])
         e_pitch = sat32(ref_pitch - self.meas[1])
         e_yaw = sat32(folder(self.ref_yaw - self.meas[2]))          # FOLDER
-        a_roll = pid_step(pr, e_roll, d_roll, ncyc_att, new_att, 20, p[1], p[2], p[3], p[4], p[17], p[20])
-        a_pitch = pid_step(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[5], p[6], p[7], p[8], p[17], p[20])
+        a_roll = pid_step(pr, e_roll, d_roll, ncyc_att, new_att, 20, p[1], p[2], p[3], p[4], p[17], p[20],
+                          p[40])
+        a_pitch = pid_step(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[5], p[6], p[7], p[8], p[17], p[20],
+                           p[40])
         a_yaw = pid_step(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[9], p[10], p[11], p[12], p[18], p[21],
-                         ref_yawrate)
+                         p[41], ref_yawrate)
         new_z = z_new and not switched and active
         e_z = sat32(self.ref_z - self.meas[3])
         a_z = pid_step(pz, e_z, d_z, ncyc_z, new_z, 16, p[13], p[14], p[15], p[16], p[19], p[22],
-                       ref_zrate)
+                       p[42], ref_zrate)
 
         # --- U1..U4: thesis ch. 4.2 block diagrams (x Ixx, Iyy, Izz; m (g + a) / (c_phi c_theta)) ---
         u2 = sat32(asr(K.IXX_Q32 * a_roll, 24))

@@ -84,6 +84,9 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(37, "PWM_DITHER", "-", 0, 0, 1, 1, "1: carry the PWM code's rounding remainder to the next cycle"),
     _t(38, "Z_IR_MIN", "mm", 0, 100, 800, 200, "MIXER: slant range below which the SONAR is trusted over the IR"),
     _t(39, "Z_RATE_MAX", "mm s^-1", 0, 10, 5000, 500, "the height reference follows the throttle at most this fast"),
+    _t(40, "IERR_ATT", "deg", 20, 0, 180, 2.0, "roll/pitch integrate only while |error| <= this (integrator separation)"),
+    _t(41, "IERR_YAW", "deg", 20, 0, 180, 5.0, "yaw integrates only while |error| <= this"),
+    _t(42, "IERR_Z", "m", 16, 0, 10, 0.1, "height integrates only while |error| <= this"),
 )
 
 BY_ID: dict[int, Tunable] = {t.id: t for t in TUNABLES}

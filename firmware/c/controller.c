@@ -34,7 +34,7 @@ static int64_t qc_folder(int64_t x)
 
 static int32_t qc_pid(qc_pid_t *st, int32_t e, int32_t delta, int32_t ncyc, int new_, int qe,
                       int32_t kp, int32_t ki, int32_t kd, int32_t tf_ms, int32_t ilim, int32_t ulim,
-                      int32_t ref_rate)
+                      int32_t ierr, int32_t ref_rate)
 {
     int64_t p, i, d, u_raw, u;
     if (new_) {
@@ -47,7 +47,7 @@ static int32_t qc_pid(qc_pid_t *st, int32_t e, int32_t delta, int32_t ncyc, int 
     d = qc_sat32(qc_asr64(-((int64_t)kd * ((int64_t)st->rate_f - ref_rate)), 16));
     u_raw = p + i + d;
     u = qc_sat(u_raw, -(int64_t)ulim, ulim);
-    if (new_ && !((u_raw > ulim && e > 0) || (u_raw < -(int64_t)ulim && e < 0)))
+    if (new_ && -(int64_t)ierr <= e && e <= ierr && !((u_raw > ulim && e > 0) || (u_raw < -(int64_t)ulim && e < 0)))
         st->integ = (int32_t)qc_sat((int64_t)st->integ + e / QC_DT_HZ, -(int64_t)ilim, ilim);
     st->p = (int32_t)p;
     st->i = (int32_t)i;
@@ -363,16 +363,19 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     e_pitch = qc_sat32(ref_pitch - s->meas[1]);
     e_yaw = qc_sat32(qc_folder((int64_t)s->ref_yaw - s->meas[2])); /* FOLDER */
     a_roll = qc_pid(pr, e_roll, d_roll, ncyc_att, new_att, 20, p[QC_P_KP_ROLL], p[QC_P_KI_ROLL],
-                    p[QC_P_KD_ROLL], p[QC_P_TF_ROLL], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT], 0);
+                    p[QC_P_KD_ROLL], p[QC_P_TF_ROLL], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT],
+                    p[QC_P_IERR_ATT], 0);
     a_pitch = qc_pid(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[QC_P_KP_PITCH], p[QC_P_KI_PITCH],
-                     p[QC_P_KD_PITCH], p[QC_P_TF_PITCH], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT], 0);
+                     p[QC_P_KD_PITCH], p[QC_P_TF_PITCH], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT],
+                     p[QC_P_IERR_ATT], 0);
     a_yaw = qc_pid(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[QC_P_KP_YAW], p[QC_P_KI_YAW],
                    p[QC_P_KD_YAW], p[QC_P_TF_YAW], p[QC_P_ILIM_YAW], p[QC_P_ALIM_YAW],
-                   (int32_t)ref_yawrate);
+                   p[QC_P_IERR_YAW], (int32_t)ref_yawrate);
     new_z = z_new && !switched && active;
     e_z = qc_sat32((int64_t)s->ref_z - s->meas[3]);
     a_z = qc_pid(pz, e_z, d_z, ncyc_z, new_z, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z],
-                 p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z], ref_zrate);
+                 p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z],
+                 p[QC_P_IERR_Z], ref_zrate);
 
     /* U1..U4 */
     u2 = qc_sat32(qc_asr64((int64_t)QC_IXX_Q32 * a_roll, 24));

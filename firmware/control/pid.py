@@ -9,8 +9,10 @@ u = KP e + KI integral(e) - KD * lowpass(d y/dt)
 - It is updated only when a new measurement arrived, with the rate taken over the cycles since
   the previous one (the SONAR gives a sample every ~7 cycles; a held value is not a zero rate).
 - Anti-windup: the integrator is clamped to +/- ILIM, and it does not integrate while the output
-  is saturated in the direction of the error (conditional integration); it does not integrate
-  either on a cycle without a new measurement.
+  is saturated in the direction of the error (conditional integration), nor while |e| > IERR
+  (integrator separation: a large step is the P and D terms' business; integrating through it
+  is what makes the slow overshoot of a PID on a double integrator), nor on a cycle without a
+  new measurement.
 
 Formats: the error e and the integrator are in the loop's measurement Q (deg Q20, or m Q16); the
 rate is per second in Q16; the three terms and u are accelerations in Q16 (deg/s^2 or m/s^2).
@@ -40,13 +42,14 @@ class PidState:
 
 
 def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
-             kp: int, ki: int, kd: int, tf_ms: int, ilim: int, ulim: int, ref_rate: int = 0) -> int:
+             kp: int, ki: int, kd: int, tf_ms: int, ilim: int, ulim: int, ierr: int,
+             ref_rate: int = 0) -> int:
     """One cycle of a loop; returns the clamped output u (Q16).
 
     e: error (int32, Q qe); delta: change of the measurement since its previous sample (int32,
     Q qe); ncyc: cycles since that sample (>= 1); new: 1 if a new measurement arrived this cycle;
     kp, ki, kd: Q16 gains; tf_ms: filter time constant; ilim: integrator clamp (Q qe s);
-    ulim: output clamp (Q16); ref_rate: the reference's own rate (Q16 per second), subtracted
+    ulim: output clamp (Q16); ierr: no integration while |e| > ierr (Q qe); ref_rate: the reference's own rate (Q16 per second), subtracted
     from the measured rate in the D term. 0 for roll, pitch and height (their references step,
     so their D sees the measurement only); the yaw-rate reference for yaw, whose reference is a
     ramp: without it the D term would fight every commanded turn.
@@ -60,7 +63,7 @@ def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
     d = sat32(asr(-(kd * (st.rate_f - ref_rate)), 16))
     u_raw = p + i + d
     u = sat(u_raw, -ulim, ulim)
-    if new and not ((u_raw > ulim and e > 0) or (u_raw < -ulim and e < 0)):
+    if new and -ierr <= e <= ierr and not ((u_raw > ulim and e > 0) or (u_raw < -ulim and e < 0)):
         st.integ = sat(st.integ + div_trunc(e, DT_HZ), -ilim, ilim)
     st.p, st.i, st.d, st.u = p, i, d, u
     return u

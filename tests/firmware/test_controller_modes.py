@@ -40,13 +40,13 @@ def test_arming_needs_an_imu_frame_and_fresh_rc():
 def test_switch_off_disarms_and_rearming_resets_the_integrators_and_yaw_reference():
     c = Controller()
     for _ in range(200):                       # a standing roll error winds the integrator up
-        out = c.step(inputs(roll_q20=-3 * Q20, yaw_q20=50 * Q20))
+        out = c.step(inputs(roll_q20=-(3 << 19), yaw_q20=50 * Q20))     # 1.5 deg
     assert out.i_roll > 0
     assert c.step(inputs(rc5_us=1000)).mode == OFF
-    out = c.step(inputs(roll_q20=-3 * Q20, yaw_q20=-120 * Q20))
+    out = c.step(inputs(roll_q20=-(3 << 19), yaw_q20=-120 * Q20))
     assert out.mode == FLY
     # first cycle after re-arming: integrator from zero (one step of e dt at most), D from rest
-    assert 0 <= out.i_roll <= 4 * 3 * 65536 // 100 + 1
+    assert 0 <= out.i_roll <= 4 * 2 * 65536 // 100 + 1
     assert out.ref_yaw_q20 == -120 * Q20 and out.p_yaw == 0
 
 
@@ -78,3 +78,14 @@ def test_cycles_without_an_imu_frame_hold_the_last_angles():
     kp = tunables.BY_NAME["KP_ROLL"].default
     assert out.p_roll == -2 * kp                # the error of the held 2 deg, not of 77 deg
     assert c.meas[0] == 2 * Q20 and out.imu_age == 1
+
+
+def test_no_integration_while_the_error_exceeds_ierr():
+    ierr = tunables.BY_NAME["IERR_ATT"].default       # 2 deg
+    c = Controller()
+    for _ in range(100):
+        c.step(inputs(roll_q20=-ierr - 1))
+    assert c.pid[0].integ == 0
+    for _ in range(100):
+        c.step(inputs(roll_q20=-ierr))
+    assert c.pid[0].integ == 100 * (ierr // 100)
