@@ -38,3 +38,36 @@ def test_bytes_come_back_with_their_times_streams_and_directions(tmp_path):
     assert cap.stream_bytes("pc", "to_board") == (b"\x55", [123_456])
     t_first = [r.t for r in cap.records]
     assert t_first == sorted(t_first)                            # records in time order
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@st.composite
+def uart_traffic(draw):
+    """Byte times (non-decreasing, gaps from back-to-back to seconds) and bytes."""
+    n = draw(st.integers(0, 120))
+    gaps = draw(st.lists(st.sampled_from([0, 1, BYTE, 15_000, 64_000, 64_001, 320_000, 32_000_000]),
+                         min_size=n, max_size=n))
+    t, times = draw(st.integers(0, 10**9)), []
+    for g in gaps:
+        t += g
+        times.append(t)
+    return times, draw(st.binary(min_size=n, max_size=n))
+
+
+@settings(max_examples=60, deadline=None)
+@given(uart_traffic(), uart_traffic(), uart_traffic())
+def test_any_traffic_round_trips_through_the_capture(tmp_path_factory, imu_rx, pc_tx, pc_rx):
+    imu, pc = UartLog(pins.IMU_UART), UartLog(pins.PC_UART)
+    for log, attr, (times, data) in ((imu, "rx", imu_rx), (pc, "tx", pc_tx), (pc, "rx", pc_rx)):
+        getattr(log, f"{attr}_t").extend(times)
+        getattr(log, f"{attr}_bytes").extend(data)
+    path = tmp_path_factory.mktemp("cap") / "c.qcap"
+    write_capture(SimpleNamespace(mclk_hz=MCLK, uart_log={pins.IMU_UART: imu, pins.PC_UART: pc}), path)
+    cap = read_capture(path)
+    assert cap.damage.ok
+    assert cap.stream_bytes("imu", "to_board") == (imu_rx[1], imu_rx[0])
+    assert cap.stream_bytes("pc", "from_board") == (pc_tx[1], pc_tx[0])
+    assert cap.stream_bytes("pc", "to_board") == (pc_rx[1], pc_rx[0])
