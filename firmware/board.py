@@ -29,6 +29,7 @@ from quadhil.errors import InputError
 from firmware.controller import Controller
 from firmware.mcu.adc import Adc
 from firmware.mcu.eic import IRQ_CHANNELS, Eic
+from firmware.mcu.gpio import Gpio
 from firmware.mcu.i2c import I2c
 from firmware.mcu.tim import Tim
 from firmware.mcu.uart import Uart
@@ -90,7 +91,7 @@ class Board:
         self._rc_cc = rc_cc
         for name in pins.MOTOR_TIMERS:
             self.tim[name].setup_pwm(MOTOR_PWM_CC, MOTOR_PWM_OCBR)
-        self.oc_alarms: list = [None, None, None, None]
+        self.gpio: dict[str, Gpio] = {f"GPIO{n}": Gpio(f"GPIO{n}", self.sched) for n in range(7)}
         self.firmware = FlightFirmware(self, controller, config)
         if pclink is not None:
             self.firmware.pc_link = pclink.PcLink()
@@ -133,8 +134,11 @@ class Board:
     def attach_motor(self, motor: int, sink) -> None:
         self.tim[pins.MOTOR_TIMERS[motor - 1]].sink = sink
 
-    def attach_oc_alarm(self, motor: int, fn) -> None:
-        self.oc_alarms[motor - 1] = fn
+    def attach_oc_alarm(self, motor: int, source) -> None:
+        """The TD310 alarm of board `motor` on its GPIO pin (pins.OC_PINS): a bus.PinSource
+        (level(t)) or a callable t -> bool; None detaches it."""
+        port, pin = pins.OC_PINS[motor - 1]
+        self.gpio[port].attach(pin, source)
 
     def on_uart_byte(self, callback) -> None:
         """callback(t, uart_name, direction "rx"|"tx", byte) for every byte of every UART.

@@ -544,8 +544,11 @@ class FlightFirmware:
         rec.rc_us = rc
         rec.rc_status = rc_status
         oc = 0
-        for i, src in enumerate(b.oc_alarms):
-            if src is not None and src(t):
+        pd = {}
+        for i, (port, pin) in enumerate(pins.OC_PINS):   # the TD310 alarms: GPIO3.0..3, active high
+            if port not in pd:
+                pd[port] = b.gpio[port].read_pd(t)
+            if pd[port] >> pin & 1:
                 oc |= 1 << i
         rec.oc_alarm = oc
         # thesis ch. 4 / controller: the channel order of ControllerInputs is roll, pitch,

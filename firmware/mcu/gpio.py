@@ -1,0 +1,53 @@
+"""GPIO: the STR73x general-purpose I/O ports GPIO0..GPIO6 (PC0, PC1, PC2, PD).
+
+Registers (73x_map.h GPIO_TypeDef, 16-bit, 4-byte stride): PC0, PC1, PC2 (the three
+port-configuration registers: each pin's mode is the bit triple PC2.PC1.PC0, e.g. input
+TTL/CMOS, push-pull output, alternate function) and PD (the port data: a read gives the input
+levels, a write sets the output latches).
+
+Modelled: PD reads the levels of the pins that have a source attached (any object with
+level(t) -> 0/1, bus.PinSource; or a callable t -> bool), output latches hold what the firmware
+writes. The configuration registers are stored, not interpreted (pins are what the pin table
+says they are). The flight firmware reads the TD310 over-current alarms on GPIO3.0..3 at the
+start of the control law (firmware/pins.py).
+"""
+
+from __future__ import annotations
+
+from firmware.mcu.registers import Register, RegisterFile
+
+REGISTERS: tuple[Register, ...] = (
+    Register("PC0", 0x00, 16, 0xFFFF, "rw", doc="port configuration bit 0 of each pin"),
+    Register("PC1", 0x04, 16, 0x0000, "rw", doc="port configuration bit 1 of each pin"),
+    Register("PC2", 0x08, 16, 0x0000, "rw", doc="port configuration bit 2 of each pin"),
+    Register("PD", 0x0C, 16, 0x0000, "rw", doc="port data: input levels on read, output latches on write"),
+)
+
+GPIO_BASES = {f"GPIO{n}": 0xFFFFE400 + 0x40 * n for n in range(7)}   # documented choice, docs/mcu.md
+
+
+class Gpio:
+    __slots__ = ("name", "sched", "regs", "sources")
+
+    def __init__(self, name: str, sched) -> None:
+        self.name = name
+        self.sched = sched
+        self.regs = RegisterFile(name, GPIO_BASES[name], REGISTERS)
+        self.regs.on_read["PD"] = lambda latches: self.read_pd(self.sched.now, latches)
+        self.sources: dict[int, object] = {}       # pin number 0..15 -> level source
+
+    def attach(self, pin: int, source) -> None:
+        if not 0 <= pin < 16:
+            raise ValueError(f"{self.name}: pin {pin} out of 0..15")
+        if source is None:
+            self.sources.pop(pin, None)
+        else:
+            self.sources[pin] = source
+
+    def read_pd(self, t: int, latches: int | None = None) -> int:
+        """PD as read at t: attached inputs give their level, other pins read their latch."""
+        v = self.regs.values["PD"] if latches is None else latches
+        for pin, src in self.sources.items():
+            level = src.level(t) if hasattr(src, "level") else src(t)
+            v = (v | (1 << pin)) if level else (v & ~(1 << pin))
+        return v & 0xFFFF
