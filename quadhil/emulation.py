@@ -515,6 +515,6 @@ def _attach_power_boards(board, P, plant, rngs, tb):
         pb = PowerBoard(plant, i, P, timebase=tb)
         board.attach_motor(i, pb)
         board.attach_current_sense(i, pb.current_sense)
-        board.attach_oc_alarm(i, pb.alarm.level)
+        board.attach_oc_alarm(i, pb.alarm)          # bus.PinSource on GPIO3.(i-1)
         boards.append(pb)
     return boards
