@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from hil.pacing import Pacer
@@ -21,17 +22,18 @@ def test_virtual_time_runs_at_the_speed_factor_without_drift(speed):
     assert wall == pytest.approx(0.4 / speed, rel=0.03)
     s = p.stats()
     assert s["deadlines"] == 40 and s["slips"] == 0
-    assert s["lateness_p99_ms"] < 5.0           # measured ~0.01 ms on an idle host
+    assert s["lateness_p50_ms"] < 1.0           # measured ~0.01 ms; the tail is the host's (docs/hil.md)
 
 
 def test_sleep_errors_do_not_accumulate():
-    # deadlines every 1 ms: each sleep has ~50 us of OS error; with a fixed anchor it never adds up
+    # deadlines every 1 ms: each sleep wakes ~50 us late; from a fixed anchor that never adds up,
+    # where chained sleeps would drift by 300 x 50 us = 15 ms
     p = Pacer(speed=1.0)
-    t0 = time.perf_counter()
     p.start(0.0)
     for k in range(1, 301):
         p.wait_until(k * 0.001)
-    assert time.perf_counter() - t0 == pytest.approx(0.300, abs=0.004)
+    late = np.asarray(p.lateness_s)
+    assert abs(np.median(late[-100:]) - np.median(late[:100])) < 0.0005
 
 
 def test_a_stall_slips_the_anchor_instead_of_bursting():
