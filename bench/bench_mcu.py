@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import os
 import pstats
 import sys
 import time
@@ -39,15 +40,15 @@ class ConstTruth:
         return self.v
 
 
-def mcu_only(seconds: float) -> tuple[float, dict]:
+def mcu_only(seconds: float) -> tuple[float, dict, float]:
     b = Board()
     truth = ConstTruth()
     b.attach_imu(MTiG(truth, np.random.default_rng(0), phase_s=0.001))
     b.attach_sonar(SRF08(truth, np.random.default_rng(1)))
     b.attach_ir(SharpGP2D12(truth, np.random.default_rng(2)))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     b.run_until(b.tb.cycles(seconds))
-    return time.perf_counter() - t0, b.counters()
+    return time.perf_counter() - t0, b.counters(), time.process_time() - c0
 
 
 class _ListUart:
@@ -86,7 +87,7 @@ class _NoopController:
         return ControllerOutput((100, 100, 100, 100), [0] * self._n)
 
 
-def mcu_alone(seconds: float) -> tuple[float, dict]:
+def mcu_alone(seconds: float) -> tuple[float, dict, float]:
     """Only the STR730 model and the task pipeline: scripted IMU bytes, no-op control law, no PC link."""
     from peripherals.xsens_protocol import build_mtdata_codes
 
@@ -100,16 +101,16 @@ def mcu_alone(seconds: float) -> tuple[float, dict]:
         s0 = ms + k * 10 * ms
         items += [(s0 + round(j * (8 * ms - t_byte) / 16) + t_byte, frame[j]) for j in range(17)]
     b.attach_imu(_ListUart(items))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     b.run_until(b.tb.cycles(seconds))
-    return time.perf_counter() - t0, b.counters()
+    return time.perf_counter() - t0, b.counters(), time.process_time() - c0
 
 
-def whole(seconds: float) -> tuple[float, dict, Emulation]:
+def whole(seconds: float) -> tuple[float, dict, float, Emulation]:
     emu = Emulation(references=lambda t: (0.0, 0.0, 0.0, 0.5 if t > 0.5 else 0.0), seed=0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     emu.run(seconds)
-    return time.perf_counter() - t0, emu.summary_counters(), emu
+    return time.perf_counter() - t0, emu.summary_counters(), time.process_time() - c0, emu
 
 
 def controller_alone(n: int) -> float:
@@ -133,23 +134,26 @@ def main(argv=None) -> int:
     runs_alone = [mcu_alone(s) for _ in range(a.repeat)]
     runs_mcu = [mcu_only(s) for _ in range(a.repeat)]
     runs_all = [whole(s) for _ in range(a.repeat)]
-    w_alone, c_alone = min(runs_alone, key=lambda r: r[0])
-    w_mcu, c_mcu = min(runs_mcu, key=lambda r: r[0])
-    w_all, c_all, emu = min(runs_all, key=lambda r: r[0])
+    w_alone, c_alone, p_alone = min(runs_alone, key=lambda r: r[0])
+    w_mcu, c_mcu, p_mcu = min(runs_mcu, key=lambda r: r[0])
+    w_all, c_all, p_all, emu = min(runs_all, key=lambda r: r[0])
     w_ctl = min(controller_alone(c_mcu["cycles"]) for _ in range(a.repeat))
     print(f"simulated {s:g} s per case, MCLK {mclk / 1e6:g} MHz, best of {a.repeat} "
           f"(walls: no plant {[round(r[0], 3) for r in runs_mcu]}, whole {[round(r[0], 3) for r in runs_all]})")
-    print(f"{'case':34} {'wall s':>8} {'sim s / wall s':>15} {'MCLK cycles / wall s':>22} {'events':>8}")
-    for name, w, c in (("MCU model alone (scripted IMU)", w_alone, c_alone),
-                       ("MCU model + devices (no plant)", w_mcu, c_mcu), ("whole emulation (with plant)", w_all, c_all)):
-        print(f"{name:34} {w:8.3f} {s / w:15.1f} {s * mclk / w:22.3e} {c['events']:8d}")
+    print(f"{'case':34} {'wall s':>8} {'sim s / wall s':>15} {'MCLK cycles / wall s':>22} {'CPU s':>7} {'sim s / CPU s':>14} {'events':>8}")
+    for name, w, c, p in (("MCU model alone (scripted IMU)", w_alone, c_alone, p_alone),
+                          ("MCU model + devices (no plant)", w_mcu, c_mcu, p_mcu),
+                          ("whole emulation (with plant)", w_all, c_all, p_all)):
+        print(f"{name:34} {w:8.3f} {s / w:15.1f} {s * mclk / w:22.3e} {p:7.3f} {s / p:14.1f} {c['events']:8d}")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores "
+          "(CPU s = this process's CPU time: less sensitive to other processes than wall s)")
     rx = len(emu.uart_log["UART0"].rx_bytes)
     tx = len(emu.uart_log["UART1"].tx_bytes)
     print(f"10 ms cycles: {c_all['cycles']}, IMU bytes in: {rx}, PC-link bytes out: {tx}, plant RK4 steps: {c_all['plant_steps']}")
     print(f"MCU model alone: {w_alone / c_alone['cycles'] * 1e6:.1f} us per 10 ms cycle "
           "(no-op control law and no PC link: the STR730 blocks, scheduler and task pipeline only)")
     print(f"controller alone ({c_mcu['cycles']} steps): {w_ctl:.3f} s = {w_ctl / w_mcu:.0%} of the no-plant case")
-    print(f"plant share of the whole emulation: {(w_all - w_mcu) / w_all:.0%} (difference of the two cases)")
+    print(f"plant share of the whole emulation: {(p_all - p_mcu) / p_all:.0%} (difference of the two cases, CPU time)")
     print(f"target: >= 100x real time for the whole emulation; measured {s / w_all:.1f}x")
     if a.profile:
         pr = cProfile.Profile()
