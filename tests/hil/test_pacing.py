@@ -33,7 +33,8 @@ def test_sleep_errors_do_not_accumulate():
     for k in range(1, 301):
         p.wait_until(k * 0.001)
     late = np.asarray(p.lateness_s)
-    assert abs(np.median(late[-100:]) - np.median(late[:100])) < 0.0005
+    # the least lateness of a window is what drift would raise (a host stall only adds outliers)
+    assert abs(late[-100:].min() - late[:100].min()) < 0.0005
 
 
 def test_a_stall_slips_the_anchor_instead_of_bursting():
