@@ -19,7 +19,9 @@ def test_virtual_time_runs_at_the_speed_factor_without_drift(speed):
         time.sleep(0.002)                       # the caller's own work between deadlines
         p.wait_until(k * 0.010)
     wall = time.perf_counter() - t0
-    assert wall == pytest.approx(0.4 / speed, rel=0.03)
+    # the run ends when the last deadline is due (plus however late that wait returned)
+    assert wall == pytest.approx(0.4 / speed + p.lateness_s[-1], abs=0.002)
+    assert min(p.lateness_s) >= 0
     s = p.stats()
     assert s["deadlines"] == 40 and s["slips"] == 0
     assert s["lateness_p50_ms"] < 1.0           # measured ~0.01 ms; the tail is the host's (docs/hil.md)
@@ -47,7 +49,7 @@ def test_a_stall_slips_the_anchor_instead_of_bursting():
     # afterwards the deadlines are paced again, not all due at once
     t = time.perf_counter()
     p.wait_until(0.05)
-    assert time.perf_counter() - t == pytest.approx(0.03, abs=0.005)
+    assert time.perf_counter() - t == pytest.approx(0.03 + p.lateness_s[-1], abs=0.002)
 
 
 def test_speed_zero_never_waits():
