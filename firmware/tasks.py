@@ -48,6 +48,7 @@ class TaskConfig:
 
     period_ms: float = 10.0          # IMU frame period (thesis: triggered every 10 ms)
     ctrl_cost_ms: float = 4.0        # CPU time of the control law (thesis: "more or less 4 ms")
+    ctrl_cost_cycles: int | None = None   # the same in MCLK cycles (wins over ctrl_cost_ms when set)
     pc_prep_us: float = 150.0        # building the telemetry frame before the first byte goes out
     acq_budget_ms: float = 9.0       # thesis 8 ms + 1 ms margin
     ctrl_budget_ms: float = 5.0      # thesis 4 ms + 1 ms
@@ -119,7 +120,11 @@ class FlightFirmware:
         tb = board.tb
         c = self.cfg
         self.period = tb.cycles_ms(c.period_ms)
-        self.ctrl_cost = tb.cycles_ms(c.ctrl_cost_ms)
+        self.ctrl_cost = c.ctrl_cost_cycles if c.ctrl_cost_cycles is not None else tb.cycles_ms(c.ctrl_cost_ms)
+        if self.ctrl_cost <= 0:
+            from quadhil.errors import InputError
+
+            raise InputError(f"control-law cost must be > 0 cycles, got {self.ctrl_cost}")
         self.pc_prep = tb.cycles_us(c.pc_prep_us)
         self.budget = (tb.cycles_ms(c.acq_budget_ms), tb.cycles_ms(c.ctrl_budget_ms),
                        tb.cycles_ms(c.pc_budget_ms))

@@ -130,3 +130,18 @@ def test_a_damaged_frame_is_an_error_and_the_next_frame_is_intact():
     b.run_until(50 * MS)
     assert [r.imu_status for r in recs[:4]] == [ST_NEW, ST_NEW, ST_ERROR, ST_NEW]
     assert recs[3].roll_q20 == 5 << 20
+
+
+def test_the_control_cost_in_cycles_is_what_the_trace_shows_plus_the_isr_time():
+    b = Board(config=TaskConfig(ctrl_cost_cycles=100_003))
+    b.attach_imu(MTiG(ConstTruth(), np.random.default_rng(0), phase_s=0.001))
+    b.run_until(60 * MS)
+    cs, ce = b.trace.by_cycle("ctrl_start"), b.trace.by_cycle("ctrl_end")
+    lat = b.eic.latency_cycles
+    imu, adc, i2c = lat + b.uart["UART0"].rx_isr_cycles, lat + b.adc.isr_cycles, lat + b.i2c.isr_cycles
+    for k in ce:
+        extra = ce[k] - cs[k] - 100_003
+        # whole ISRs that ran meanwhile: IMU bytes of the next frame, maybe its ADC and I2C events
+        assert any((extra - i * adc - j * i2c) >= 0 and (extra - i * adc - j * i2c) % imu == 0
+                   for i in range(2) for j in range(9)), extra
+        assert 2 * imu <= extra < 20 * imu
