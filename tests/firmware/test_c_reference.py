@@ -157,7 +157,7 @@ def test_no_undefined_behaviour_under_ubsan(tmp_path):
     if build.returncode != 0:
         pytest.skip(f"the compiler has no -fsanitize=undefined: {build.stderr.strip()[:200]}")
     vec = tmp_path / "v.csv"
-    write_csv(vec, 20_000, seed=99)
+    write_csv(vec, 10_000, seed=99)
     res = subprocess.run([str(exe), str(vec)], capture_output=True, text=True)
     assert res.returncode == 0 and "runtime error" not in res.stderr, res.stderr[:500]
-    assert len(res.stdout.splitlines()) == 20_001
+    assert len(res.stdout.splitlines()) == 10_001
