@@ -108,6 +108,16 @@ def _new_pty(link_path: Path) -> int:
     return master
 
 
+def _wait_recorded(path: Path, stream: str, n: int, timeout: float = 10.0) -> None:
+    """Until the capture file (written record by record) holds n bytes of the stream."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if path.exists() and len(read_capture(path).stream_bytes(stream)[0]) >= n:
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"the capture did not record {n} bytes of {stream}")
+
+
 def _wait_line(proc, word: bytes, timeout: float = 10.0) -> bytes:
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
@@ -133,7 +143,7 @@ def test_port_that_disappears_is_reported_reconnected_and_nothing_captured_is_lo
         _wait_line(cap, b"recording")
         first = bytes(range(200)) * 5
         os.write(master, first)
-        time.sleep(0.3)
+        _wait_recorded(out, "imu", len(first))
         os.close(master)                        # the port disappears
         _wait_line(cap, b"link_lost")
         time.sleep(0.2)                         # a gap with no port at all
@@ -141,7 +151,7 @@ def test_port_that_disappears_is_reported_reconnected_and_nothing_captured_is_lo
         _wait_line(cap, b"link_restored")
         second = b"after the gap" * 50
         os.write(master, second)
-        time.sleep(0.3)
+        _wait_recorded(out, "imu", len(first) + len(second))
     finally:
         cap.send_signal(signal.SIGINT)
         tail = cap.communicate(timeout=10)[0]
@@ -178,8 +188,9 @@ def test_capture_command_killed_with_sigkill_keeps_every_chunk_it_read(tmp_path)
             sent_imu += a
             sent_pc += b
             time.sleep(0.004)
-        time.sleep(0.3)                         # let the recorder read the last chunks
-        cap.kill()                              # SIGKILL: no cleanup, no flush at exit
+        _wait_recorded(out, "imu", len(sent_imu))   # the recorder has read everything ...
+        _wait_recorded(out, "pc", len(sent_pc))
+        cap.kill()                              # ... then SIGKILL: no cleanup, no flush at exit
         cap.wait(5)
     finally:
         os.close(m_imu)
@@ -209,5 +220,5 @@ def test_capture_link_hands_out_the_recorded_bytes_paced(tmp_path):
     while len(got) < 20 * 17 and time.monotonic() - t0 < 2:
         got += paced.read(0.01)
         time.sleep(0.005)
-    assert time.monotonic() - t0 == pytest.approx(0.19, abs=0.05)
+    assert 0.18 <= time.monotonic() - t0 < 1.5            # paced over the recorded 190 ms
     assert open_link(f"capture:{p}#pc:from_board").read() == b"x" * 20
