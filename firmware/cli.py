@@ -34,7 +34,10 @@ def _vectors(argv: list[str]) -> int:
     a = ap.parse_args(argv)
     if a.n < 1 or a.cycles < 1:
         raise InputError("--n and --cycles must be >= 1")
-    n = write_csv(a.out, a.n, a.seed, a.cycles)
+    try:
+        n = write_csv(a.out, a.n, a.seed, a.cycles)
+    except OSError as exc:
+        raise InputError(f"cannot write {a.out}: {exc.strerror}", where="--out") from None
     print(f"wrote {n} vectors to {a.out}")
     return 0
 

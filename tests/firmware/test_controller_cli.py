@@ -21,8 +21,9 @@ def test_bad_arguments_are_one_line_errors_with_exit_2(tmp_path, capsys):
     assert main(["firmware", "vectors", "--n", "x", "--out", str(tmp_path / "v.csv")]) == 2
     assert main(["firmware", "nonsense"]) == 2
     assert main(["firmware", "compare", str(tmp_path / "missing.csv"), str(tmp_path / "m2.csv")]) == 2
+    assert main(["firmware", "vectors", "--n", "5", "--out", str(tmp_path / "no" / "dir" / "v.csv")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 4 and all(line.startswith("quadhil firmware: error:") for line in err)
+    assert len(err) == 5 and all(line.startswith("quadhil firmware: error:") for line in err)
 
 
 def test_params_lists_every_tunable(capsys):
