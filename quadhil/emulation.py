@@ -471,6 +471,20 @@ class Emulation:
         c["rows"] = len(self._rows)
         return c
 
+    def snapshot(self) -> "Emulation":
+        """An independent copy of the whole machine at this instant (MCU, firmware, devices with
+        their random generators, plant, rows, trace, logs): running the copy gives exactly what
+        running this one would. For what-if runs and replays from a point. The parameter set and
+        the effects are immutable and shared. A live link (a real serial port) cannot be copied."""
+        import copy
+
+        memo = {id(self.params): self.params, id(self.effects): self.effects}
+        try:
+            return copy.deepcopy(self, memo)
+        except TypeError as exc:
+            raise RuntimeError(f"snapshot: part of this machine cannot be copied ({exc}); "
+                               "a live link or an open file attached?") from exc
+
     def columns(self, rows: list[FlightRow] | None = None) -> dict[str, np.ndarray]:
         """The rows as flight-CSV columns (docs/flight-csv.md names, plus the extras)."""
         rows = self._rows if rows is None else rows

@@ -154,3 +154,15 @@ def test_wind_pushes_along_the_earth_axis_it_is_given():
     dy = rw[-1].y_m - rc[-1].y_m
     dx = rw[-1].x_m - rc[-1].x_m
     assert dy > 0.05 and abs(dx) < dy / 3
+
+
+def test_a_snapshot_continues_exactly_as_the_original_and_independently():
+    emu = Emulation(references=hover_refs, seed=8)
+    emu.run(1.0)
+    snap = emu.snapshot()
+    a = [(r.z_m, r.roll_deg, r.code_1) for r in emu.run(1.0)]
+    n_after = len(emu.rows)
+    b = [(r.z_m, r.roll_deg, r.code_1) for r in snap.run(1.0)]
+    assert a == b and len(a) == n_after
+    assert digest(emu) == digest(snap) and emu.trace.records == snap.trace.records
+    assert len(emu.rows) == n_after                      # running the copy left the original alone
