@@ -55,6 +55,8 @@ class ReplayResult:
     counters: dict = field(default_factory=dict)
     bytes_equal: bool = False
     times_equal: bool = False
+    recorded: list = field(default_factory=list, repr=False)     # TELEMETRY frames (firmware.pclink.PcFrame)
+    replayed: list = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict:
         return {
@@ -199,7 +201,8 @@ def replay(cap: Capture, *, max_seconds: float | None = None) -> ReplayResult:
     return ReplayResult(
         identical=identical, compared_frames=min(len(rec_tel), len(rep_tel)), recorded_frames=len(rec_tel),
         replayed_frames=len(rep_tel), first_divergence=first, field_stats=stats, damage=cap.damage.summary(),
-        notes=notes, counters=b.counters(), bytes_equal=bytes_equal, times_equal=times_equal)
+        notes=notes, counters=b.counters(), bytes_equal=bytes_equal, times_equal=times_equal,
+        recorded=rec_tel, replayed=rep_tel)
 
 
 def _compare(rec: list, rep: list) -> tuple[dict | None, dict]:

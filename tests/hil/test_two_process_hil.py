@@ -188,3 +188,13 @@ def test_ground_station_on_the_bench_pc_reaches_the_board(flight):
     assert flight["board"]["counters"]["params_applied"] == 1
     assert flight["hil"]["pc_link"]["by_type"]["ACK"] == 1
     assert len(g["attitude_before"]) > 50
+
+
+def test_the_board_session_capture_replays_bit_identically(flight):
+    """The board's capture of the live session holds every UART byte with the virtual time the
+    board gave it; replayed offline it reproduces the session's PC-link output exactly."""
+    from hil.replay import replay
+
+    res = replay(read_capture(flight["dir"] / "board.qcap"))
+    assert res.identical, (res.first_divergence, res.notes)
+    assert res.recorded_frames == flight["board"]["counters"]["cycles"]
