@@ -75,25 +75,34 @@ class Adc:
         self.pins[channel] = device
 
     def scan(self, t: int, first: int, n: int, done: Done) -> int:
-        """Start a one-shot scan of channels first..first+n-1 at t. Returns the EOC instant."""
+        """Start a one-shot scan of channels first..first+n-1 at t. Returns the EOC instant.
+        Channel i is sampled when its conversion starts, t + i x conv_cycles, by an event at
+        that instant (so a device is never asked about the future)."""
         if self.busy:
             raise RuntimeError("ADC scan started while a scan is running")
+        if not (0 <= first and n >= 1 and first + n <= 16):
+            raise ValueError(f"ADC scan of channels {first}..{first + n - 1}: out of 0..15")
         self.busy = True
         self.scans += 1
         self.regs.values["CLR3"] = (first & 0xF) | ((n - 1) & 0xF) << 4
-        codes = []
-        tc = t
-        for ch in range(first, first + n):
-            dev = self.pins.get(ch)
-            code = volts_to_code(dev.voltage(tc)) if dev is not None else 0
-            # the device is sampled at tc; the scan hands results over at EOC, in time order
-            self.regs.values[f"D{ch}"] = code
-            codes.append(code)
-            tc += self.conv_cycles
         if self.trace is not None:
             self.trace.add(t, "adc_start", self.cycle_of(), first)
-        self.sched.at(tc, self._eoc, (codes, done))
-        return tc
+        job = (first, n, [], done)
+        self._convert(t, (0, job))
+        return t + n * self.conv_cycles
+
+    def _convert(self, t: int, arg) -> None:
+        i, job = arg
+        first, n, codes, done = job
+        ch = first + i
+        dev = self.pins.get(ch)
+        code = volts_to_code(dev.voltage(t)) if dev is not None else 0
+        self.regs.values[f"D{ch}"] = code
+        codes.append(code)
+        if i + 1 < n:
+            self.sched.at(t + self.conv_cycles, self._convert, (i + 1, job))
+        else:
+            self.sched.at(t + self.conv_cycles, self._eoc, (codes, done))
 
     def _eoc(self, t: int, arg) -> None:
         codes, cb = arg
