@@ -29,7 +29,10 @@ LAG_HEIGHT = 25         # rows: for the height (250 ms; SONAR 70 ms, IR 40 ms sa
 SMOOTH = 4              # rows: half-window of the quadratic smoother for states (angles, rates)
 SETTLE_S = 0.5          # s dropped at the start: the rotor-speed reconstruction starts at steady state
 MIN_FLIGHT_S = 8.0      # s of usable rows needed to fit and hold out (5 folds of >= 1.6 s)
-GROUND_Z_M = 0.03       # m: rows this close to the ground may be resting (contact is not a force here)
+GROUND_Z_M = 0.05       # m: rows this close to the ground may be resting (contact is not a force here),
+                        # and the SRF08 reads long inside its minimum range
+IR_RANGE_M = (0.10, 0.80)   # facts.md: GP2D12 10-80 cm; outside, the reading folds back or saturates
+IR_SONAR_MAX_DIFF_M = 0.05  # an IR sample this far from the SONAR around it is a fold-back, not noise
 MAX_HEIGHT_GAP_S = 0.25  # s: longer without any height sample and the vertical channel is not used
 BLOCK_S = 1.0           # s: cross-validation block length
 
@@ -184,6 +187,37 @@ def sensor_noise(ts: np.ndarray, zs: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(res)) / math.sqrt(1 - 0.69))
 
 
+def ir_checked(fl: Flight) -> np.ndarray:
+    """The IR column without the samples a Sharp sensor gets wrong (cached per flight).
+
+    Below its minimum range the IR output folds back and reads a plausible but wrong distance
+    (facts.md). So: outside 10-80 cm is dropped; where the SONAR reports regularly (median
+    interval <= 0.15 s), an IR sample is kept only if a SONAR sample within 0.15 s on both sides
+    agrees within 5 cm (a silent SONAR means it is inside its own minimum range, i.e. very low);
+    where the SONAR is sparse, an IR sample far from the median of its IR neighbours is dropped."""
+    if "_ir_checked" in fl.__dict__:
+        return fl.__dict__["_ir_checked"]
+    ir = np.where((fl.ir >= IR_RANGE_M[0]) & (fl.ir <= IR_RANGE_M[1]), fl.ir, np.nan)
+    ms = np.isfinite(fl.sonar)
+    ts, zs = fl.t[ms], fl.sonar[ms]
+    regular = ts.size >= 10 and float(np.median(np.diff(ts))) <= 0.15
+    if regular:
+        idx = np.searchsorted(ts, fl.t)
+        lo, hi = np.maximum(idx - 1, 0), np.minimum(idx, ts.size - 1)
+        near = (idx > 0) & (idx < ts.size) & (fl.t - ts[lo] <= 0.15) & (ts[hi] - fl.t <= 0.15)
+        ref = np.interp(fl.t, ts, zs)
+        ir = np.where(near & (np.abs(ir - ref) <= IR_SONAR_MAX_DIFF_M), ir, np.nan)
+    else:
+        mi = np.flatnonzero(np.isfinite(ir))
+        if mi.size >= 5:
+            v = ir[mi]
+            pad = np.concatenate([v[:2][::-1], v, v[-2:][::-1]])
+            med = np.median(np.lib.stride_tricks.sliding_window_view(pad, 5), axis=1)
+            ir[mi[np.abs(v - med) > IR_SONAR_MAX_DIFF_M]] = np.nan
+    fl.__dict__["_ir_checked"] = ir
+    return ir
+
+
 def heights(fl: Flight, ang_s: np.ndarray) -> Heights:
     """Earth-frame heights: slant distance x cos(phi) cos(theta) (flat ground, facts.md Sharp IR),
     SONAR and IR merged with inverse-variance weights, stamped mid-row."""
@@ -191,7 +225,8 @@ def heights(fl: Flight, ang_s: np.ndarray) -> Heights:
     sens = {}
     zs, ws, have = [], [], []
     cache = fl.__dict__.setdefault("_sensor_sigma", {})
-    for name, col in (("sonar", fl.sonar), ("ir", fl.ir)):
+    ir = ir_checked(fl)
+    for name, col in (("sonar", fl.sonar), ("ir", ir)):
         m = np.isfinite(col)
         z = col * tilt
         if name not in cache:  # a weight for the merge only: computed once per flight

@@ -292,13 +292,19 @@ def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: flo
                 ir_next[v] += IR_PERIOD_S + son_noise[v].uniform(-0.005, 0.005)
                 if 0.10 <= slant[v] <= 0.80:
                     ir[k, v] = slant[v] + son_noise[v].normal(0, IR_NOISE_M)
+                elif 0.0 < slant[v] < 0.10:
+                    # a Sharp sensor folds back below its minimum range: it reads a farther,
+                    # plausible distance (facts.md); the diagnosis must not believe it
+                    ir[k, v] = 0.10 + 4.0 * (0.10 - slant[v]) + son_noise[v].normal(0, IR_NOISE_M)
         # pipeline: the codes in force over row k were computed from row k-1's measurements
         if last_codes is None:
             h = math.sqrt(P.m * P.g / (4 * P.b))
             v0 = (ctl.am * h + ctl.dj * h * h) / ctl.bm
             last_codes = np.full((nv, 4), np.round(v0 / vdd[0, 0] * 255))
         codes[k] = last_codes
-        zm = np.where(np.isfinite(sonar[k]), sonar[k] * tilt, np.where(np.isfinite(ir[k]), ir[k] * tilt, np.nan))
+        # the test controller's height: SONAR, else an IR sample that agrees with its own estimate
+        ir_ok = np.isfinite(ir[k]) & (np.abs(ir[k] * tilt - ctl.z_hat) < 0.05)
+        zm = np.where(np.isfinite(sonar[k]), sonar[k] * tilt, np.where(ir_ok, ir[k] * tilt, np.nan))
         ang_ctl = rep_ang[k].copy()
         last_codes = ctl.codes(ang_ctl, zm, (z_ref[k], att_ref[k], yaw_ref[k]), vdd[k])
         volts = codes[k] * vdd[k][:, None] / 255
