@@ -42,6 +42,7 @@ from hil.pacing import (Pacer, add_priority_argument, add_speed_argument, gc_pau
 from quadhil.errors import InputError
 
 DEFAULT_STEP_MS = 2.0
+RECORD_EVERY_S = 0.05               # --capture: drain the UART logs to the file this often (virtual)
 STALL_S = 0.005                      # woken this much after a deadline: a host stall, counted
 FLUSH_MAX_S = 0.001                  # a long burst (a telemetry frame) goes out at least every 1 ms
 IMU_PHASE_S = 0.001                  # quadhil/emulation.py DEFAULT_IMU_PHASE_S
@@ -61,7 +62,8 @@ def _args(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--step-ms", type=float, default=DEFAULT_STEP_MS, help="virtual time step of the I/O loop")
     ap.add_argument("--wait-timeout", type=float, default=30.0, help="seconds to wait for the first IMU byte")
     ap.add_argument("--report", default=None, help="write the run's statistics as JSON here")
-    ap.add_argument("--capture", default=None, help="write every UART byte of the run to this capture at the end")
+    ap.add_argument("--capture", default=None,
+                    help="record every UART byte to this capture as the run goes (crash-safe, MCLK times)")
     add_speed_argument(ap)
     add_priority_argument(ap)
     from hil.mavlink import add_mavlink_arguments
@@ -141,6 +143,9 @@ class BoardOnSerial:
             self._param_client.bridge = self.bridge
         self._rows_seen = 0
         self.t_wait_s = 0.0
+        self.recorder = None
+        self._cap_writer = None
+        self._next_drain = 0
 
     # ---------------------------------------------------------------- loop
     def _due_wall(self, t_cycles: int) -> float:
@@ -208,6 +213,17 @@ class BoardOnSerial:
         self.imu_dev.feed(t_first, data)
         self.board.poll_uart(self.pins.IMU_UART)
 
+    def record_to(self, path: str) -> None:
+        """Append every UART byte to a capture as the run goes (crash-safe, MCLK times)."""
+        from firmware.pclink import PC_BAUD
+        from hil.capture import CLOCK_MCLK, CaptureWriter, UartLogRecorder
+
+        self._cap_writer = CaptureWriter(path, CLOCK_MCLK, mclk_hz=self.tb.mclk_hz, durable=True,
+                                         meta={"command": "quadhil board"})
+        self.recorder = UartLogRecorder(self._cap_writer, self.board,
+                                        {self.pins.IMU_UART: "imu", self.pins.PC_UART: "pc"},
+                                        {self.pins.IMU_UART: 115_200, self.pins.PC_UART: PC_BAUD})
+
     def run(self, duration_s: float, *, wait_timeout_s: float = 30.0) -> dict:
         b = self.board
         hz = self.tb.mclk_hz
@@ -237,6 +253,11 @@ class BoardOnSerial:
             self._write_due(self.pc_dev, t)
             if self.bridge is not None:
                 self._publish()
+            if self.recorder is not None and b.now >= self._next_drain:
+                self.recorder.drain(b.now)
+                self._next_drain = b.now + self.tb.cycles(RECORD_EVERY_S)
+        if self.recorder is not None:
+            self.recorder.drain(b.now)
         self.wall_s = time.perf_counter() - wall0
         return self.report()
 
@@ -287,6 +308,8 @@ class BoardOnSerial:
         return (rx[-1] / self.tb.mclk_hz) if len(rx) else float("inf")
 
     def close(self) -> None:
+        if self._cap_writer is not None:
+            self._cap_writer.close()
         for link in (self.imu_link, self.pc_link):
             if link is not None:
                 link.close()
@@ -339,6 +362,8 @@ def board_main(argv: list[str]) -> int:
                         step_ms=a.step_ms, wait_imu=not a.no_wait_imu, mavlink=a.mavlink,
                         mavlink_sysid=a.mavlink_sysid, tlog=a.tlog,
                         announce=lambda s: print(s, flush=True))
+    if a.capture:
+        bos.record_to(a.capture)
     prio = raise_priority(a.priority) if bos.pacer.realtime else "none"
     print("ready", flush=True)
     try:
@@ -347,10 +372,6 @@ def board_main(argv: list[str]) -> int:
         rep["priority"] = prio
     finally:
         bos.close()
-    if a.capture:
-        from quadhil.run import write_capture
-
-        write_capture(bos.emu, a.capture)
     text = json.dumps(rep, indent=1, sort_keys=True)
     if a.report:
         with open(a.report, "w", encoding="utf-8") as f:

@@ -570,3 +570,42 @@ def run_capture(writer: CaptureWriter, links: Iterable, duration_s: float, *, qu
     except KeyboardInterrupt:
         pass
     return counts
+
+
+class UartLogRecorder:
+    """Appends a live Board's UART traffic to a capture as it happens (MCLK clock, a time for
+    every byte), so a session killed mid-run leaves its capture readable up to the last drain.
+
+    `streams` maps UART block names to capture stream names (e.g. {"UART0": "imu", "UART1":
+    "pc"}). `drain(t_upto)` writes every byte completed by t_upto not written yet: one record per
+    stream and direction per call (bytes the MCU has queued for later instants wait)."""
+
+    def __init__(self, writer: CaptureWriter, board, streams: dict[str, str], bauds: dict[str, int] | None = None):
+        self.w = writer
+        self.board = board
+        self.streams = streams
+        self._done: dict[tuple[str, str], int] = {}
+        for uart, name in streams.items():
+            baud = (bauds or {}).get(uart)
+            if baud:
+                writer.declare_stream(name, baud=baud, uart=uart)
+            else:
+                writer.declare_stream(name, uart=uart)
+
+    def drain(self, t_upto: int) -> int:
+        import bisect
+
+        n = 0
+        logs = self.board.uart_log
+        for uart, name in self.streams.items():
+            log = logs[uart]
+            for direction, ts, data in (("to_board", log.rx_t, log.rx_bytes), ("from_board", log.tx_t, log.tx_bytes)):
+                key = (uart, direction)
+                a = self._done.get(key, 0)
+                b = bisect.bisect_right(ts, t_upto, lo=a)
+                if b > a:
+                    times = np.frombuffer(ts, dtype=np.int64)[a:b] if hasattr(ts, "buffer_info") else np.asarray(ts[a:b])
+                    self.w.write(int(times[0]), name, direction, bytes(data[a:b]), times=times)
+                    self._done[key] = b
+                    n += b - a
+        return n
