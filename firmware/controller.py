@@ -13,7 +13,9 @@ Modes (telemetry `mode`):
   FLY (1)      attitude + height control from the RC references.
   DESCENT (2)  RC lost for more than RC_LOST cycles: level attitude, yaw rate 0, the height
                reference falls at DESCENT_RATE; at or below LAND_Z the motors stop (OFF,
-               latched). RC back: FLY (or OFF if the switch is off).
+               latched). With no height reading at all: open-loop thrust DESC_BLIND_ACC
+               below the hover trim, motors off after DESC_BLIND_MAX cycles. RC back: FLY
+               (or OFF if the switch is off).
   RAMPDOWN (3) IMU silent for more than IMU_SILENT cycles: every code falls by RAMP_STEP per
                cycle to 0, then OFF, latched. A latch clears when the switch is seen off.
 """
@@ -47,8 +49,9 @@ F_OC_SHIFT = 5             # bits 5..8: motor 1..4 over-current alarm raised (it
 F_LATCHED = 1 << 9         # a failsafe ended the flight; re-arm needs the switch off first
 F_FOLDBACK = 1 << 10       # the IR reads at its near limit (closer than 10 cm or folded back)
 F_GROUND_IDLE = 1 << 11    # armed on the ground with the height reference at or below LAND_Z: motors idle
+F_BLIND_DESCENT = 1 << 12  # DESCENT with no height reading: open-loop thrust below the hover trim
 FLAG_NAMES = ("IMU_SILENT", "SONAR_LOST", "IR_LOST", "HEIGHT_LOST", "RC_LOST",
-              "OC1", "OC2", "OC3", "OC4", "LATCHED", "IR_NEAR", "GROUND_IDLE")
+              "OC1", "OC2", "OC3", "OC4", "LATCHED", "IR_NEAR", "GROUND_IDLE", "BLIND_DESCENT")
 
 RC_MIN_US, RC_MAX_US, RC_MID_US = 800, 2200, 1500   # a pulse outside this is an invalid frame
 AGE_MAX = 1000                                      # ages saturate here (cycles)
@@ -165,6 +168,7 @@ class Controller:
         self.ref_z = 0
         self.codes = [0, 0, 0, 0]
         self.resid = [RESID0] * 4     # PWM_DITHER remainders, mV x 255 (see control/output.py)
+        self.blind = 0                # cycles of DESCENT without any height reading
         self.errors = [0, 0, 0, 0]    # imu, sonar, ir, rc (uint16 in C, saturating)
 
     def set_param(self, id_: int, raw: int) -> str | None:
@@ -321,6 +325,14 @@ class Controller:
         e_z = sat32(self.ref_z - self.meas[3])
         a_z = pid_step(pz, e_z, d_z, ncyc_z, new_z, 16, p[13], p[14], p[15], p[16], p[19], p[22],
                        p[42], ref_zrate)
+        blind = mode == DESCENT and src == SRC_NONE
+        if blind:
+            # descent with no height at all: the integrator's hover trim minus DESC_BLIND_ACC,
+            # open loop, for at most DESC_BLIND_MAX cycles
+            self.blind = min(self.blind + 1, AGE_MAX)
+            a_z = sat(pz.i - p[43], -p[22], p[22])
+        else:
+            self.blind = 0
 
         # --- U1..U4: thesis ch. 4.2 block diagrams (x Ixx, Iyy, Izz; m (g + a) / (c_phi c_theta)) ---
         u2 = sat32(asr(K.IXX_Q32 * a_roll, 24))
@@ -347,7 +359,7 @@ class Controller:
             else:
                 codes = [code_of(v, vdd) for v in volts]
             land_q16 = div_trunc(p[34] * 65536, 1000)
-            if mode == DESCENT and self.meas[3] <= land_q16 and src != SRC_NONE:
+            if mode == DESCENT and ((self.meas[3] <= land_q16 and src != SRC_NONE) or self.blind > p[44]):
                 mode = self.mode = OFF
                 self.latched = 1
                 codes = [0, 0, 0, 0]
@@ -381,6 +393,8 @@ class Controller:
             flags |= F_RC_LOST
         if self.latched:
             flags |= F_LATCHED
+        if blind:
+            flags |= F_BLIND_DESCENT
         if ir_ok and self.ir_mm == K.IR_MIN_MM:
             flags |= F_FOLDBACK
         if not active:

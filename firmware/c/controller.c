@@ -205,7 +205,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     int32_t oc = in[QC_IN_OC_ALARM], vdd = in[QC_IN_VDD_MV];
     int32_t prev[4], mm, ncyc_att, ncyc_z, src, z_new, d_z, mode, k;
     int imu_new, first_imu, imu_silent, sonar_ok, ir_ok, rc_valid, rc_lost, switched, switch_on;
-    int active, new_att, new_z, all_zero;
+    int active, new_att, new_z, all_zero, blind;
     int64_t cc, ccf, ref_roll, ref_pitch, ref_yawrate;
     int32_t d_roll, d_pitch, d_yaw, e_roll, e_pitch, e_yaw, e_z, ref_z_old, ref_zrate;
     int32_t a_roll, a_pitch, a_yaw, a_z, u1, u2, u3, u4, flags, codes[4];
@@ -376,6 +376,15 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     a_z = qc_pid(pz, e_z, d_z, ncyc_z, new_z, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z],
                  p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z],
                  p[QC_P_IERR_Z], ref_zrate);
+    blind = mode == QC_MODE_DESCENT && src == SRC_NONE;
+    if (blind) {
+        /* descent with no height: the hover trim minus DESC_BLIND_ACC, open loop, for at most
+         * DESC_BLIND_MAX cycles */
+        s->blind = (int32_t)qc_min((int64_t)s->blind + 1, QC_AGE_MAX);
+        a_z = (int32_t)qc_sat((int64_t)pz->i - p[QC_P_DESC_BLIND_ACC], -(int64_t)p[QC_P_ALIM_Z], p[QC_P_ALIM_Z]);
+    } else {
+        s->blind = 0;
+    }
 
     /* U1..U4 */
     u2 = qc_sat32(qc_asr64((int64_t)QC_IXX_Q32 * a_roll, 24));
@@ -409,7 +418,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
             codes[k] = p[QC_P_PWM_DITHER] ? qc_code_dithered(v, vdd, &s->resid[k]) : qc_code(v, vdd);
         }
         int64_t land_q16 = ((int64_t)p[QC_P_LAND_Z] * 65536) / 1000;
-        if (mode == QC_MODE_DESCENT && s->meas[3] <= land_q16 && src != SRC_NONE) {
+        if (mode == QC_MODE_DESCENT && ((s->meas[3] <= land_q16 && src != SRC_NONE) || s->blind > p[QC_P_DESC_BLIND_MAX])) {
             mode = s->mode = QC_MODE_OFF;
             s->latched = 1;
             for (k = 0; k < 4; k++)
@@ -449,6 +458,8 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
         flags |= QC_F_RC_LOST;
     if (s->latched)
         flags |= QC_F_LATCHED;
+    if (blind)
+        flags |= QC_F_BLIND_DESCENT;
     if (ir_ok && s->ir_mm == QC_IR_MIN_MM)
         flags |= QC_F_FOLDBACK;
     if (!active)

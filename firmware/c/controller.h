@@ -31,6 +31,7 @@ typedef struct {
     int32_t ref_yaw, ref_z;
     int32_t codes[4];
     int32_t resid[4];            /* PWM_DITHER remainders, mV x 255 */
+    int32_t blind;               /* cycles of DESCENT without any height reading */
     int32_t errors[4];           /* imu, sonar, ir, rc: saturate at 65535 */
 } qc_state_t;
 

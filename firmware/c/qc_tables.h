@@ -72,6 +72,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_F_LATCHED 512
 #define QC_F_FOLDBACK 1024
 #define QC_F_GROUND_IDLE 2048
+#define QC_F_BLIND_DESCENT 4096
 #define QC_F_OC_SHIFT 5
 #define QC_RC_MIN_US 800
 #define QC_RC_MAX_US 2200
@@ -80,7 +81,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_RESID0 5500
 
 /* tunables: raw int32, index = PC-link id (0 unused) */
-#define QC_N_PARAMS 43
+#define QC_N_PARAMS 45
 #define QC_P_KP_ROLL 1  /* s^-2, Q16: roll proportional gain */
 #define QC_P_KI_ROLL 2  /* s^-3, Q16: roll integral gain */
 #define QC_P_KD_ROLL 3  /* s^-1, Q16: roll derivative gain (on the measured roll) */
@@ -123,34 +124,36 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_IERR_ATT 40  /* deg, Q20: roll/pitch integrate only while |error| <= this (integrator separation) */
 #define QC_P_IERR_YAW 41  /* deg, Q20: yaw integrates only while |error| <= this */
 #define QC_P_IERR_Z 42  /* m, Q16: height integrates only while |error| <= this */
-static const int32_t QC_P_DEFAULT[43] = {
+#define QC_P_DESC_BLIND_ACC 43  /* m s^-2, Q16: RC failsafe with no height: thrust this far below the hover trim */
+#define QC_P_DESC_BLIND_MAX 44  /* cycles, Q0: RC failsafe with no height: motors off after this many cycles */
+static const int32_t QC_P_DEFAULT[45] = {
     0, 530842, 262144, 321126, 20, 530842, 262144, 321126,
     20, 530842, 262144, 321126, 20, 65536, 9830, 104858,
     50, 10485760, 20971520, 393216, 98304000, 13107200, 262144, 20971520,
     5898240, 65536, 536870912, 600, 10, 15, 3, 2,
     10, 200, 30, 100, 1100, 1, 200, 500,
-    2097152, 5242880, 6554,
+    2097152, 5242880, 6554, 19661, 500,
 };
-static const int32_t QC_P_MIN[43] = {
+static const int32_t QC_P_MIN[45] = {
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 107374182, 100, 1, 1, 1, 1,
     1, 10, 0, 0, 1000, 0, 100, 10,
-    0, 0, 0,
+    0, 0, 0, 0, 1,
 };
-static const int32_t QC_P_MAX[43] = {
+static const int32_t QC_P_MAX[45] = {
     0, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 104857600, 104857600, 655360, 1310720000, 1310720000, 642253, 62914560,
     47185920, 393216, 1073741824, 800, 255, 255, 100, 255,
     255, 2000, 500, 255, 1500, 1, 800, 5000,
-    188743680, 188743680, 655360,
+    188743680, 188743680, 655360, 327680, 3000,
 };
-static const uint8_t QC_P_KNOWN[43] = {
+static const uint8_t QC_P_KNOWN[45] = {
     0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
     1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
-    1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
+    1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
 };
 
 /* the flat input and output records (order of the vectors CSV) */

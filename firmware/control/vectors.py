@@ -104,6 +104,11 @@ def edge_sequences() -> list[list[Row]]:
     seqs.append([(0, 0, _base(sonar_cm=3 if k < 40 or k >= 90 else 3 + (k - 40) // 5, ir_code=501,
                               yaw=10.0 + k, rc=(1500, 1500, 1000 if k < 30 or k >= 80 else 1100, 1800, 2000)))
                  for k in range(120)])
+    # 9. RC lost, then both height sensors silent: the blind descent, then motors off
+    seqs.append([(0, 0, _with(_base(sonar_cm=50, ir_code=127, rc=(1500, 1500, 1100 if k < 5 else 1500, 1500, 2000)),
+                              rc_status=1 if k < 10 else 0, sonar_status=1 if k < 30 else 0,
+                              ir_status=1 if k < 30 else 0))
+                 for k in range(620)])
     return seqs
 
 

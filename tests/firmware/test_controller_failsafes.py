@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from firmware import tunables
 from firmware.control.height import SRC_IR, SRC_NONE, SRC_SONAR
-from firmware.controller import (DESCENT, F_HEIGHT_LOST, F_IMU_SILENT, F_IR_LOST, F_LATCHED,
+from firmware.controller import (DESCENT, F_BLIND_DESCENT, F_HEIGHT_LOST, F_IMU_SILENT, F_IR_LOST, F_LATCHED,
                                  F_OC_SHIFT, F_RC_LOST, F_SONAR_LOST, FLY, OFF, RAMPDOWN,
                                  Controller, ControllerInputs)
 
@@ -110,3 +110,23 @@ def test_over_current_alarm_limits_that_motor_only():
     assert out.code3 == limit and out.flags & (1 << (F_OC_SHIFT + 2))
     assert out.code1 > limit and out.code2 > limit and out.code4 > limit
     assert abs(out.code1 - free[0]) <= 2
+
+
+def test_rc_lost_with_no_height_descends_open_loop_below_the_hover_trim_then_stops():
+    c = flying(200)
+    trim = c.pid[3].i
+    for _ in range(11):
+        out = c.step(inputs(rc_status=0))
+    assert out.mode == DESCENT and not out.flags & F_BLIND_DESCENT
+    n = 0
+    while out.mode == DESCENT:
+        out = c.step(inputs(rc_status=0, sonar_status=0, ir_status=0))
+        n += 1
+        if out.flags & F_BLIND_DESCENT:
+            # U1 = m (g + trim - DESC_BLIND_ACC) exactly, level
+            acc = tunables.BY_NAME["DESC_BLIND_ACC"].default
+            assert out.u1_q16 == (65536 * (642908 + trim - acc) >> 16)
+    blind_max = tunables.BY_NAME["DESC_BLIND_MAX"].default
+    stale = tunables.BY_NAME["SONAR_STALE"].default
+    assert out.mode == OFF and out.flags & F_LATCHED and out.codes == (0, 0, 0, 0)
+    assert n == stale + blind_max + 1
