@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import sys
 from dataclasses import dataclass, field
 
 import numpy as np
