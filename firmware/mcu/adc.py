@@ -44,6 +44,10 @@ ADC_BASE = 0xFFFFD000
 Done = Callable[[int, list[int]], None]   # (t, codes of the scanned channels)
 
 
+def _no_cycle() -> int:
+    return -1
+
+
 def volts_to_code(v: float) -> int:
     """10-bit result of a pin voltage: floor(V / VREF x 1024), clamped to 0..1023."""
     c = int(v * (1024.0 / VREF_V))
@@ -66,7 +70,7 @@ class Adc:
         self.isr_cycles = isr_cycles
         self.busy = False
         self.scans = 0
-        self.cycle_of: Callable[[], int] = lambda: -1
+        self.cycle_of: Callable[[], int] = _no_cycle
         self.regs.write("IMR", PBR_EOC)
 
     def attach(self, channel: int, device) -> None:
@@ -110,5 +114,11 @@ class Adc:
         self.regs.values["PBR"] |= PBR_EOC
         if self.trace is not None:
             self.trace.add(t, "adc_eoc", self.cycle_of(), len(codes))
-        slot = self.eic.irq(t, self.irq_channel, self.isr_cycles) if self.regs.values["IMR"] & PBR_EOC else None
-        cb(slot[1] if slot is not None else t, codes)
+        h = self.eic.irq_handle(t, self.irq_channel, self.isr_cycles) if self.regs.values["IMR"] & PBR_EOC else None
+        if h is None:
+            cb(t, codes)
+        else:
+            self.eic.at_exit(self.sched, h, self._done_after_isr, (cb, codes))
+
+    def _done_after_isr(self, t: int, a) -> None:
+        a[0](t, a[1])

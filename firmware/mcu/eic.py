@@ -12,13 +12,14 @@ Behaviour modelled (STR73x reference manual, EIC chapter):
   through the wait-stated flash; configurable, a choice not a datasheet number).
 
 ISRs are modelled as fixed-cost blocks of CPU time. `irq(t, channel, cost)` books one: it returns
-(entry, exit) in cycles, and stretches the ISRs it preempts by its own latency + cost. Thread-level
-code (the control law) asks `busy_between(a, b)` for the ISR time stolen from it. Known limit: an
-event already posted at an ISR's exit is not moved if a later, higher-priority request stretches
-that ISR (docs/mcu.md).
+(entry, exit) in cycles, and stretches the ISRs it preempts by its own latency + cost;
+`irq_handle` + `at_exit` run the ISR's consequence at its real return, stretched or not.
+Thread-level code (the control law) asks `busy_between(a, b)` for the ISR time stolen from it.
 """
 
 from __future__ import annotations
+
+from functools import partial
 
 from firmware.mcu.registers import Field, Register, RegisterFile
 
@@ -60,7 +61,7 @@ class Eic:
     """Interrupt arbitration, nesting and latency; books ISR CPU time."""
 
     __slots__ = ("regs", "latency_cycles", "_active", "_busy", "requests", "preemptions",
-                 "max_nesting", "_prio", "free_at", "_en", "_isr_fixed", "_periodic")
+                 "max_nesting", "_prio", "free_at", "_en", "_isr_fixed", "_periodic", "_sched_of_exit")
 
     def __init__(self, latency_cycles: int = 40) -> None:
         self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
@@ -72,16 +73,16 @@ class Eic:
         self.free_at = 0                        # every booked ISR has returned by then
         self._isr_fixed = 0                     # CPU cycles of booked ISRs already forgotten (see window_start)
         self._periodic: list[tuple[int, int, int, int]] = []   # (t_first, spacing, count, cycles) ISR trains
+        self._sched_of_exit = None
         self.requests = 0
         self.preemptions = 0
         self.max_nesting = 0
-        self.regs.on_write.update({f"SIR{n}": self._sir_writer(n) for n in range(64)})
+        # partials of a bound method, not closures: a deep copy (Emulation.snapshot) rebinds them
+        self.regs.on_write.update({f"SIR{n}": partial(self._write_sir, n) for n in range(64)})
 
-    def _sir_writer(self, n: int):
-        def w(value: int) -> int:
-            self._prio[n] = value & 0xF
-            return value
-        return w
+    def _write_sir(self, n: int, value: int) -> int:
+        self._prio[n] = value & 0xF
+        return value
 
     # --- configuration, as the firmware's init does it (EIC_IRQChannelConfig & co.) ---
     def configure(self, channel: int, priority: int, enable: bool = True) -> None:
@@ -114,17 +115,37 @@ class Eic:
     def irq(self, t: int, channel: int, cost: int) -> tuple[int, int] | None:
         """A request on `channel` at t, its ISR taking `cost` cycles. Returns (entry, exit) or
         None if the channel is masked (the request stays pending in IPR, never serviced)."""
+        h = self.irq_handle(t, channel, cost)
+        return None if h is None else (h[2], h[3])
+
+    def at_exit(self, sched, handle: list, fn, arg=None) -> None:
+        """Run fn(t, arg) when the ISR booked as `handle` returns, even if a higher-priority
+        request booked later stretches it (the event is re-posted to the new exit)."""
+        self._sched_of_exit = sched
+        sched.at(handle[3], self._exit_check, (handle, fn, arg))
+
+    def _exit_check(self, t: int, a) -> None:
+        handle, fn, arg = a
+        if handle[3] > t:
+            self._sched_of_exit.at(handle[3], self._exit_check, a)
+            return
+        fn(t, arg)
+
+    def irq_handle(self, t: int, channel: int, cost: int) -> list | None:
+        """As irq(), returning the booking [priority, start, entry, exit] (exit moves later if a
+        higher-priority ISR preempts this one), or None if masked."""
         if t >= self.free_at and self._en[channel]:
             # fast path: the CPU is at thread level at t, nothing to nest with
             self.requests += 1
             entry = t + self.latency_cycles
             exit_ = entry + cost
-            self._active = [[self._prio[channel], t, entry, exit_]]
+            h = [self._prio[channel], t, entry, exit_]
+            self._active = [h]
             self._busy.append((t, exit_))
             self.free_at = exit_
             if self.max_nesting == 0:
                 self.max_nesting = 1
-            return entry, exit_
+            return h
         if not self._en[channel]:
             reg = "IPR0" if channel < 32 else "IPR1"
             self.regs.values[reg] |= 1 << (channel & 31)
@@ -146,14 +167,15 @@ class Eic:
                 preempted += 1
         if preempted:
             self.preemptions += 1
-        active.append([p, start, entry, exit_])
+        h = [p, start, entry, exit_]
+        active.append(h)
         self._active = active
         self.free_at = max(a[3] for a in active)
         depth = 1 + preempted
         if depth > self.max_nesting:
             self.max_nesting = depth
         self._busy.append((start, exit_))
-        return entry, exit_
+        return h
 
     def account_train(self, t_first: int, spacing: int, count: int, cycles: int) -> None:
         """`count` ISRs of `cycles` (+ latency) at t_first + k * spacing, accounted as account()

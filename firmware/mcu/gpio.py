@@ -33,7 +33,7 @@ class Gpio:
         self.name = name
         self.sched = sched
         self.regs = RegisterFile(name, GPIO_BASES[name], REGISTERS)
-        self.regs.on_read["PD"] = lambda latches: self.read_pd(self.sched.now, latches)
+        self.regs.on_read["PD"] = self._read_pd_hook
         self.sources: dict[int, object] = {}       # pin number 0..15 -> level source
 
     def attach(self, pin: int, source) -> None:
@@ -43,6 +43,9 @@ class Gpio:
             self.sources.pop(pin, None)
         else:
             self.sources[pin] = source
+
+    def _read_pd_hook(self, latches: int) -> int:
+        return self.read_pd(self.sched.now, latches)
 
     def read_pd(self, t: int, latches: int | None = None) -> int:
         """PD as read at t: attached inputs give their level, other pins read their latch."""

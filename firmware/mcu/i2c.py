@@ -45,6 +45,10 @@ I2C_BASES = {"I2C0": 0xFFFFC000, "I2C1": 0xFFFFC400}
 Done = Callable[[int, bool, str, bytes], None]   # (t_stop_done, ok, reason, bytes read)
 
 
+def _no_cycle() -> int:
+    return -1
+
+
 class I2c:
     __slots__ = ("name", "sched", "eic", "irq_channel", "mclk_hz", "regs", "trace", "devices",
                  "isr_cycles", "timeout_cycles", "hold_until", "busy", "nacks", "timeouts",
@@ -68,7 +72,7 @@ class I2c:
         self.timeouts = 0
         self.transactions = 0
         self._job = None
-        self.cycle_of: Callable[[], int] = lambda: -1
+        self.cycle_of: Callable[[], int] = _no_cycle
 
     def configure(self, scl_hz: int = 100_000) -> None:
         cc = max(0, round(self.mclk_hz / (2 * scl_hz)) - 7)
@@ -148,8 +152,14 @@ class I2c:
             job["i"] = len(job["pieces"]) - 1      # straight to STOP
         else:
             job["i"] += 1
-        slot = self.eic.irq(t, self.irq_channel, self.isr_cycles)
-        self._next_piece(slot[1] if slot is not None else t)
+        h = self.eic.irq_handle(t, self.irq_channel, self.isr_cycles)
+        if h is None:
+            self._next_piece(t)          # interrupt masked: a polling driver goes on at once
+        else:
+            self.eic.at_exit(self.sched, h, self._after_isr)
+
+    def _after_isr(self, t: int, _arg=None) -> None:
+        self._next_piece(t)
 
     def _abort(self, t: int, reason: str) -> None:
         self.timeouts += 1

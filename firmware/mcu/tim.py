@@ -59,9 +59,9 @@ class Tim:
         self.name = name
         self.sched = sched
         self.regs = RegisterFile(name, TIM_BASES[name], REGISTERS)
-        self.regs.on_read["ICAR"] = lambda v: self._capture()[0]
-        self.regs.on_read["ICBR"] = lambda v: self._capture()[1]
-        self.regs.on_read["CNTR"] = lambda v: self.counter(self.sched.now)
+        self.regs.on_read["ICAR"] = self._read_icar
+        self.regs.on_read["ICBR"] = self._read_icbr
+        self.regs.on_read["CNTR"] = self._read_cntr
         self.regs.on_read["SR"] = self._read_sr
         self.regs.on_write["CR1"] = self._write_cr1
         self.t_start = 0
@@ -75,6 +75,15 @@ class Tim:
         self.capture_t = -1       # time of the last complete (period, pulse) capture
         self.captures = 0
         self.applied_code = 0
+
+    def _read_icar(self, _v: int) -> int:
+        return self._capture()[0]
+
+    def _read_icbr(self, _v: int) -> int:
+        return self._capture()[1]
+
+    def _read_cntr(self, _v: int) -> int:
+        return self.counter(self.sched.now)
 
     @property
     def div(self) -> int:

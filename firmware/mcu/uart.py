@@ -87,7 +87,7 @@ class Uart:
         self.mclk_hz = mclk_hz
         self.regs = RegisterFile(name, UART_BASES[name], REGISTERS)
         self.regs.on_read["SR"] = self._read_sr
-        self.regs.on_read["RxBUFR"] = lambda v: self._last_rx
+        self.regs.on_read["RxBUFR"] = self._read_rxbufr
         self.regs.on_write["TxBUFR"] = self._write_txbufr
         self.regs.on_write["RxRSTR"] = self._rx_reset
         self.log = UartLog(name)
@@ -278,6 +278,9 @@ class Uart:
             nt = sched.now
         self._armed_at = nt
         sched.at(nt, self._rx_event)
+
+    def _read_rxbufr(self, _v: int) -> int:
+        return self._last_rx
 
     def _chunk_rx(self, n0: int) -> None:
         if self.chunk_taps:

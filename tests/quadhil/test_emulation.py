@@ -166,3 +166,19 @@ def test_a_snapshot_continues_exactly_as_the_original_and_independently():
     assert a == b and len(a) == n_after
     assert digest(emu) == digest(snap) and emu.trace.records == snap.trace.records
     assert len(emu.rows) == n_after                      # running the copy left the original alone
+
+
+def test_a_snapshot_of_a_stick_flight_reads_its_own_timers():
+    """Register hooks are bound to their block: the copy's TIM captures are the copy's."""
+    import math as m
+
+    class Sticks:
+        def at(self, t):
+            return (-1.0 if t < 0.5 else 0.0, 0.3 * m.sin(7.0 * t), 0.0, 0.0, 1.0)
+
+    emu = Emulation(sticks=Sticks(), seed=9)
+    emu.run(0.8)
+    snap = emu.snapshot()
+    a = [(r.z_m, r.code_2, r.rc_valid) for r in emu.run(0.7)]
+    b = [(r.z_m, r.code_2, r.rc_valid) for r in snap.run(0.7)]
+    assert a == b and sum(x[2] for x in a) > 10
