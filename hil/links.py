@@ -3,6 +3,7 @@
 `open_link(spec)` understands (docs/hil.md, "Links"):
 
     sim                      the simulated device (the board keeps its own model of it)
+    sim:mtig                 a simulated MTi-G at rest as a link of its own, paced on the wall clock
     /dev/ttyUSB0:115200      a serial port by path, baud after the last colon (default 115200)
     loop:// socket://h:p rfc2217://h:p spy://...   a pyserial URL (serial_for_url)
     pty                      a pseudo-terminal made on demand; its slave path is `link.path`
@@ -446,19 +447,69 @@ class CaptureLink(Link):
 
 
 class SimLink(Link):
-    """`sim`: the endpoint stays the simulated device inside the emulator (nothing external)."""
+    """`sim`: the endpoint stays the simulated device inside the emulator (nothing external).
+
+    `sim:mtig` is a simulated device as a link of its own: an MTi-G model (peripherals/
+    xsens_mtig.py) of a vehicle at rest, level, 0.5 m up (seed 0), whose bytes become readable
+    when their completion instants pass on the wall clock (x speed, default 1); bytes written
+    reach the model (its configuration messages are answered). A stand-in IMU for bringing up a
+    real board's IMU UART, or for `quadhil capture` without hardware.
+    """
 
     kind = "sim"
 
-    def __init__(self, spec: str = "sim", **kw):
+    def __init__(self, spec: str = "sim", *, device: str | None = None, speed: float = 1.0, **kw):
         super().__init__(**kw)
         self.spec = spec
         self.connected = True
+        self.device = None
+        if device is not None:
+            self._make(device)
+            self.speed = speed if speed > 0 else 1.0
+            self._t0 = time.monotonic()
+
+    def _make(self, device: str) -> None:
+        if device != "mtig":
+            raise InputError(f"unknown simulated device {device!r} (known: mtig)", where=self.spec)
+        import numpy as np
+
+        from peripherals.bus import VehicleTruth
+        from peripherals.xsens_mtig import MTiG
+        from quadhil.timebase import DEFAULT_TIMEBASE
+
+        class _AtRest:
+            def at(self, t: int) -> VehicleTruth:
+                return VehicleTruth(t, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0))
+
+        self.tb = DEFAULT_TIMEBASE
+        self.device = MTiG(_AtRest(), np.random.default_rng(0), timebase=self.tb, phase_s=0.001)
+
+    def _now(self) -> int:
+        return self.tb.cycles((time.monotonic() - self._t0) * self.speed)
 
     def _read_ready(self) -> bytes:
-        return b""
+        if self.device is None:
+            return b""
+        now = self._now()
+        out = bytearray()
+        dev = self.device
+        t = dev.next_tx_time()
+        while t is not None and t <= now:
+            out.append(dev.pop_tx(t))
+            t = dev.next_tx_time()
+        return bytes(out)
+
+    def _pending(self) -> bool:
+        if self.device is None:
+            return False
+        t = self.device.next_tx_time()
+        return t is not None and t <= self._now()
 
     def _write(self, data: bytes) -> int:
+        if self.device is not None:
+            now = self._now()
+            for b in data:
+                self.device.rx(now, b)
         return len(data)
 
     def _fileno(self) -> int | None:
@@ -488,6 +539,8 @@ def open_link(spec: str, *, reconnect: bool = False, retry_s: float = 0.2, baud:
         raise InputError("empty link spec", where="link")
     if spec == "sim":
         return SimLink(spec, **kw)
+    if spec.startswith("sim:"):
+        return SimLink(spec, device=spec[4:], speed=speed or 1.0, **kw)
     if spec == "pty":
         return PtyLink(spec, **kw)
     if spec.startswith(PYSERIAL_URL_SCHEMES):

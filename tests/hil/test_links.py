@@ -222,3 +222,18 @@ def test_capture_link_hands_out_the_recorded_bytes_paced(tmp_path):
         time.sleep(0.005)
     assert 0.18 <= time.monotonic() - t0 < 1.5            # paced over the recorded 190 ms
     assert open_link(f"capture:{p}#pc:from_board").read() == b"x" * 20
+
+
+def test_simulated_mtig_link_streams_valid_frames_at_100_hz():
+    from peripherals.mtdata_stream import MTDataStreamDecoder
+
+    link = open_link("sim:mtig")
+    t0 = time.monotonic()
+    data = bytearray()
+    while time.monotonic() - t0 < 0.5:
+        data += link.read(0.01)
+    dec = MTDataStreamDecoder()
+    frames = dec.feed(bytes(data)) + dec.finish()
+    assert 45 <= len(frames) <= 51                      # 100 Hz for 0.5 s
+    assert all(abs(f.roll_deg) < 2 and abs(f.pitch_deg) < 2 for f in frames)   # level, plus bias and noise
+    assert sum(dec.stats["discarded"].values()) <= 17   # at most the frame on the line at the end
