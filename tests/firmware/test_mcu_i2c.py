@@ -75,3 +75,22 @@ def test_a_held_bus_times_out():
     b.sched.at(0, lambda t, a: b.i2c.transaction(t, [("w", 0xE0, b"\x02")], lambda tt, ok, why, d: res.append((tt, why))))
     b.run_until(MCLK // 50)
     assert res == [(b.i2c.timeout_cycles, "timeout")] and b.i2c.timeouts == 1
+
+
+def test_an_i2c_isr_preempted_by_the_imu_uart_delays_the_next_bus_piece():
+    from tests.firmware._devices import ScriptedUart
+
+    b = Board(start_firmware=False)
+    lat, i2c_isr = b.eic.latency_cycles, b.i2c.isr_cycles
+    uart_isr = b.uart["UART0"].rx_isr_cycles
+    # START completes at 320; its ISR runs [320, 320 + lat + 150); a UART0 byte (priority 10 > 8)
+    # completes at 400, inside it, and preempts it for lat + 60 cycles
+    b.attach_imu(ScriptedUart([(400, 0x55)]))
+    res = []
+    b.sched.at(0, lambda t, a: b.i2c.transaction(t, [("w", 0xE0, b"\x00")],
+                                                 lambda tt, ok, why, d: res.append(tt)))
+    b.run_until(MCLK // 100)
+    T = 320
+    plain = 11 * T + 2 * (lat + i2c_isr)          # S, address NACKed, P and two ISR gaps
+    assert res == [plain + lat + uart_isr]
+    assert b.eic.preemptions == 1 and b.eic.max_nesting == 2
