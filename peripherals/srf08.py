@@ -64,7 +64,9 @@ BEAM_WIDTH_DEG = 55.0              # thesis ch. 3
 MIN_RANGE_M = 0.03                 # datasheet: 3 cm
 MAX_HEARING_M = 11.0               # our choice: detection range at full gain
 ANALOG_GAIN_MIN, ANALOG_GAIN_MAX = 94, 1025   # datasheet gain table, registers 0 and 31
-NOISE_CM = 1.0                     # our choice: 1 cm standard deviation
+NOISE_CM = 0.3                     # our choice: echo-timing jitter of ~17 us (3 mm); the 1 cm
+                                   # resolution dominates, as the thesis's fig. 10.9 height trace
+                                   # (steps of 1 cm around the 10 cm task) shows
 LIGHT_LEVEL = 128                  # our choice: indoor light
 
 
