@@ -21,8 +21,9 @@
   `quadhil run` (one SeedSequence child per device).
 - Frame accounting: MTData frames sent, their lateness (the write of the last byte against its due
   instant: p50/p99/max), telemetry frames received, cycle-counter gaps (lost frames), CRC errors.
-  `--out DIR` writes hil.csv (one row per IMU frame: the plant's truth and the codes in force)
-  and summary.json.
+  `--out DIR` writes flight.csv (docs/flight-csv.md: one row per IMU frame, the angles it carried,
+  the SONAR/IR readings sent, the board's codes in force, the plant's truth), which `quadhil
+  diagnose` reads like any flight, and summary.json.
 """
 
 from __future__ import annotations
@@ -104,6 +105,14 @@ class BenchHil:
         self.late_codes = 0
         self._last_cycle: int | None = None
         self.rows: list[tuple] = []
+        from peripherals.mtdata_stream import MTDataStreamDecoder
+
+        self._mt = MTDataStreamDecoder()          # what went out on the IMU line, frame by frame
+        self._sent_times: list[int] = []
+        self.code_history: list[tuple[int, tuple]] = [(0, (0, 0, 0, 0))]   # (t_apply, codes)
+        self.sonar_samples: list[tuple[int, int]] = []                      # (t_ping, cm)
+        self.ir_samples: list[tuple[int, int]] = []                         # (t, mV)
+        self._t_ping = 0
         self.code_apply_lag_s: list[float] = []
         self.bridge = None
         self._param_client = None
@@ -186,6 +195,7 @@ class BenchHil:
             self.code_apply_lag_s.append((t - t_apply) / self.tb.mclk_hz)
             if codes != self.codes:
                 self.codes = codes
+                self.code_history.append((t_apply, codes))
                 self.plant.set_volts(t_apply, tuple(self.vdd * c / 255.0 for c in codes))
             self._last_tel = f
         if self.bridge is not None and self._last_tel is not None:
@@ -212,7 +222,6 @@ class BenchHil:
         sonar_ev = self._sonar_events(t_end + tb.cycles(1.0))
         next_sonar = next(sonar_ev)
         self.pacer.start(0.0)
-        frame_bytes = 0
         t_last = 0
         wall0 = time.perf_counter()
         while True:
@@ -235,26 +244,30 @@ class BenchHil:
                 self.imu_link.write(bytes([byte]))
                 late = self.pacer.clock() - self.pacer.target(t / hz) if self.pacer.realtime else 0.0
                 self.byte_lateness.append(late)
-                frame_bytes += 1
-                if frame_bytes == 17:
-                    # the frame's last byte: the lateness of the frame
+                self._sent_times.append(t)
+                for f in self._mt.feed(bytes([byte])):
+                    # an MTData frame just completed (the model's acks and errors are not frames):
+                    # its lateness is its last byte's; its row is the plant at the preamble's
+                    # completion, the instant the MTi-G sampled
                     self.frames_sent += 1
                     self.frame_lateness.append(late)
-                    frame_bytes = 0
-                elif frame_bytes == 1:
-                    # one row per frame: the plant at the preamble's completion (the IMU's sample)
-                    tr = self.plant.at(t)
-                    self.rows.append((t / hz, tr.x_m, tr.y_m, tr.z_m, tr.roll_rad * DEG, tr.pitch_rad * DEG,
-                                      tr.yaw_rad * DEG, *tr.omega_rad_s, *self.codes))
+                    t_pre = self._sent_times[f.offset]
+                    tr = self.plant.at(t_pre)
+                    self.rows.append((t_pre / hz, f.roll_deg, f.pitch_deg, f.yaw_deg, tr.x_m, tr.y_m, tr.z_m,
+                                      tr.roll_rad * DEG, tr.pitch_rad * DEG, tr.yaw_rad * DEG, *tr.omega_rad_s))
             elif t == t_ir:
                 self.ir.tick(t)
-                self._send_hil(t, None, int(round(self.ir.voltage(t) * 1000)))
+                mv = int(round(self.ir.voltage(t) * 1000))
+                self.ir_samples.append((t, mv))
+                self._send_hil(t, None, mv)
             elif t == next_sonar[0]:
                 if next_sonar[1] == "ping":
                     self._sonar_ping(t)
+                    self._t_ping = t
                 else:
                     cm = self._sonar_read(t)
                     if cm is not None:
+                        self.sonar_samples.append((self._t_ping, cm))
                         self._send_hil(t, cm, None)
                 next_sonar = next(sonar_ev)
             if not self.pacer.realtime:
@@ -291,11 +304,39 @@ class BenchHil:
             **({"mavlink": dict(self.bridge.stats)} if self.bridge is not None else {}),
         }
 
-    def columns(self) -> dict[str, list]:
-        names = ("t_s", "x_m", "y_m", "z_m", "roll_true_deg", "pitch_true_deg", "yaw_true_deg",
-                 "omega_1_rad_s", "omega_2_rad_s", "omega_3_rad_s", "omega_4_rad_s",
-                 "code_1", "code_2", "code_3", "code_4")
-        return {n: [r[i] for r in self.rows] for i, n in enumerate(names)}
+    def columns(self) -> dict[str, np.ndarray]:
+        """The run as a flight CSV (docs/flight-csv.md): one row per MTData frame sent, stamped
+        with its sampling instant; the angles the frame carried; the SONAR reading whose ping and
+        the IR sample that fall in the row's interval (slant distances, m); the codes in force at
+        the row's midpoint (the board's, as applied to the plant); the plant's truth."""
+        from peripherals.sharp_ir import distance_for_voltage_cm
+
+        names = ("t_s", "roll_deg", "pitch_deg", "yaw_deg", "x_m", "y_m", "z_m", "roll_true_deg",
+                 "pitch_true_deg", "yaw_true_deg", "omega_1_rad_s", "omega_2_rad_s", "omega_3_rad_s",
+                 "omega_4_rad_s")
+        cols = {n: np.array([r[i] for r in self.rows], dtype=np.float64) for i, n in enumerate(names)}
+        t = cols["t_s"]
+        n = len(t)
+        hz = self.tb.mclk_hz
+        sonar = np.full(n, np.nan)
+        ir = np.full(n, np.nan)
+        for arr, samples, conv in ((sonar, self.sonar_samples, lambda cm: cm / 100.0 if cm > 0 else np.nan),
+                                   (ir, self.ir_samples, lambda mv: distance_for_voltage_cm(mv) / 100.0)):
+            for ts, v in samples:
+                i = int(np.searchsorted(t, ts / hz, side="right")) - 1
+                if 0 <= i < n:
+                    arr[i] = conv(v)
+        cols["height_sonar_m"] = sonar
+        cols["height_ir_m"] = ir
+        th = np.array([c[0] for c in self.code_history]) / hz
+        codes = np.array([c[1] for c in self.code_history], dtype=np.float64)
+        idx = np.searchsorted(th, t + 0.005, side="right") - 1
+        for k in range(4):
+            cols[f"code_{k + 1}"] = codes[np.clip(idx, 0, None), k]
+        cols["vdd_v"] = np.full(n, self.vdd)
+        order = ("t_s", "roll_deg", "pitch_deg", "yaw_deg", "height_sonar_m", "height_ir_m", "code_1", "code_2",
+                 "code_3", "code_4", "vdd_v") + names[4:]
+        return {k: cols[k] for k in order}
 
     def close(self) -> None:
         self.imu_link.close()
@@ -313,7 +354,7 @@ def hil_main(argv: list[str]) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pc-prep-us", type=float, default=150.0,
                     help="board's time from applying the codes to the first telemetry byte (us)")
-    ap.add_argument("--out", default=None, help="directory for hil.csv and summary.json")
+    ap.add_argument("--out", default=None, help="directory for flight.csv and summary.json")
     add_speed_argument(ap, default=1.0)
     add_priority_argument(ap)
     from hil.mavlink import add_mavlink_arguments
@@ -340,7 +381,7 @@ def hil_main(argv: list[str]) -> int:
         out.mkdir(parents=True, exist_ok=True)
         from quadhil.tables import write_table
 
-        write_table(out / "hil.csv", bench.columns())
+        write_table(out / "flight.csv", bench.columns())
         (out / "summary.json").write_text(json.dumps(rep, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     fl = rep["frame_lateness"]
     print(f"hil: {rep['mtdata_frames_sent']} MTData frames sent (lateness p99 {fl.get('lateness_p99_ms', 0)} ms, "

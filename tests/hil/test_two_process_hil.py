@@ -122,7 +122,7 @@ def test_every_telemetry_and_hil_sensor_frame_arrives_intact(flight):
 def test_flight_matches_the_in_process_emulation(flight):
     from quadhil.run import make_emulation
     from quadhil.scenario import load_scenario
-    from quadhil.tables import read_table
+    from quadhil.tables import read_flight_csv
 
     # A stall of the bench PC longer than the firmware's IMU watchdog (15 ms) is a real silence on
     # the IMU line, and the firmware's failsafe rightly ends the flight; then the flights differ
@@ -135,7 +135,7 @@ def test_flight_matches_the_in_process_emulation(flight):
         pytest.skip(f"the bench PC stalled {worst_ms} ms (host wakeup baseline p99 "
                     f"{flight['baseline']['lateness_p99_ms']} ms): the IMU line really went silent and the "
                     "firmware's failsafe ended the flight")
-    h = read_table(flight["dir"] / "hil" / "hil.csv", ())
+    h = read_flight_csv(flight["dir"] / "hil" / "flight.csv")   # a valid flight CSV
     emu = make_emulation(load_scenario("default"), seed=0)
     emu.run(DURATION)
     c = emu.columns()
@@ -199,3 +199,20 @@ def test_the_board_session_capture_replays_bit_identically(flight):
     assert res.identical, (res.first_divergence, res.notes)
     # every cycle but the last, whose telemetry was still on the line when the run ended
     assert res.recorded_frames >= flight["board"]["counters"]["cycles"] - 1
+
+
+def test_the_bench_flight_csv_is_what_the_sensors_said(flight):
+    from quadhil.tables import read_flight_csv
+
+    h = read_flight_csv(flight["dir"] / "hil" / "flight.csv")
+    assert h.n == flight["hil"]["mtdata_frames_sent"]
+    # the IMU's angles are the truth plus its bias and noise (< 1 deg at 2 sigma per axis)
+    for ax in ("roll", "pitch"):
+        err = h[f"{ax}_deg"] - h[f"{ax}_true_deg"]
+        assert abs(np.median(err)) < 1.0 and np.std(err) < 0.3
+    # SONAR about every 70 ms, IR about every 38 ms, in flight both near the true height
+    assert 0.8 * DURATION / 0.07 < np.isfinite(h["height_sonar_m"]).sum() <= DURATION / 0.07 + 1
+    assert 0.8 * DURATION / 0.048 < np.isfinite(h["height_ir_m"]).sum() <= DURATION / 0.028 + 1
+    up = (h["z_m"] > 0.2) & np.isfinite(h["height_sonar_m"])
+    assert np.median(np.abs(h["height_sonar_m"][up] - h["z_m"][up])) < 0.03
+    assert h["code_1"].max() > 150                       # the board's codes flew it
