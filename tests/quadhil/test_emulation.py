@@ -182,3 +182,17 @@ def test_a_snapshot_of_a_stick_flight_reads_its_own_timers():
     a = [(r.z_m, r.code_2, r.rc_valid) for r in emu.run(0.7)]
     b = [(r.z_m, r.code_2, r.rc_valid) for r in snap.run(0.7)]
     assert a == b and sum(x[2] for x in a) > 10
+
+
+def test_live_sticks_set_between_runs_reach_the_firmware_references():
+    from peripherals.rc_receiver import LiveSticks
+
+    live = LiveSticks(throttle=-1.0, mode=1.0)
+    emu = Emulation(sticks=live, seed=1)
+    emu.run(1.0)
+    live.set_sticks(1.0, throttle=0.0, roll=0.5)        # a pilot moves the sticks at t = 1 s
+    rows = emu.run(1.0)
+    before = [r.ref_roll_deg for r in rows if r.t_s < 0.95]
+    after = [r.ref_roll_deg for r in rows if r.t_s > 1.1]
+    assert all(abs(v) < 0.2 for v in before)            # the receiver's 1 us jitter: 0.04 deg a us
+    assert after and all(v > 1.0 for v in after)        # half the roll stick: a positive roll reference
