@@ -165,12 +165,15 @@ def test_frame_lateness(flight):
     if LONG:
         assert fl["lateness_p99_ms"] < bound, (fl, flight["baseline"])
         assert out["lateness_p99_ms"] < bound, (out, flight["baseline"])
-        # every frame the firmware did not take whole is one the bench PC sent late enough for its
-        # 15 ms IMU watchdog to cut (a stall of the PC, > 5 ms), at most two per late frame
+        # every frame the firmware did not take whole, or dropped because the next came too soon,
+        # is explained by a host stall: the bench PC sending it > 5 ms late (its 15 ms IMU watchdog
+        # can cut it) or the board process waking > 5 ms late (a backlog arrives bunched); at
+        # most two frames per stall
         c = flight["board"]["counters"]
-        late5 = flight["hil"]["frames_later_than_ms"]["5"]
-        assert c["imu_bad_frames"] + c["imu_missed_frames"] <= 2 * late5, (c, flight["hil"]["frames_later_than_ms"])
-        assert c["imu_frames"] >= flight["hil"]["mtdata_frames_sent"] - 2 * late5
+        stalls = flight["hil"]["frames_later_than_ms"]["5"] + flight["board"]["host_stalls"]
+        assert c["imu_bad_frames"] + c["imu_missed_frames"] <= 2 * stalls, (c, flight["hil"]["frames_later_than_ms"],
+                                                                            flight["board"]["host_stalls"])
+        assert c["imu_frames"] >= flight["hil"]["mtdata_frames_sent"] - 2 * stalls
     else:
         # 5 s beside the rest of the suite: the tail is the machine's; the bound is the long run's
         assert fl["lateness_p99_ms"] < max(20.0, bound), fl
