@@ -355,6 +355,10 @@ def hil_main(argv: list[str]) -> int:
     ap.add_argument("--pc-prep-us", type=float, default=150.0,
                     help="board's time from applying the codes to the first telemetry byte (us)")
     ap.add_argument("--out", default=None, help="directory for flight.csv and summary.json")
+    ap.add_argument("--effect", action="append", default=[], metavar="NAME:k=v,...",
+                    help="a model effect in the simulated vehicle (docs/effects.md), e.g. weak_motor:motor=2,loss=0.2")
+    ap.add_argument("--effects-file", metavar="F.toml", help="effects from a TOML file")
+    ap.add_argument("--params", metavar="P.toml", help="parameter set (default plant/data/thesis.toml)")
     add_speed_argument(ap, default=1.0)
     add_priority_argument(ap)
     from hil.mavlink import add_mavlink_arguments
@@ -367,8 +371,13 @@ def hil_main(argv: list[str]) -> int:
 
     scenario = load_scenario(a.scenario)
     duration = scenario.duration_s if a.duration is None else a.duration
+    from plant.params import load_params
+    from quadhil.run import build_effects
+
+    effects = build_effects(scenario, a.effect, a.effects_file)
+    params = load_params(a.params) if a.params else None
     bench = BenchHil(scenario, imu_spec=a.imu, pc_spec=a.pc, seed=a.seed, speed=a.speed, pc_prep_us=a.pc_prep_us,
-                     mavlink=a.mavlink, mavlink_sysid=a.mavlink_sysid, tlog=a.tlog)
+                     params=params, effects=effects, mavlink=a.mavlink, mavlink_sysid=a.mavlink_sysid, tlog=a.tlog)
     prio = raise_priority(a.priority) if bench.pacer.realtime else "none"
     try:
         with gc_paused():

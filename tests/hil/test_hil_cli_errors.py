@@ -22,6 +22,7 @@ ENV = {**os.environ, "PYTHONPATH": str(REPO)}
     (["hil", "--imu", "/no/such/tty", "--pc", "pty"], "/no/such/tty"),
     (["board", "no-such-scenario"], "no-such-scenario"),
     (["replay", "{tmp}/missing.qcap"], "missing.qcap"),
+    (["hil", "--imu", "pty", "--pc", "pty", "--effect", "nonsense:x=1"], "nonsense"),
     (["board", "--mavlink", "nonsense:1", "--imu", "sim", "--pc", "sim", "--duration", "0.1"], "nonsense"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, argv, names):
