@@ -33,6 +33,7 @@ GROUND_Z_M = 0.05       # m: rows this close to the ground may be resting (conta
                         # and the SRF08 reads long inside its minimum range
 IR_RANGE_M = (0.10, 0.80)   # facts.md: GP2D12 10-80 cm; outside, the reading folds back or saturates
 IR_SONAR_MAX_DIFF_M = 0.05  # an IR sample this far from the SONAR around it is a fold-back, not noise
+IR_NEAR_MIN_M = 0.03        # IR not used while the SONAR says it is within this of the IR's minimum range
 MAX_HEIGHT_GAP_S = 0.25  # s: longer without any height sample and the vertical channel is not used
 BLOCK_S = 1.0           # s: cross-validation block length
 
@@ -193,7 +194,9 @@ def ir_checked(fl: Flight) -> np.ndarray:
     Below its minimum range the IR output folds back and reads a plausible but wrong distance
     (facts.md). So: outside 10-80 cm is dropped; where the SONAR reports regularly (median
     interval <= 0.15 s), an IR sample is kept only if a SONAR sample within 0.15 s on both sides
-    agrees within 5 cm (a silent SONAR means it is inside its own minimum range, i.e. very low);
+    agrees within 5 cm (a silent SONAR means it is inside its own minimum range, i.e. very low)
+    and the SONAR says the IR is at least 3 cm above its minimum range (a small fold-back would
+    pass the agreement band);
     where the SONAR is sparse, an IR sample far from the median of its IR neighbours is dropped."""
     if "_ir_checked" in fl.__dict__:
         return fl.__dict__["_ir_checked"]
@@ -206,7 +209,9 @@ def ir_checked(fl: Flight) -> np.ndarray:
         lo, hi = np.maximum(idx - 1, 0), np.minimum(idx, ts.size - 1)
         near = (idx > 0) & (idx < ts.size) & (fl.t - ts[lo] <= 0.15) & (ts[hi] - fl.t <= 0.15)
         ref = np.interp(fl.t, ts, zs)
-        ir = np.where(near & (np.abs(ir - ref) <= IR_SONAR_MAX_DIFF_M), ir, np.nan)
+        # near its minimum range the IR may fold back by less than the agreement band: not used
+        ok = near & (np.abs(ir - ref) <= IR_SONAR_MAX_DIFF_M) & (ref >= IR_RANGE_M[0] + IR_NEAR_MIN_M)
+        ir = np.where(ok, ir, np.nan)
     else:
         mi = np.flatnonzero(np.isfinite(ir))
         if mi.size >= 5:
