@@ -123,6 +123,8 @@ def decode_main(argv: list[str]) -> int:
     ap.add_argument("--csv", metavar="OUT.csv", help="write one row per valid frame (offset and fields)")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON on standard output")
     ap.add_argument("--stream", default="mtdata", choices=sorted(STREAMS), help="what the line carries (default mtdata)")
+    ap.add_argument("--frames", action="store_true",
+                    help="a capture: print every frame, one line each, in time order (as mavlogdump does)")
     ap.add_argument("--timed", action="store_true",
                     help="a raw dump: rebuild each frame's time from the IMU's 100 Hz cadence (t_s column)")
     try:
@@ -250,6 +252,18 @@ def decode_capture_main(args, explicit_stream: bool = False) -> int:
                         **({"by_type": s["stats"]["by_type"]} if "by_type" in s["stats"] else {})}
                     for k, s in res["streams"].items()},
     }
+    if getattr(args, "frames", False):
+        lines = []
+        for key, s in res["streams"].items():
+            for t_s, f in s["frames"]:
+                row = _row(f)
+                kind = row.pop("type", s["decoder"].upper())
+                off = row.pop("offset")
+                lines.append((t_s, f"{t_s:.6f} {key} @{off} {kind} "
+                              + "{" + ", ".join(f"{k} : {_cell(v)}" for k, v in row.items()) + "}"))
+        lines.sort(key=lambda x: x[0])
+        for _, text in lines:
+            print(text)
     if args.json:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -77,3 +77,14 @@ def test_raw_dump_with_rebuilt_timing(tmp_path, capsys):
     assert len(rows) == 30
     assert [float(r["t_s"]) for r in rows] == pytest.approx([0.01 * k for k in range(30)])
     assert [float(r["roll_deg"]) for r in rows] == [0.5 * k for k in range(30)]
+
+
+def test_frames_listing_is_time_ordered_across_streams(run_capture, capsys):
+    p, emu = run_capture
+    assert main(["decode", str(p), "--frames"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln[:1].isdigit()]
+    t = [float(ln.split()[0]) for ln in lines]
+    assert t == sorted(t)
+    assert sum(" MTDATA {" in ln for ln in lines) == 200
+    assert sum(" TELEMETRY {" in ln for ln in lines) == emu.summary_counters()["cycles"]
+    assert "cycle : 1," in next(ln for ln in lines if "TELEMETRY" in ln)
