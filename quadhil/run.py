@@ -159,82 +159,19 @@ def fly(
     return Flight(scenario, seed, duration_s, cols, wall, counters, emu)
 
 
-class PcTool:
-    """The PC tool's end of the PC link during a live run (a bus.UartDevice on the PC UART).
-
-    Parameter commands from the ground station go to the board as PC-link PARAM_SET frames,
-    through the emulated UART at its baud rate (so the capture holds them as `pc` to_board);
-    the board's frames coming back are decoded and its ACK/NACK answers handed to `on_reply`."""
-
-    def __init__(self, board: Any, on_reply: Callable[[Any], None]):
-        from firmware import pins
-        from firmware.pclink import PcLinkStreamDecoder
-
-        self.board = board
-        self.uart_name = pins.PC_UART
-        uart = board.uart[self.uart_name]
-        self.byte_cycles = uart.line_byte_cycles
-        self.baud = uart.nominal_baud
-        self.queue: list[tuple[int, int]] = []
-        self._head = 0
-        self._last_t = 0
-        self._seq = 0
-        self._rx = bytearray()
-        self.dec = PcLinkStreamDecoder()
-        self.on_reply = on_reply
-
-    def send_param(self, id_: int, raw: int) -> None:
-        from firmware.pclink import encode_param_set
-
-        frame = encode_param_set(self._seq, id_, raw)
-        self._seq = (self._seq + 1) & 0xFF
-        t = max(self.board.now, self._last_t)
-        for b in frame:
-            t += self.byte_cycles
-            self.queue.append((t, b))
-        self._last_t = t
-        self.board.poll_uart(self.uart_name)
-
-    # bus.UartDevice
-    def next_tx_time(self) -> int | None:
-        return self.queue[self._head][0] if self._head < len(self.queue) else None
-
-    def pop_tx(self, t: int) -> int:
-        b = self.queue[self._head][1]
-        self._head += 1
-        return b
-
-    def rx(self, t: int, byte: int) -> None:
-        self._rx.append(byte)
-
-    def drain(self) -> None:
-        """Decode what the board sent since the last call; pass on its answers."""
-        if not self._rx:
-            return
-        frames = self.dec.feed(bytes(self._rx))
-        self._rx.clear()
-        for f in frames:
-            if f.name in ("ACK", "NACK"):
-                self.on_reply(f)
-
-
 class LiveHooks:
     """--speed (hil/pacing.py) and --mavlink (hil/mavlink.py): the run seen from outside.
 
-    The emulation runs in steps of `step_s` of virtual time; after each, the pacer holds the
-    run until the wall clock has caught up (speed > 0), and the MAVLink bridge publishes the
-    latest cycle and serves the ground station (parameter sets become PC-link commands when the
-    firmware has a PC-link parameter queue, else they are answered read-only)."""
+    The emulation runs in steps of `step_s` of virtual time; after each, the MAVLink link
+    (hil.mavlink.EmulationMavlink) publishes the latest cycle and serves the ground station,
+    whose PARAM_SET reaches the firmware as a PC-link command on its emulated PC UART, and the
+    pacer holds the run until the wall clock has caught up (speed > 0)."""
 
     def __init__(self, speed: float | None, mavlink: str | None, step_s: float = 0.02):
         self.step_s = step_s
+        self.mavlink = mavlink
+        self.link = None
         self.pacer = None
-        self.bridge = None
-        self.tool: PcTool | None = None
-        if mavlink:
-            from hil.mavlink import MavlinkBridge
-
-            self.bridge = MavlinkBridge(mavlink, send_param=self._send_param)
         if speed is None:
             speed = 1.0 if mavlink else 0.0   # a ground station watches in real time
         if speed > 0:
@@ -248,19 +185,11 @@ class LiveHooks:
             return None
         return cls(args.speed, args.mavlink)
 
-    def _send_param(self, id_: int, raw: int) -> None:
-        if self.tool is not None:
-            self.tool.send_param(id_, raw)
-
-    def _reply(self, frame: Any) -> None:
-        if self.bridge is not None:
-            self.bridge.param_ack(frame.id, frame.value, frame.name == "ACK")
-
     def run(self, emu: Any, duration_s: float, progress) -> list:
-        if self.bridge is not None and self.tool is None:
-            # the ground station's parameter commands reach the firmware on its PC link
-            self.tool = PcTool(emu.board, self._reply)
-            emu.board.attach_pc(self.tool)
+        if self.mavlink and self.link is None:
+            from hil.mavlink import EmulationMavlink
+
+            self.link = EmulationMavlink(emu, self.mavlink)
         n = max(1, int(math.ceil(duration_s / self.step_s - 1e-9)))
         done = 0.0
         rows: list = []
@@ -271,11 +200,8 @@ class LiveHooks:
             step = min(self.step_s, duration_s - done)
             rows = emu.run(step)
             done += step
-            if self.tool is not None:
-                self.tool.drain()
-            if self.bridge is not None and rows:
-                self.bridge.update(self._snapshot(rows[-1]))
-                self.bridge.poll()
+            if self.link is not None:
+                self.link.update()
             if self.pacer is not None:
                 self.pacer.wait_until(done)
             if progress is not None and (done - last_report >= 1.0 or i == n - 1):
@@ -283,30 +209,17 @@ class LiveHooks:
                 last_report = done
         return rows
 
-    @staticmethod
-    def _snapshot(row: Any):
-        from hil.mavlink import Snapshot
-
-        rad = math.pi / 180.0
-        return Snapshot(
-            t_s=row.t_s, roll_rad=row.roll_deg * rad, pitch_rad=row.pitch_deg * rad, yaw_rad=row.yaw_deg * rad,
-            codes=(row.code_1, row.code_2, row.code_3, row.code_4),
-            sonar_m=None if math.isnan(row.height_sonar_m) else row.height_sonar_m,
-            ir_m=None if math.isnan(row.height_ir_m) else row.height_ir_m,
-            vdd_v=row.vdd_v, armed=row.mode != 0,
-        )
-
     def counters(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
         if self.pacer is not None:
             out["pacing"] = self.pacer.stats()
-        if self.bridge is not None:
-            out["mavlink"] = dict(self.bridge.stats)
+        if self.link is not None:
+            out["mavlink"] = dict(self.link.bridge.stats)
         return out
 
     def close(self) -> None:
-        if self.bridge is not None:
-            self.bridge.close()
+        if self.link is not None:
+            self.link.close()
 
 
 # ---------------------------------------------------------------- capture
