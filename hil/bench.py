@@ -105,6 +105,7 @@ class BenchHil:
         self.late_codes = 0
         self._last_cycle: int | None = None
         self.rows: list[tuple] = []
+        self.link_events: list[dict] = []
         from peripherals.mtdata_stream import MTDataStreamDecoder
 
         self._mt = MTDataStreamDecoder()          # what went out on the IMU line, frame by frame
@@ -205,6 +206,12 @@ class BenchHil:
 
     # ---------------------------------------------------------------- loop
     def _poll_links(self, t: int) -> None:
+        for name, link in (("imu", self.imu_link), ("pc", self.pc_link)):
+            if link.lost_events:
+                for t_ns, event, detail in link.take_events():
+                    self.link_events.append({"t_s": t / self.tb.mclk_hz, "link": name, "event": event,
+                                             "detail": detail})
+                    print(f"hil: {name} {event}: {detail}", file=sys.stderr, flush=True)
         self._read_pc(t)
         back = self.imu_link.read(0)
         for b in back:
@@ -270,7 +277,7 @@ class BenchHil:
                         self.sonar_samples.append((self._t_ping, cm))
                         self._send_hil(t, cm, None)
                 next_sonar = next(sonar_ev)
-            if not self.pacer.realtime:
+            if not self.pacer.realtime or self.imu_link.lost_events or self.pc_link.lost_events:
                 self._poll_links(t)
         self.wall_s = time.perf_counter() - wall0
         # what is still on its way: give the board's last telemetry a moment to arrive
@@ -301,6 +308,7 @@ class BenchHil:
             "late_codes": self.late_codes,
             "pacing": self.pacer.stats(),
             "links": {"imu": {"lost": self.imu_link.lost_count}, "pc": {"lost": self.pc_link.lost_count}},
+            "link_events": self.link_events,
             **({"mavlink": dict(self.bridge.stats)} if self.bridge is not None else {}),
         }
 

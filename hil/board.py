@@ -142,6 +142,7 @@ class BoardOnSerial:
             self.bridge = MavlinkBridge(mavlink, sysid=mavlink_sysid, send_param=self._param_client.send, tlog=tlog)
             self._param_client.bridge = self.bridge
         self._rows_seen = 0
+        self.link_events: list[dict] = []
         self.t_wait_s = 0.0
         self.recorder = None
         self._cap_writer = None
@@ -176,8 +177,21 @@ class BoardOnSerial:
             dl = min(dl, max(end if end is not None else first, t + 1))
         return dl
 
+    def _link_events(self, t: int) -> None:
+        """A port lost or back (hil/links.py reconnect): said on stderr, kept in the report and
+        in the capture."""
+        for name, link in (("imu", self.imu_link), ("pc", self.pc_link)):
+            if link is None or not link.lost_events:
+                continue
+            for t_ns, event, detail in link.take_events():
+                self.link_events.append({"t_s": t / self.tb.mclk_hz, "link": name, "event": event, "detail": detail})
+                print(f"board: {name} {event}: {detail}", file=sys.stderr, flush=True)
+                if self._cap_writer is not None:
+                    self._cap_writer.event(t, event, name, detail=detail)
+
     def _read_inputs(self, t: int, since: int) -> None:
         """Bytes that arrived since the last read, laid on (since, t] (hil/uart_bridge.py)."""
+        self._link_events(t)
         if self.imu_dev is not None:
             if self.imu_dev.feed(t, since=since):
                 self.board.poll_uart(self.pins.IMU_UART)
@@ -296,6 +310,7 @@ class BoardOnSerial:
             "pc_bytes_out": self.pc_dev.bytes_out,
             "links": {name: {"lost": link.lost_count} for name, link in
                       (("imu", self.imu_link), ("pc", self.pc_link)) if link is not None},
+            "link_events": self.link_events,
         }
         if self.hil_dec is not None:
             rep["hil_sensor"] = self.hil_dec.stats()
