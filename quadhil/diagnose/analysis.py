@@ -3,7 +3,6 @@ the held-out folds, rank, and say what the data cannot tell apart."""
 
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
@@ -95,10 +94,8 @@ def diagnose_flight(flt: fl.Flight, P: Params, progress: Callable[[str], None] |
                 c.notes.append(f"the folds disagree on the motor ({sorted(motors)})")
         if cause == "imu_delay":
             c.uncertainty["delay_s"] = max(c.uncertainty["delay_s"], 0.5 * fl.ROW_S)  # row resolution
-        c.full_residual = mod.residual(full)  # type: ignore[attr-defined]
         cands[cause] = c
         held[cause] = r
-    cands["none"].full_residual = prep.residuals["none"][0]  # type: ignore[attr-defined]
     used = prep.channels_used
     sigma = prep.sigma.copy()
     base = cands["none"]
@@ -130,4 +127,3 @@ def diagnose_flight(flt: fl.Flight, P: Params, progress: Callable[[str], None] |
     }
 
 
-__all__ = ["diagnose_flight", "PARAM_KEYS", "math"]
