@@ -428,7 +428,38 @@ class PcLink:
 
     def telemetry(self, rec, firmware=None) -> bytes:
         """The TELEMETRY frame of one cycle from the task pipeline's CycleRecord (and, for the
-        phase times and counters, the FlightFirmware)."""
+        phase times and counters, the FlightFirmware).
+
+        Speed: built as one flat list in the wire order (_TELEM_PLAN) and packed by the
+        precompiled struct; telemetry_reference() is the same frame through the named record
+        (tests/firmware/test_pclink_codec.py holds the two equal). A value out of its field's
+        range makes struct refuse: that frame goes the reference way, which saturates."""
+        tel = rec.telemetry
+        rc = rec.rc_us
+        if len(tel) != _N_OUT or len(rc) != 5 or firmware is None:
+            return self.telemetry_reference(rec, firmware)
+        mclk = firmware.b.tb.mclk_hz
+        a, b = rec.t_frame_start, rec.t_acq_end
+        t_acq = (b - a) * 1_000_000 // mclk if a >= 0 and b >= a else 0
+        a, b = rec.t_ctrl_start, rec.t_ctrl_end
+        t_ctrl = (b - a) * 1_000_000 // mclk if a >= 0 and b >= a else 0
+        src = list(tel)
+        src += (rec.roll_q20, rec.pitch_q20, rec.yaw_q20, rec.sonar_cm, rec.ir_code,
+                rc[1], rc[2], rc[0], rc[3], rc[4],
+                (rec.imu_status & 3) | (rec.sonar_status & 3) << 2 | (rec.ir_status & 3) << 4
+                | (rec.rc_status & 3) << 6,
+                rec.oc_alarm & 0xFF, t_acq, t_ctrl,
+                firmware._last_pc_cycles * 1_000_000 // mclk, sum(firmware.overruns),
+                firmware.missed_frames, self.cmd_ok, self.cmd_refused)
+        try:
+            payload = _TELEM.pack(*[src[i] for i in _TELEM_PLAN])
+        except struct.error:
+            return self.telemetry_reference(rec, firmware)
+        return _TELEM_HEAD + payload + crc16(_TELEM_BODY0 + payload).to_bytes(2, "little")
+
+    def telemetry_reference(self, rec, firmware=None) -> bytes:
+        """telemetry() through the named record (telemetry_record + encode_telemetry): the
+        definition the fast path is checked against."""
         from firmware.controller import INPUT_FIELDS
 
         inputs = {name: 0 for name in INPUT_FIELDS}
@@ -441,6 +472,28 @@ class PcLink:
             inputs.update(rc1_us=rc[1], rc2_us=rc[2], rc3_us=rc[0], rc4_us=rc[3], rc5_us=rc[4])
         return encode_telemetry(telemetry_record(list(rec.telemetry), inputs, mcu_telemetry(rec, firmware),
                                                  self.cmd_ok, self.cmd_refused))
+
+
+def _telemetry_plan() -> tuple[tuple[int, ...], int]:
+    """For each TELEMETRY field in wire order, its index in the flat source list of
+    PcLink.telemetry: the ControllerOutput values, then _TELEM_EXTRA."""
+    from firmware.controller import OUTPUT_FIELDS
+
+    n = len(OUTPUT_FIELDS)
+    where = {name: i for i, name in enumerate(OUTPUT_FIELDS)}
+    where.update({name: n + j for j, name in enumerate(_TELEM_EXTRA)})
+    missing = [name for name in TELEMETRY_NAMES if name not in where]
+    assert not missing, f"TELEMETRY fields with no source: {missing}"
+    return tuple(where[name] for name in TELEMETRY_NAMES), n
+
+
+# the fields telemetry_record takes from the inputs and the MCU (they override OUTPUT_FIELDS)
+_TELEM_EXTRA = ("roll_q20", "pitch_q20", "yaw_q20", "sonar_cm", "ir_code", "rc1_us", "rc2_us", "rc3_us",
+                "rc4_us", "rc5_us", "status", "oc_alarm", "t_acq_us", "t_ctrl_us", "t_pc_us", "overruns",
+                "imu_missed", "cmd_ok", "cmd_refused")
+_TELEM_PLAN, _N_OUT = _telemetry_plan()
+_TELEM_BODY0 = bytes((T_TELEMETRY, TELEMETRY_LEN))
+_TELEM_HEAD = SYNC + _TELEM_BODY0
 
 
 def mcu_telemetry(rec, firmware) -> McuTelemetry:

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 from firmware import pins
 from firmware.controller import ST_ERROR, ST_NEW, ST_NONE, Controller, ControllerInputs
+from firmware.fastpath import make_controller
 from firmware.mcu.adc import FULL_SCALE
 from firmware.mcu.tim import pwm_write_group
 
@@ -116,7 +117,7 @@ class FlightFirmware:
     def __init__(self, board, controller: Controller | None = None, config: TaskConfig | None = None) -> None:
         self.b = board
         self.cfg = config or TaskConfig()
-        self.ctrl = controller if controller is not None else Controller()
+        self.ctrl = controller if controller is not None else make_controller()
         tb = board.tb
         c = self.cfg
         self.period = tb.cycles_ms(c.period_ms)

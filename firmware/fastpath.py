@@ -1,0 +1,255 @@
+"""Optional fast path for the control law: the bit-exact C reference (firmware/c/controller.c)
+built as a shared library with the system C compiler and called through ctypes.
+
+Why: the Python controller (firmware/controller.py) mirrors the C statement by statement in
+Python ints and costs ~60 us per 10 ms cycle, the largest single item of an emulated cycle;
+the C does the same in ~2 us plus the ctypes call. The two are held bit-exact by
+tests/firmware/test_c_reference.py (100,000 random vectors and the edge cases), and
+tests/firmware/test_fastpath.py checks that a whole emulated flight gives identical bytes
+either way.
+
+    ctrl = fastpath.make_controller()     # CController when a compiler is there, else Controller
+
+Build: at first use, `cc -std=c99 -O2 -fPIC -shared` of controller.c into a user cache dir
+($QUADHIL_CACHE_DIR, else $XDG_CACHE_HOME/quadhil, else ~/.cache/quadhil), named by the sha256
+of the sources, the compiler path and the flags, so an edited source builds afresh and a stale
+library is never loaded. Never inside the repository. The library is written to a temporary
+name and renamed, so parallel test workers do not see half a file.
+
+Fallback: no compiler, a failed build or QUADHIL_FASTPATH=0 gives the Python Controller, with
+the reason in `fastpath.why_not()`. Only the state the firmware and its tools read between
+cycles is mirrored in Python attributes (cycle, mode, params); the rest of the C's qc_state_t
+lives in C (`py_state()` reads it into a Python Controller for inspection).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from firmware import tunables
+from firmware.controller import INPUT_FIELDS, OUTPUT_FIELDS, Controller, ControllerInputs, ControllerOutput
+
+C_DIR = Path(__file__).resolve().parent / "c"
+SOURCES = ("controller.c", "controller.h", "qc_tables.h")
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
+N_IN = len(INPUT_FIELDS)
+N_OUT = len(OUTPUT_FIELDS)
+N_PARAMS = len(tunables.defaults())
+
+_lib: ctypes.CDLL | None = None
+_why_not: str | None = None
+_tried = False
+
+
+def _cache_dir() -> Path:
+    d = os.environ.get("QUADHIL_CACHE_DIR")
+    if d:
+        return Path(d)
+    x = os.environ.get("XDG_CACHE_HOME")
+    return (Path(x) if x else Path.home() / ".cache") / "quadhil"
+
+
+# the Python side the C must equal: a change to any of these re-runs the check
+PY_SOURCES = ("controller.py", "tunables.py", "fixed.py", "control")
+VERIFY_SEQUENCES = 40          # firmware.control.vectors: the edge sequences, then random ones
+
+
+def _py_files() -> list[Path]:
+    root = Path(__file__).resolve().parent
+    out: list[Path] = []
+    for name in PY_SOURCES:
+        p = root / name
+        out.extend(sorted(p.glob("*.py")) if p.is_dir() else [p])
+    return out
+
+
+def _build() -> Path:
+    """The verified library's path, building and checking it if this source version has not
+    been seen. Raises OSError with the reason when there is none to use."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    if not cc:
+        raise OSError("no C compiler (cc, gcc or clang) on PATH")
+    h = hashlib.sha256()
+    for path in [C_DIR / name for name in SOURCES] + _py_files():
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    h.update(cc.encode() + b"\0" + " ".join(CFLAGS).encode())
+    key = h.hexdigest()[:16]
+    out_dir = _cache_dir()
+    lib = out_dir / f"libqc-{key}.so"
+    bad = out_dir / f"libqc-{key}.mismatch"
+    if lib.exists():
+        return lib
+    if bad.exists():
+        raise OSError(bad.read_text().strip())
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
+    os.close(fd)
+    try:
+        res = subprocess.run([cc, *CFLAGS, "-o", tmp, str(C_DIR / "controller.c")],
+                             capture_output=True, text=True, timeout=120)
+        if res.returncode != 0:
+            raise OSError(f"{cc} failed: {res.stderr.strip().splitlines()[-1:] or res.returncode}")
+        why = verify(_open(tmp))
+        if why is not None:
+            # the C and the Python disagree (one edited without the other): never use this C
+            why = f"C reference differs from the Python controller: {why}"
+            bad.write_text(why + "\n")
+            raise OSError(why)
+        os.replace(tmp, lib)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return lib
+
+
+def _open(path: str | Path) -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(path))
+    lib.qc_state_size.restype = ctypes.c_size_t
+    lib.qc_init.argtypes = [ctypes.c_void_p]
+    lib.qc_reset.argtypes = [ctypes.c_void_p]
+    lib.qc_set_param.argtypes = [ctypes.c_void_p, ctypes.c_int32, ctypes.c_int32]
+    lib.qc_set_param.restype = ctypes.c_int
+    lib.qc_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    lib.qc_step.restype = None
+    return lib
+
+
+def _c_sizes() -> tuple[int, int, int]:
+    """QC_N_PARAMS, QC_N_IN, QC_N_OUT as the C header declares them."""
+    text = (C_DIR / "qc_tables.h").read_text()
+    got = {}
+    for name in ("QC_N_PARAMS", "QC_N_IN", "QC_N_OUT"):
+        m = re.search(rf"#define\s+{name}\s+(\d+)", text)
+        got[name] = int(m.group(1)) if m else -1
+    return got["QC_N_PARAMS"], got["QC_N_IN"], got["QC_N_OUT"]
+
+
+def verify(lib: ctypes.CDLL, n_sequences: int = VERIFY_SEQUENCES) -> str | None:
+    """Run the Python controller and the C side by side over firmware.control.vectors
+    sequences (edge cases first); None when every output of every cycle is equal, else where
+    they first differ."""
+    from firmware.control.vectors import sequences
+
+    sizes = _c_sizes()
+    if sizes != (N_PARAMS, N_IN, N_OUT):
+        return f"sizes (params, inputs, outputs) C {sizes} vs Python {(N_PARAMS, N_IN, N_OUT)}"
+    for s, seq in enumerate(sequences(n_sequences, seed=0)):
+        py, c = Controller(), CController(lib)
+        for k, (pid, pval, x) in enumerate(seq):
+            if pid:
+                py.set_param(pid, pval)
+                c.set_param(pid, pval)
+            a, b = py.step_list(list(x)), c.step_list(list(x))
+            if a != b:
+                i = next(j for j in range(min(len(a), len(b))) if a[j] != b[j]) if len(a) == len(b) else -1
+                name = OUTPUT_FIELDS[i] if i >= 0 else "length"
+                return f"sequence {s} cycle {k}: {name} Python {a[i] if i >= 0 else len(a)} C {b[i] if i >= 0 else len(b)}"
+    return None
+
+
+def load() -> ctypes.CDLL | None:
+    """The C controller library, built on first use; None (see why_not()) when unavailable."""
+    global _lib, _why_not, _tried
+    if _tried:
+        return _lib
+    _tried = True
+    if os.environ.get("QUADHIL_FASTPATH", "1") == "0":
+        _why_not = "disabled by QUADHIL_FASTPATH=0"
+        return None
+    try:
+        lib = _open(_build())
+    except (OSError, subprocess.SubprocessError) as exc:
+        _why_not = f"C controller unavailable: {exc}"
+        return None
+    _lib = lib
+    return lib
+
+
+def why_not() -> str | None:
+    """Why make_controller() gave the Python controller (None when it gave the C one)."""
+    load()
+    return _why_not
+
+
+def make_controller() -> Controller:
+    """The C controller when it can be built, else the Python one: the same numbers either way."""
+    lib = load()
+    return CController(lib) if lib is not None else Controller()
+
+
+class CController(Controller):
+    """Controller with qc_step() doing the arithmetic. Same API as Controller for what the
+    firmware uses: step(inp), step_list(x), set_param(id, raw), params (a list: writes made
+    directly to it reach the C at the next step), cycle and mode (read back after each step),
+    reset()."""
+
+    def __init__(self, lib: ctypes.CDLL | None = None) -> None:
+        self._lib = lib if lib is not None else load()
+        if self._lib is None:
+            raise RuntimeError(why_not() or "C controller unavailable")
+        size = self._lib.qc_state_size()
+        self._words = (size + 3) // 4
+        self._st = (ctypes.c_int32 * self._words)()     # qc_state_t: int32/uint32 fields only
+        self._in = (ctypes.c_int32 * N_IN)()
+        self._out = (ctypes.c_int32 * N_OUT)()
+        self._lib.qc_init(self._st)
+        super().__init__()                    # params = defaults, then reset()
+        self._synced = None
+
+    def reset(self) -> None:
+        super().reset()                       # the Python attributes at power-on
+        self._lib.qc_reset(self._st)
+        self._synced = None
+
+    def _sync_params(self) -> None:
+        p = self.params
+        st = self._st
+        # qc_state_t starts with int32_t params[QC_N_PARAMS] (controller.h)
+        st[0:N_PARAMS] = p
+        self._synced = list(p)
+
+    def step(self, inp: ControllerInputs) -> ControllerOutput:
+        values = self.step_list(inp.as_list())
+        return ControllerOutput(tuple(values[3:7]), values)
+
+    def step_list(self, x: list[int]) -> list[int]:
+        if self.params != self._synced:
+            self._sync_params()
+        cin = self._in
+        cin[:] = x
+        self._lib.qc_step(self._st, cin, self._out)
+        out = self._out[:]
+        out[0] &= 0xFFFFFFFF                  # cycle is a uint32 in the C
+        self.cycle = out[0]
+        self.mode = out[1]
+        self.codes = out[3:7]
+        return out
+
+    def py_state(self) -> dict[str, int | list[int]]:
+        """The raw qc_state_t words after params (cycle, mode, latched, pid[4], ...), for
+        inspection."""
+        return {"words": list(self._st[N_PARAMS:self._words])}
+
+    def __deepcopy__(self, memo):
+        """Emulation.snapshot(): an independent copy of the C state (a CDLL is not copyable)."""
+        new = CController.__new__(CController)
+        memo[id(self)] = new
+        import copy
+
+        for k, v in self.__dict__.items():
+            if k == "_lib":
+                new._lib = v
+            elif k in ("_st", "_in", "_out"):
+                arr = (ctypes.c_int32 * len(v))()
+                arr[:] = v[:]
+                setattr(new, k, arr)
+            else:
+                setattr(new, k, copy.deepcopy(v, memo))
+        return new
