@@ -97,6 +97,8 @@ class BenchHil:
         self.pc_prep_s = pc_prep_us * 1e-6
         # accounting
         self.frames_sent = 0
+        self.frames_unsent = 0              # produced while the IMU link was down
+        self._unsent_since = 1 << 62
         self.frame_lateness: list[float] = []
         self.byte_lateness: list[float] = []
         self.telemetry = 0
@@ -248,7 +250,8 @@ class BenchHil:
             t_last = t
             if t == t_imu:
                 byte = self.imu.pop_tx(t)
-                self.imu_link.write(bytes([byte]))
+                if not self.imu_link.write(bytes([byte])):
+                    self._unsent_since = min(self._unsent_since, len(self._sent_times))
                 late = self.pacer.clock() - self.pacer.target(t / hz) if self.pacer.realtime else 0.0
                 self.byte_lateness.append(late)
                 self._sent_times.append(t)
@@ -256,8 +259,15 @@ class BenchHil:
                     # an MTData frame just completed (the model's acks and errors are not frames):
                     # its lateness is its last byte's; its row is the plant at the preamble's
                     # completion, the instant the MTi-G sampled
-                    self.frames_sent += 1
-                    self.frame_lateness.append(late)
+                    if self._unsent_since < f.offset:
+                        self._unsent_since = 1 << 62          # it was a byte of something else
+                    if self._unsent_since <= f.offset + 16:
+                        # a byte of it could not be written (the link was down): not sent
+                        self.frames_unsent += 1
+                        self._unsent_since = 1 << 62
+                    else:
+                        self.frames_sent += 1
+                        self.frame_lateness.append(late)
                     t_pre = self._sent_times[f.offset]
                     tr = self.plant.at(t_pre)
                     self.rows.append((t_pre / hz, f.roll_deg, f.pitch_deg, f.yaw_deg, tr.x_m, tr.y_m, tr.z_m,
@@ -294,6 +304,7 @@ class BenchHil:
             "wall_s": round(self.wall_s, 3),
             "speed": self.speed,
             "mtdata_frames_sent": self.frames_sent,
+            "mtdata_frames_unsent": self.frames_unsent,
             "frame_lateness": lateness_stats(self.frame_lateness),
             # frames whose last byte left later than this many ms (5 ms late: the firmware's 15 ms
             # IMU watchdog can cut the frame; 30 ms: its IMU-silent failsafe can act)
