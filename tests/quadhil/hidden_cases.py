@@ -98,7 +98,7 @@ def draw_flight_effect(rng: np.random.Generator, cause: str) -> dict[str, float]
     if cause == "ground_effect":
         return {"rotor_radius_m": float(rng.uniform(0.12, 0.22))}
     if cause == "imu_delay":
-        return {"delay_s": float(rng.integers(2, 7)) * ROW_S}
+        return {"delay_s": float(rng.integers(2, 5)) * ROW_S}
     if cause == "battery_sag":
         return {"internal_resistance_ohm": float(rng.uniform(0.05, 0.2))}
     if cause == "com_offset":
