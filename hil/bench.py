@@ -290,6 +290,14 @@ class BenchHil:
             if not self.pacer.realtime or self.imu_link.lost_events or self.pc_link.lost_events:
                 self._poll_links(t)
         self.wall_s = time.perf_counter() - wall0
+        for f in self._mt.finish():
+            # a frame the streaming decoder held to the end (to rule out an overlapping one)
+            self.frames_sent += 1
+            self.frame_lateness.append(self.byte_lateness[-1] if self.byte_lateness else 0.0)
+            t_pre = self._sent_times[f.offset]
+            tr = self.plant.at(t_pre)
+            self.rows.append((t_pre / self.tb.mclk_hz, f.roll_deg, f.pitch_deg, f.yaw_deg, tr.x_m, tr.y_m, tr.z_m,
+                              tr.roll_rad * DEG, tr.pitch_rad * DEG, tr.yaw_rad * DEG, *tr.omega_rad_s))
         # what is still on its way: give the board's last telemetry a moment to arrive
         t_drain = time.monotonic() + 0.05
         while time.monotonic() < t_drain:

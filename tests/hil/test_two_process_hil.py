@@ -96,6 +96,7 @@ def test_every_mtdata_frame_reaches_the_board_intact(flight):
     from peripherals.mtdata_stream import MTDataStreamDecoder
 
     sent = flight["hil"]["mtdata_frames_sent"]
+    assert flight["hil"]["mtdata_frames_unsent"] == 0
     assert sent == round(DURATION * 100)
     # what the board's IMU UART received, byte for byte, decoded independently
     cap = read_capture(flight["dir"] / "board.qcap")
