@@ -30,6 +30,8 @@ from firmware.control.height import (SRC_IR, SRC_NONE, SRC_SONAR, cos_q30, ir_co
                                      mixer, sonar_cm_to_mm)
 from firmware.control.output import code_dithered, code_of, omega2, volts_mv
 from firmware.control.pid import PidState, pid_step
+from firmware.control.zobs import (ZObsState, zobs_correct, zobs_predict, zobs_store, zobs_v_q16,
+                                  zobs_z_q16)
 from firmware.fixed import asr, div_trunc, sat, sat32, wrapu32
 
 # modes
@@ -169,6 +171,9 @@ class Controller:
         self.codes = [0, 0, 0, 0]
         self.resid = [RESID0] * 4     # PWM_DITHER remainders, mV x 255 (see control/output.py)
         self.blind = 0                # cycles of DESCENT without any height reading
+        self.zo = ZObsState()         # the height observer (control/zobs.py)
+        self.zo_run = 0               # 1 while it runs (flying, with a height reading)
+        self.zo_acmd = 0              # last cycle's commanded vertical acceleration, m/s^2 Q16
         self.errors = [0, 0, 0, 0]    # imu, sonar, ir, rc (uint16 in C, saturating)
 
     def set_param(self, id_: int, raw: int) -> str | None:
@@ -305,9 +310,26 @@ class Controller:
             # the yaw-rate reference integrated into the yaw reference: deg/s Q16 -> deg Q20 per cycle
             self.ref_yaw = folder(self.ref_yaw + div_trunc(ref_yawrate * 16, K.DT_HZ))
 
+        active = mode in (FLY, DESCENT)
+        # --- the height observer: the model of the commanded climb, corrected by each reading ---
+        if p[45] and active and src != SRC_NONE:
+            if not self.zo_run:
+                self.zo.reset(self.meas[3])
+                self.zo_run = 1
+            else:
+                zobs_predict(self.zo, self.zo_acmd)
+                if z_new:
+                    zobs_correct(self.zo, self.meas[3], p[50] if src == SRC_IR else p[49],
+                                 p[46], p[47], p[48])
+            zobs_store(self.zo)
+        else:
+            if self.zo_run and src == SRC_NONE:
+                self.meas[3] = zobs_z_q16(self.zo)    # no reading: hold the last estimate
+            self.zo_run = 0
+        z_est = zobs_z_q16(self.zo) if self.zo_run else self.meas[3]
+
         # --- the four loops ---
         pr, pp, py, pz = self.pid
-        active = mode in (FLY, DESCENT)
         new_att = imu_new and not first_imu and active
         d_roll = sat32(folder(self.meas[0] - prev[0]))
         d_pitch = sat32(folder(self.meas[1] - prev[1]))
@@ -321,10 +343,15 @@ class Controller:
                            p[40])
         a_yaw = pid_step(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[9], p[10], p[11], p[12], p[18], p[21],
                          p[41], ref_yawrate)
-        new_z = z_new and not switched and active
-        e_z = sat32(self.ref_z - self.meas[3])
-        a_z = pid_step(pz, e_z, d_z, ncyc_z, new_z, 16, p[13], p[14], p[15], p[16], p[19], p[22],
-                       p[42], ref_zrate)
+        e_z = sat32(self.ref_z - z_est)
+        if self.zo_run:
+            # every cycle has a new estimate, and the observer's climb rate for the D term
+            a_z = pid_step(pz, e_z, 0, 1, 1, 16, p[13], p[14], p[15], p[16], p[19], p[22],
+                           p[42], ref_zrate, zobs_v_q16(self.zo))
+        else:
+            new_z = z_new and not switched and active
+            a_z = pid_step(pz, e_z, d_z, ncyc_z, new_z, 16, p[13], p[14], p[15], p[16], p[19], p[22],
+                           p[42], ref_zrate)
         blind = mode == DESCENT and src == SRC_NONE
         if blind:
             # descent with no height at all: the integrator's hover trim minus DESC_BLIND_ACC,
@@ -333,6 +360,7 @@ class Controller:
             a_z = sat(pz.i - p[43], -p[22], p[22])
         else:
             self.blind = 0
+        self.zo_acmd = a_z if active else 0
 
         # --- U1..U4: thesis ch. 4.2 block diagrams (x Ixx, Iyy, Izz; m (g + a) / (c_phi c_theta)) ---
         u2 = sat32(asr(K.IXX_Q32 * a_roll, 24))
@@ -372,6 +400,8 @@ class Controller:
                     st.reset()
                 self.ref_yaw = self.meas[2]
                 self.resid = [RESID0] * 4
+                self.zo.reset(self.meas[3])     # at rest on the ground: no climb, no thrust
+                self.zo_acmd = 0
         for i in range(4):
             if oc >> i & 1:
                 flags |= 1 << (F_OC_SHIFT + i)
@@ -404,7 +434,7 @@ class Controller:
             self.cycle, mode, flags, codes[0], codes[1], codes[2], codes[3],
             ref_roll, ref_pitch, self.ref_yaw, ref_yawrate, self.ref_z,
             pr.p, pr.i, pr.d, pp.p, pp.i, pp.d, py.p, py.i, py.d, pz.p, pz.i, pz.d,
-            u1, u2, u3, u4, self.meas[3], src, self.ir_mm if ir_ok else 0,
+            u1, u2, u3, u4, z_est, src, self.ir_mm if ir_ok else 0,
             self.sonar_mm if sonar_ok else 0, cc,
             self.imu_age, self.errors[0], self.errors[1], self.errors[2], self.errors[3], self.rc_age,
         ]

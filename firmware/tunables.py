@@ -57,10 +57,10 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(10, "KI_YAW", "s^-3", 16, 0, 200, 4.0, "yaw integral gain"),
     _t(11, "KD_YAW", "s^-1", 16, 0, 50, 4.9, "yaw derivative gain (on the measured yaw, sign-coherent)"),
     _t(12, "TF_YAW", "ms", 0, 0, 1000, 20, "yaw derivative filter time constant"),
-    _t(13, "KP_Z", "s^-2", 16, 0, 200, 1.0, "height proportional gain"),
-    _t(14, "KI_Z", "s^-3", 16, 0, 200, 0.15, "height integral gain"),
-    _t(15, "KD_Z", "s^-1", 16, 0, 50, 1.6, "height derivative gain (on the estimated height)"),
-    _t(16, "TF_Z", "ms", 0, 0, 1000, 50, "height derivative filter time constant"),
+    _t(13, "KP_Z", "s^-2", 16, 0, 200, 5.2, "height proportional gain"),
+    _t(14, "KI_Z", "s^-3", 16, 0, 200, 2.0, "height integral gain"),
+    _t(15, "KD_Z", "s^-1", 16, 0, 50, 3.9, "height derivative gain (on the observer's climb rate)"),
+    _t(16, "TF_Z", "ms", 0, 0, 1000, 20, "height derivative filter time constant"),
     _t(17, "ILIM_ATT", "deg s", 20, 0, 100, 10.0, "roll/pitch integrator clamp |integral of error|"),
     _t(18, "ILIM_YAW", "deg s", 20, 0, 100, 20.0, "yaw integrator clamp"),
     _t(19, "ILIM_Z", "m s", 16, 0, 10, 6.0, "height integrator clamp (KI_Z x 6 m s: 0.9 m/s^2, 9 % of g)"),
@@ -89,6 +89,12 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(42, "IERR_Z", "m", 16, 0, 10, 0.1, "height integrates only while |error| <= this"),
     _t(43, "DESC_BLIND_ACC", "m s^-2", 16, 0, 5, 0.3, "RC failsafe with no height: thrust this far below the hover trim"),
     _t(44, "DESC_BLIND_MAX", "cycles", 0, 1, 3000, 500, "RC failsafe with no height: motors off after this many cycles"),
+    _t(45, "ZOBS_ON", "-", 0, 0, 1, 1, "1: the height loop flies on the height observer; 0: on the MIXER's reading held"),
+    _t(46, "ZOBS_L1", "-", 16, 0, 1, 0.4, "height observer: height correction per reading (fraction of the residual)"),
+    _t(47, "ZOBS_L2", "s^-1", 16, 0, 50, 2.0, "height observer: climb-rate correction per reading, per m of residual"),
+    _t(48, "ZOBS_L3", "s^-2", 16, 0, 100, 1.0, "height observer: acceleration-bias correction per reading, per m"),
+    _t(49, "SONAR_LAG", "cycles", 0, 1, 15, 7, "height observer: an SRF08 reading describes its ping, this many cycles before"),
+    _t(50, "IR_LAG", "cycles", 0, 1, 15, 3, "height observer: a GP2D12 reading describes this many cycles before"),
 )
 
 BY_ID: dict[int, Tunable] = {t.id: t for t in TUNABLES}

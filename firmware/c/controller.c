@@ -34,11 +34,12 @@ static int64_t qc_folder(int64_t x)
 
 static int32_t qc_pid(qc_pid_t *st, int32_t e, int32_t delta, int32_t ncyc, int new_, int qe,
                       int32_t kp, int32_t ki, int32_t kd, int32_t tf_ms, int32_t ilim, int32_t ulim,
-                      int32_t ierr, int32_t ref_rate)
+                      int32_t ierr, int32_t ref_rate, const int32_t *rate_in)
 {
     int64_t p, i, d, u_raw, u;
     if (new_) {
-        int32_t rate = qc_sat32(qc_asr64(((int64_t)delta * QC_DT_HZ) / ncyc, qe - 16));
+        /* rate_in: the measurement's rate from an estimator (the height observer), else delta / ncyc */
+        int32_t rate = rate_in ? *rate_in : qc_sat32(qc_asr64(((int64_t)delta * QC_DT_HZ) / ncyc, qe - 16));
         int64_t alpha = ((int64_t)tf_ms * 65536) / (tf_ms + 1000 / QC_DT_HZ); /* Q16 */
         st->rate_f = qc_sat32(qc_asr64(alpha * st->rate_f + (65536 - alpha) * rate, 16));
     }
@@ -54,6 +55,41 @@ static int32_t qc_pid(qc_pid_t *st, int32_t e, int32_t delta, int32_t ncyc, int 
     st->d = (int32_t)d;
     st->u = (int32_t)u;
     return (int32_t)u;
+}
+
+/* ---- the height observer (firmware/control/zobs.py) ---- */
+
+static void qc_zobs_reset(qc_zobs_t *o, int32_t z_q16)
+{
+    int k;
+    o->z = qc_sat32((int64_t)z_q16 * 256); /* m Q24 */
+    o->v = o->b = o->am = 0;
+    for (k = 0; k < QC_ZOBS_HIST; k++)
+        o->hist[k] = z_q16;
+    o->head = 0;
+}
+
+/* one cycle of the model: the commanded acceleration through the motor pole, integrated twice */
+static void qc_zobs_predict(qc_zobs_t *o, int32_t a_cmd)
+{
+    o->am = qc_sat32((int64_t)o->am + qc_asr64(((int64_t)a_cmd - o->am) * QC_ZOBS_AM_ALPHA_Q16, 16));
+    o->v = qc_sat32((int64_t)o->v + (((int64_t)o->am - o->b) * 256) / QC_DT_HZ);
+    o->z = qc_sat32((int64_t)o->z + o->v / QC_DT_HZ);
+}
+
+/* a reading y (m Q16) of the instant lag cycles ago, against the estimate stored then */
+static void qc_zobs_correct(qc_zobs_t *o, int32_t y_q16, int32_t lag, int32_t l1, int32_t l2, int32_t l3)
+{
+    int64_t r = qc_sat32((int64_t)y_q16 - o->hist[(o->head - lag) & (QC_ZOBS_HIST - 1)]);
+    o->z = qc_sat32((int64_t)o->z + qc_asr64(l1 * r, 8));
+    o->v = qc_sat32((int64_t)o->v + qc_asr64(l2 * r, 8));
+    o->b = qc_sat32((int64_t)o->b - qc_asr64(l3 * r, 16));
+}
+
+static void qc_zobs_store(qc_zobs_t *o)
+{
+    o->hist[o->head] = (int32_t)qc_asr64(o->z, 8);
+    o->head = (o->head + 1) & (QC_ZOBS_HIST - 1);
 }
 
 /* ---- height (firmware/control/height.py) ---- */
@@ -203,7 +239,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     int32_t ir_st = in[QC_IN_IR_STATUS], ir_code = in[QC_IN_IR_CODE], rc_st = in[QC_IN_RC_STATUS];
     int32_t rcin[5];
     int32_t oc = in[QC_IN_OC_ALARM], vdd = in[QC_IN_VDD_MV];
-    int32_t prev[4], mm, ncyc_att, ncyc_z, src, z_new, d_z, mode, k;
+    int32_t prev[4], mm, ncyc_att, ncyc_z, src, z_new, d_z, z_est, mode, k;
     int imu_new, first_imu, imu_silent, sonar_ok, ir_ok, rc_valid, rc_lost, switched, switch_on;
     int active, new_att, new_z, all_zero, blind;
     int64_t cc, ccf, ref_roll, ref_pitch, ref_yawrate;
@@ -353,8 +389,27 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     if (mode == QC_MODE_FLY || mode == QC_MODE_DESCENT)
         s->ref_yaw = (int32_t)qc_folder((int64_t)s->ref_yaw + (ref_yawrate * 16) / QC_DT_HZ);
 
-    /* the four loops */
     active = mode == QC_MODE_FLY || mode == QC_MODE_DESCENT;
+    /* the height observer: the model of the commanded climb, corrected by each reading */
+    if (p[QC_P_ZOBS_ON] && active && src != SRC_NONE) {
+        if (!s->zo_run) {
+            qc_zobs_reset(&s->zo, s->meas[3]);
+            s->zo_run = 1;
+        } else {
+            qc_zobs_predict(&s->zo, s->zo_acmd);
+            if (z_new)
+                qc_zobs_correct(&s->zo, s->meas[3], src == SRC_IR ? p[QC_P_IR_LAG] : p[QC_P_SONAR_LAG],
+                                p[QC_P_ZOBS_L1], p[QC_P_ZOBS_L2], p[QC_P_ZOBS_L3]);
+        }
+        qc_zobs_store(&s->zo);
+    } else {
+        if (s->zo_run && src == SRC_NONE)
+            s->meas[3] = (int32_t)qc_asr64(s->zo.z, 8); /* no reading: hold the last estimate */
+        s->zo_run = 0;
+    }
+    z_est = s->zo_run ? (int32_t)qc_asr64(s->zo.z, 8) : s->meas[3];
+
+    /* the four loops */
     new_att = imu_new && !first_imu && active;
     d_roll = qc_sat32(qc_folder((int64_t)s->meas[0] - prev[0]));
     d_pitch = qc_sat32(qc_folder((int64_t)s->meas[1] - prev[1]));
@@ -364,18 +419,25 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     e_yaw = qc_sat32(qc_folder((int64_t)s->ref_yaw - s->meas[2])); /* FOLDER */
     a_roll = qc_pid(pr, e_roll, d_roll, ncyc_att, new_att, 20, p[QC_P_KP_ROLL], p[QC_P_KI_ROLL],
                     p[QC_P_KD_ROLL], p[QC_P_TF_ROLL], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT],
-                    p[QC_P_IERR_ATT], 0);
+                    p[QC_P_IERR_ATT], 0, NULL);
     a_pitch = qc_pid(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[QC_P_KP_PITCH], p[QC_P_KI_PITCH],
                      p[QC_P_KD_PITCH], p[QC_P_TF_PITCH], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT],
-                     p[QC_P_IERR_ATT], 0);
+                     p[QC_P_IERR_ATT], 0, NULL);
     a_yaw = qc_pid(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[QC_P_KP_YAW], p[QC_P_KI_YAW],
                    p[QC_P_KD_YAW], p[QC_P_TF_YAW], p[QC_P_ILIM_YAW], p[QC_P_ALIM_YAW],
-                   p[QC_P_IERR_YAW], (int32_t)ref_yawrate);
-    new_z = z_new && !switched && active;
-    e_z = qc_sat32((int64_t)s->ref_z - s->meas[3]);
-    a_z = qc_pid(pz, e_z, d_z, ncyc_z, new_z, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z],
-                 p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z],
-                 p[QC_P_IERR_Z], ref_zrate);
+                   p[QC_P_IERR_YAW], (int32_t)ref_yawrate, NULL);
+    e_z = qc_sat32((int64_t)s->ref_z - z_est);
+    if (s->zo_run) {
+        /* every cycle has a new estimate, and the observer's climb rate for the D term */
+        int32_t v_q16 = (int32_t)qc_asr64(s->zo.v, 8);
+        a_z = qc_pid(pz, e_z, 0, 1, 1, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z], p[QC_P_TF_Z],
+                     p[QC_P_ILIM_Z], p[QC_P_ALIM_Z], p[QC_P_IERR_Z], ref_zrate, &v_q16);
+    } else {
+        new_z = z_new && !switched && active;
+        a_z = qc_pid(pz, e_z, d_z, ncyc_z, new_z, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z],
+                     p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z],
+                     p[QC_P_IERR_Z], ref_zrate, NULL);
+    }
     blind = mode == QC_MODE_DESCENT && src == SRC_NONE;
     if (blind) {
         /* descent with no height: the hover trim minus DESC_BLIND_ACC, open loop, for at most
@@ -385,6 +447,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     } else {
         s->blind = 0;
     }
+    s->zo_acmd = active ? a_z : 0;
 
     /* U1..U4 */
     u2 = qc_sat32(qc_asr64((int64_t)QC_IXX_Q32 * a_roll, 24));
@@ -432,6 +495,8 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
             }
             flags |= QC_F_GROUND_IDLE;
             s->ref_yaw = s->meas[2];
+            qc_zobs_reset(&s->zo, s->meas[3]); /* at rest on the ground: no climb, no thrust */
+            s->zo_acmd = 0;
         }
     }
     for (k = 0; k < 4; k++) {
@@ -484,7 +549,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     out[QC_OUT_U2_Q24] = u2;
     out[QC_OUT_U3_Q24] = u3;
     out[QC_OUT_U4_Q24] = u4;
-    out[QC_OUT_Z_Q16] = s->meas[3];
+    out[QC_OUT_Z_Q16] = z_est;
     out[QC_OUT_Z_SRC] = src;
     out[QC_OUT_IR_MM] = ir_ok ? s->ir_mm : 0;
     out[QC_OUT_SONAR_MM] = sonar_ok ? s->sonar_mm : 0;

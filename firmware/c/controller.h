@@ -19,6 +19,13 @@ typedef struct {
 } qc_pid_t;
 
 typedef struct {
+    int32_t z, v;                 /* height m Q24, climb rate m/s Q24 */
+    int32_t b, am;                /* model-missed and applied acceleration, m/s^2 Q16 */
+    int32_t hist[QC_ZOBS_HIST];   /* estimate stored at the end of each cycle, m Q16 */
+    int32_t head;                 /* next slot of hist */
+} qc_zobs_t;                      /* the height observer (firmware/control/zobs.py) */
+
+typedef struct {
     int32_t params[QC_N_PARAMS]; /* raw tunables, index = id */
     uint32_t cycle;              /* control cycles since reset (wraps) */
     int32_t mode, latched;
@@ -33,6 +40,8 @@ typedef struct {
     int32_t resid[4];            /* PWM_DITHER remainders, mV x 255 */
     int32_t blind;               /* cycles of DESCENT without any height reading */
     int32_t errors[4];           /* imu, sonar, ir, rc: saturate at 65535 */
+    qc_zobs_t zo;                /* the height observer */
+    int32_t zo_run, zo_acmd;     /* it runs; last cycle's commanded vertical acceleration, m/s^2 Q16 */
 } qc_state_t;
 
 /* Power-on state with the default tunables. */

@@ -24,6 +24,8 @@
 #define QC_IR_MIN_MM 100
 #define QC_SONAR_MIN_CM 3
 #define QC_SONAR_MAX_CM 600
+#define QC_ZOBS_AM_ALPHA_Q16 12136
+#define QC_ZOBS_HIST 16
 #define QC_N_IR 34
 #define QC_MIXER_HYST_MM 20
 
@@ -81,7 +83,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_RESID0 5500
 
 /* tunables: raw int32, index = PC-link id (0 unused) */
-#define QC_N_PARAMS 45
+#define QC_N_PARAMS 51
 #define QC_P_KP_ROLL 1  /* s^-2, Q16: roll proportional gain */
 #define QC_P_KI_ROLL 2  /* s^-3, Q16: roll integral gain */
 #define QC_P_KD_ROLL 3  /* s^-1, Q16: roll derivative gain (on the measured roll) */
@@ -96,7 +98,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_TF_YAW 12  /* ms, Q0: yaw derivative filter time constant */
 #define QC_P_KP_Z 13  /* s^-2, Q16: height proportional gain */
 #define QC_P_KI_Z 14  /* s^-3, Q16: height integral gain */
-#define QC_P_KD_Z 15  /* s^-1, Q16: height derivative gain (on the estimated height) */
+#define QC_P_KD_Z 15  /* s^-1, Q16: height derivative gain (on the observer's climb rate) */
 #define QC_P_TF_Z 16  /* ms, Q0: height derivative filter time constant */
 #define QC_P_ILIM_ATT 17  /* deg s, Q20: roll/pitch integrator clamp |integral of error| */
 #define QC_P_ILIM_YAW 18  /* deg s, Q20: yaw integrator clamp */
@@ -126,34 +128,44 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_IERR_Z 42  /* m, Q16: height integrates only while |error| <= this */
 #define QC_P_DESC_BLIND_ACC 43  /* m s^-2, Q16: RC failsafe with no height: thrust this far below the hover trim */
 #define QC_P_DESC_BLIND_MAX 44  /* cycles, Q0: RC failsafe with no height: motors off after this many cycles */
-static const int32_t QC_P_DEFAULT[45] = {
+#define QC_P_ZOBS_ON 45  /* -, Q0: 1: the height loop flies on the height observer; 0: on the MIXER's reading held */
+#define QC_P_ZOBS_L1 46  /* -, Q16: height observer: height correction per reading (fraction of the residual) */
+#define QC_P_ZOBS_L2 47  /* s^-1, Q16: height observer: climb-rate correction per reading, per m of residual */
+#define QC_P_ZOBS_L3 48  /* s^-2, Q16: height observer: acceleration-bias correction per reading, per m */
+#define QC_P_SONAR_LAG 49  /* cycles, Q0: height observer: an SRF08 reading describes its ping, this many cycles before */
+#define QC_P_IR_LAG 50  /* cycles, Q0: height observer: a GP2D12 reading describes this many cycles before */
+static const int32_t QC_P_DEFAULT[51] = {
     0, 530842, 262144, 321126, 20, 530842, 262144, 321126,
-    20, 530842, 262144, 321126, 20, 65536, 9830, 104858,
-    50, 10485760, 20971520, 393216, 98304000, 13107200, 262144, 20971520,
+    20, 530842, 262144, 321126, 20, 340787, 131072, 255590,
+    20, 10485760, 20971520, 393216, 98304000, 13107200, 262144, 20971520,
     5898240, 65536, 536870912, 600, 10, 15, 3, 2,
     10, 200, 30, 100, 1100, 1, 200, 500,
-    2097152, 5242880, 6554, 19661, 500,
+    2097152, 5242880, 6554, 19661, 500, 1, 26214, 131072,
+    65536, 7, 3,
 };
-static const int32_t QC_P_MIN[45] = {
+static const int32_t QC_P_MIN[51] = {
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 107374182, 100, 1, 1, 1, 1,
     1, 10, 0, 0, 1000, 0, 100, 10,
-    0, 0, 0, 0, 1,
+    0, 0, 0, 0, 1, 0, 0, 0,
+    0, 1, 1,
 };
-static const int32_t QC_P_MAX[45] = {
+static const int32_t QC_P_MAX[51] = {
     0, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 104857600, 104857600, 655360, 1310720000, 1310720000, 642253, 62914560,
     47185920, 393216, 1073741824, 800, 255, 255, 100, 255,
     255, 2000, 500, 255, 1500, 1, 800, 5000,
-    188743680, 188743680, 655360, 327680, 3000,
+    188743680, 188743680, 655360, 327680, 3000, 1, 65536, 3276800,
+    6553600, 15, 15,
 };
-static const uint8_t QC_P_KNOWN[45] = {
+static const uint8_t QC_P_KNOWN[51] = {
     0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
     1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
-    1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
+    1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
+    1, 1, 1,
 };
 
 /* the flat input and output records (order of the vectors CSV) */

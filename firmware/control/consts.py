@@ -85,3 +85,10 @@ IR_TABLE = build_ir_table()
 
 # cos(k degrees), k = 0..90, Q30, linearly interpolated by the controller (error < 4e-5).
 COS_Q30 = tuple(round(math.cos(math.radians(k)) * (1 << 30)) for k in range(91))
+
+# --- height observer (firmware/control/zobs.py) ---
+# The thrust reaches the vehicle through the motor pole of eq. 3.50, a = -A_P = 22.5 1/s
+# (tau = 44 ms); the observer follows the commanded acceleration through the same pole,
+# discretised by backward Euler at the 10 ms cycle: alpha = dt / (tau + dt), Q16.
+ZOBS_AM_ALPHA_Q16 = 12136        # round(65536 * 10 / (10 + 44.0))
+ZOBS_HIST = 16                   # cycles of estimate history kept for the sensors' lags (ring, power of 2)

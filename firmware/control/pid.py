@@ -43,7 +43,7 @@ class PidState:
 
 def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
              kp: int, ki: int, kd: int, tf_ms: int, ilim: int, ulim: int, ierr: int,
-             ref_rate: int = 0) -> int:
+             ref_rate: int = 0, rate_in: int | None = None) -> int:
     """One cycle of a loop; returns the clamped output u (Q16).
 
     e: error (int32, Q qe); delta: change of the measurement since its previous sample (int32,
@@ -52,10 +52,14 @@ def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
     ulim: output clamp (Q16); ierr: no integration while |e| > ierr (Q qe); ref_rate: the reference's own rate (Q16 per second), subtracted
     from the measured rate in the D term. 0 for roll, pitch and height (their references step,
     so their D sees the measurement only); the yaw-rate reference for yaw, whose reference is a
-    ramp: without it the D term would fight every commanded turn.
+    ramp: without it the D term would fight every commanded turn. rate_in: the measurement's
+    rate (Q16 per second) when an estimator gives it (the height observer), in place of delta / ncyc.
     """
     if new:
-        rate = sat32(asr(div_trunc(delta * DT_HZ, ncyc), qe - 16))
+        if rate_in is None:
+            rate = sat32(asr(div_trunc(delta * DT_HZ, ncyc), qe - 16))
+        else:
+            rate = rate_in
         alpha = div_trunc(tf_ms * 65536, tf_ms + 1000 // DT_HZ)      # Q16, Tf / (Tf + dt)
         st.rate_f = sat32(asr(alpha * st.rate_f + (65536 - alpha) * rate, 16))
     p = sat32(asr(kp * e, qe))

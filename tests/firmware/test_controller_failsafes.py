@@ -64,6 +64,7 @@ def test_sonar_not_answering_gives_height_from_ir_alone():
 
 def test_ir_failing_gives_height_from_sonar_alone():
     c = flying()
+    c.set_param(tunables.BY_NAME["ZOBS_ON"].id, 0)    # the reading itself, not the observer's estimate
     out = c.step(inputs(ir_status=2, sonar_cm=25))
     assert out.z_src == SRC_SONAR and out.flags & F_IR_LOST and out.ir_errors == 1
     assert out.z_q16 == 250 * 65536 // 1000
@@ -71,10 +72,14 @@ def test_ir_failing_gives_height_from_sonar_alone():
 
 def test_both_height_sensors_stale_hold_the_last_height_and_flag_it():
     c = flying()
-    z = c.step(inputs()).z_q16
-    for _ in range(16):                        # SONAR_STALE 15 cycles, IR_STALE 10
-        out = c.step(inputs(sonar_status=0, ir_status=0))
+    outs = [c.step(inputs(sonar_status=0, ir_status=0)) for _ in range(16)]  # SONAR_STALE 15, IR_STALE 10
+    # the estimate of the last cycle with a fresh reading is held from the first cycle without one
+    last_fresh = max(k for k, o in enumerate(outs) if o.z_src != SRC_NONE)
+    assert last_fresh == 14
+    z = outs[last_fresh].z_q16
+    out = c.step(inputs(sonar_status=0, ir_status=0))
     assert out.z_src == SRC_NONE and out.flags & F_HEIGHT_LOST and out.z_q16 == z
+    assert outs[15].z_q16 == z
     assert out.flags & F_SONAR_LOST and out.flags & F_IR_LOST
 
 
