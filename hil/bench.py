@@ -267,7 +267,7 @@ class BenchHil:
                         self._unsent_since = 1 << 62
                     else:
                         self.frames_sent += 1
-                        self.frame_lateness.append(late)
+                        self.frame_lateness.append(self.byte_lateness[f.offset + 16])
                     t_pre = self._sent_times[f.offset]
                     tr = self.plant.at(t_pre)
                     self.rows.append((t_pre / hz, f.roll_deg, f.pitch_deg, f.yaw_deg, tr.x_m, tr.y_m, tr.z_m,
@@ -293,7 +293,7 @@ class BenchHil:
         for f in self._mt.finish():
             # a frame the streaming decoder held to the end (to rule out an overlapping one)
             self.frames_sent += 1
-            self.frame_lateness.append(self.byte_lateness[-1] if self.byte_lateness else 0.0)
+            self.frame_lateness.append(self.byte_lateness[f.offset + 16])
             t_pre = self._sent_times[f.offset]
             tr = self.plant.at(t_pre)
             self.rows.append((t_pre / self.tb.mclk_hz, f.roll_deg, f.pitch_deg, f.yaw_deg, tr.x_m, tr.y_m, tr.z_m,
