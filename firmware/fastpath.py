@@ -58,7 +58,7 @@ def _cache_dir() -> Path:
 
 # the Python side the C must equal: a change to any of these re-runs the check
 PY_SOURCES = ("controller.py", "tunables.py", "fixed.py", "control")
-VERIFY_SEQUENCES = 40          # firmware.control.vectors: the edge sequences, then random ones
+VERIFY_VECTORS = 4000          # cycles of firmware.control.vectors: the edge sequences (~2200), then random ones
 
 
 def _py_files() -> list[Path]:
@@ -79,7 +79,7 @@ def _build() -> Path:
     h = hashlib.sha256()
     for path in [C_DIR / name for name in SOURCES] + _py_files():
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    h.update(cc.encode() + b"\0" + " ".join(CFLAGS).encode())
+    h.update(cc.encode() + b"\0" + " ".join(CFLAGS).encode() + f"\0verify {VERIFY_VECTORS}".encode())
     key = h.hexdigest()[:16]
     out_dir = _cache_dir()
     lib = out_dir / f"libqc-{key}.so"
@@ -131,7 +131,7 @@ def _c_sizes() -> tuple[int, int, int]:
     return got["QC_N_PARAMS"], got["QC_N_IN"], got["QC_N_OUT"]
 
 
-def verify(lib: ctypes.CDLL, n_sequences: int = VERIFY_SEQUENCES) -> str | None:
+def verify(lib: ctypes.CDLL, n_vectors: int = VERIFY_VECTORS) -> str | None:
     """Run the Python controller and the C side by side over firmware.control.vectors
     sequences (edge cases first); None when every output of every cycle is equal, else where
     they first differ."""
@@ -140,7 +140,7 @@ def verify(lib: ctypes.CDLL, n_sequences: int = VERIFY_SEQUENCES) -> str | None:
     sizes = _c_sizes()
     if sizes != (N_PARAMS, N_IN, N_OUT):
         return f"sizes (params, inputs, outputs) C {sizes} vs Python {(N_PARAMS, N_IN, N_OUT)}"
-    for s, seq in enumerate(sequences(n_sequences, seed=0)):
+    for s, seq in enumerate(sequences(n_vectors, seed=0)):
         py, c = Controller(), CController(lib)
         for k, (pid, pval, x) in enumerate(seq):
             if pid:

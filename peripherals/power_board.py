@@ -63,14 +63,22 @@ class CurrentSenseFilter:
         self.wd = self.w0 * math.sqrt(1 - zeta * zeta)
         self.y = 0.0
         self.dy = 0.0
+        self._coef: dict[float, tuple[float, float, float]] = {}   # h (s) -> (e^(s h), cos(wd h), sin(wd h) / wd)
 
     def advance(self, h_s: float, u: float) -> None:
         if h_s <= 0:
             return
         yss = self.k * u
         e0, e1 = self.y - yss, self.dy
-        es = math.exp(self.s * h_s)
-        c, sn = math.cos(self.wd * h_s), math.sin(self.wd * h_s) / self.wd
+        # e^(A h) depends on h only, and the board is asked at a few recurring intervals (the
+        # 10 ms PWM updates, the ADC scan spacing): the same floats, computed once per h
+        coef = self._coef.get(h_s)
+        if coef is None:
+            if len(self._coef) > 64:
+                self._coef.clear()
+            coef = self._coef[h_s] = (math.exp(self.s * h_s), math.cos(self.wd * h_s),
+                                      math.sin(self.wd * h_s) / self.wd)
+        es, c, sn = coef
         a00, a01 = -self.s, 1.0                           # A - s I
         a10, a11 = -self.w0 ** 2, -2 * self.zeta * self.w0 - self.s
         self.y = yss + es * (c * e0 + sn * (a00 * e0 + a01 * e1))

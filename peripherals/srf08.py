@@ -32,6 +32,7 @@ Our modelling choices (docs/peripherals.md):
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 from construct import Array, Int8ub, Int16ub, Struct
@@ -47,6 +48,18 @@ SRF08ReadRegisters = Struct(
     "echo" / Array(17, Int16ub),    # read 2..35: echoes 1..17, high byte first, 0 = none
 )
 READ_REGISTERS_LEN = 36
+# the same layout as SRF08ReadRegisters, precompiled: built at every ranging (tests hold the two
+# equal: tests/peripherals/test_srf08_image.py)
+_READ_REGISTERS = struct.Struct(">BB17H")
+assert _READ_REGISTERS.size == READ_REGISTERS_LEN
+
+
+def register_image(light: int, echo: int) -> bytearray:
+    """Read registers 0..35 after a ranging: revision, light, first echo, echoes 2..17 = 0."""
+    return bytearray(_READ_REGISTERS.pack(SOFTWARE_REVISION, light, echo, *_NO_ECHOES))
+
+
+_NO_ECHOES = (0,) * 16
 WRITE_REGISTERS = {0: "command", 1: "max_gain", 2: "range"}
 
 DEFAULT_ADDRESS = 0xE0
@@ -199,9 +212,5 @@ class SRF08:
             else:
                 echo = int(round(2 * d_m / SPEED_OF_SOUND_M_S * 1e6))
             echo = max(1, min(echo, 0xFFFF))
-        self._image = bytearray(SRF08ReadRegisters.build(dict(
-            software_revision=SOFTWARE_REVISION,
-            light_sensor=self.light_level & 0xFF,
-            echo=[echo] + [0] * 16,
-        )))
+        self._image = register_image(self.light_level & 0xFF, echo)
         self.busy_until = t + self.tb.cycles(ranging_time_s(self.range_register))

@@ -81,6 +81,9 @@ BAUD_CODE = {0x80: 921600, 0x00: 460800, 0x01: 230400, 0x02: 115200, 0x03: 76800
              0x05: 38400, 0x06: 28800, 0x07: 19200, 0x08: 14400, 0x09: 9600}   # MT0101P SetBaudrate
 
 
+NOISE_BLOCK = 256          # frames of noise drawn per numpy call (2.56 s at 100 Hz)
+
+
 def wrap_deg(a: float) -> float:
     """Wrap degrees to [-180, 180)."""
     return (a + 180.0) % 360.0 - 180.0
@@ -126,6 +129,8 @@ class MTiG:
             float(b) for b in (bias_deg if bias_deg is not None else rng.normal(0.0, BIAS_SIGMA_DEG))
         )
         self.noise_deg = tuple(float(s) for s in noise_deg)
+        self._noise_block: list[list[float]] = []
+        self._noise_i = 0
         self.mode = "config" if start_in_config else "measurement"
         self.output_mode = OUTPUT_MODE_ORIENTATION
         self.output_settings = OUTPUT_SETTINGS_EULER_1220
@@ -189,7 +194,7 @@ class MTiG:
         tr = self.truth.at(t)
         self._history.append((tr.t, tr.roll_rad, tr.pitch_rad, tr.yaw_rad))
         _, r, p, y = self._history[0]     # maxlen = delay + 1: [0] is delay frames ago
-        noise = self.rng.normal(0.0, 1.0, 3) * np.asarray(self.noise_deg)
+        noise = self._noise()
         roll = wrap_deg(math.degrees(r) + self.bias_deg[0] + noise[0])
         pitch = math.degrees(p) + self.bias_deg[1] + noise[1]
         yaw = wrap_deg(math.degrees(y) + self.bias_deg[2] + noise[2])
@@ -197,6 +202,19 @@ class MTiG:
         if self.log is not None:
             self.log.append((k, t, tr.t, *(c / 2**20 for c in codes)))
         return build_mtdata_codes(*codes)
+
+    def _noise(self) -> list[float]:
+        """The next frame's three N(0, sigma) noise samples, deg. Drawn NOISE_BLOCK frames at a
+        time (one numpy call instead of one per frame): the Generator fills a (n, 3) block with
+        the very numbers n calls of size 3 would give, so the stream is unchanged, as long as
+        the MTi-G owns its generator (the Emulation spawns one per device)."""
+        block = self._noise_block
+        if self._noise_i >= len(block):
+            block = self._noise_block = (self.rng.normal(0.0, 1.0, (NOISE_BLOCK, 3))
+                                         * np.asarray(self.noise_deg)).tolist()
+            self._noise_i = 0
+        self._noise_i += 1
+        return block[self._noise_i - 1]
 
     def _schedule(self) -> None:
         """Put the next transmission (a frame or a reply) on the line."""
