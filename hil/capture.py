@@ -533,8 +533,7 @@ def capture_main(argv: list[str]) -> int:
     return 0
 
 
-def run_capture(writer: CaptureWriter, links: Iterable, duration_s: float, *, quiet: bool = False,
-                stop_file: str | None = None) -> dict[str, int]:
+def run_capture(writer: CaptureWriter, links: Iterable, duration_s: float, *, quiet: bool = False) -> dict[str, int]:
     """Poll the links, write one record per chunk read, report link loss and restoration."""
     import select
 
