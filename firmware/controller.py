@@ -314,7 +314,8 @@ class Controller:
         # --- the height observer: the model of the commanded climb, corrected by each reading ---
         if p[45] and active and src != SRC_NONE:
             if not self.zo_run:
-                self.zo.reset(self.meas[3])
+                # motors stopped last cycle (arming): no thrust yet, the applied acceleration is -g
+                self.zo.reset(self.meas[3], -K.G_Q16 if self.codes == [0, 0, 0, 0] else self.zo_acmd)
                 self.zo_run = 1
             else:
                 zobs_predict(self.zo, self.zo_acmd)
@@ -400,7 +401,7 @@ class Controller:
                     st.reset()
                 self.ref_yaw = self.meas[2]
                 self.resid = [RESID0] * 4
-                self.zo.reset(self.meas[3])     # at rest on the ground: no climb, no thrust
+                self.zo.reset(self.meas[3], -K.G_Q16)     # at rest on the ground: motors stopped
                 self.zo_acmd = 0
         for i in range(4):
             if oc >> i & 1:

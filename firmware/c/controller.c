@@ -59,21 +59,31 @@ static int32_t qc_pid(qc_pid_t *st, int32_t e, int32_t delta, int32_t ncyc, int 
 
 /* ---- the height observer (firmware/control/zobs.py) ---- */
 
-static void qc_zobs_reset(qc_zobs_t *o, int32_t z_q16)
+static void qc_zobs_reset(qc_zobs_t *o, int32_t z_q16, int32_t am_q16)
 {
     int k;
     o->z = qc_sat32((int64_t)z_q16 * 256); /* m Q24 */
-    o->v = o->b = o->am = 0;
+    o->v = o->b = 0;
+    o->am = am_q16; /* 0 hover thrust, -g motors stopped */
     for (k = 0; k < QC_ZOBS_HIST; k++)
         o->hist[k] = z_q16;
     o->head = 0;
 }
 
-/* one cycle of the model: the commanded acceleration through the motor pole, integrated twice */
+/* one cycle of the model: the commanded acceleration through the motor pole, integrated twice;
+ * at or below the floor the ground holds the vehicle (no downward acceleration or speed) */
 static void qc_zobs_predict(qc_zobs_t *o, int32_t a_cmd)
 {
+    int64_t acc;
+    int grounded;
     o->am = qc_sat32((int64_t)o->am + qc_asr64(((int64_t)a_cmd - o->am) * QC_ZOBS_AM_ALPHA_Q16, 16));
-    o->v = qc_sat32((int64_t)o->v + (((int64_t)o->am - o->b) * 256) / QC_DT_HZ);
+    acc = (int64_t)o->am - o->b;
+    grounded = o->z <= QC_ZOBS_FLOOR_Q24;
+    if (grounded && acc < 0)
+        acc = 0;
+    o->v = qc_sat32((int64_t)o->v + (acc * 256) / QC_DT_HZ);
+    if (grounded && o->v < 0)
+        o->v = 0;
     o->z = qc_sat32((int64_t)o->z + o->v / QC_DT_HZ);
 }
 
@@ -393,7 +403,9 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     /* the height observer: the model of the commanded climb, corrected by each reading */
     if (p[QC_P_ZOBS_ON] && active && src != SRC_NONE) {
         if (!s->zo_run) {
-            qc_zobs_reset(&s->zo, s->meas[3]);
+            /* motors stopped last cycle (arming): no thrust yet, the applied acceleration is -g */
+            int motors_off = !s->codes[0] && !s->codes[1] && !s->codes[2] && !s->codes[3];
+            qc_zobs_reset(&s->zo, s->meas[3], motors_off ? -QC_G_Q16 : s->zo_acmd);
             s->zo_run = 1;
         } else {
             qc_zobs_predict(&s->zo, s->zo_acmd);
@@ -495,7 +507,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
             }
             flags |= QC_F_GROUND_IDLE;
             s->ref_yaw = s->meas[2];
-            qc_zobs_reset(&s->zo, s->meas[3]); /* at rest on the ground: no climb, no thrust */
+            qc_zobs_reset(&s->zo, s->meas[3], -QC_G_Q16); /* at rest on the ground: motors stopped */
             s->zo_acmd = 0;
         }
     }

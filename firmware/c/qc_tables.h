@@ -25,6 +25,7 @@
 #define QC_SONAR_MIN_CM 3
 #define QC_SONAR_MAX_CM 600
 #define QC_ZOBS_AM_ALPHA_Q16 12136
+#define QC_ZOBS_FLOOR_Q24 503316
 #define QC_ZOBS_HIST 16
 #define QC_N_IR 34
 #define QC_MIXER_HYST_MM 20

@@ -21,7 +21,7 @@ HEADER = Path(__file__).resolve().parent.parent / "c" / "qc_tables.h"
 _CONSTS = ("DT_HZ", "M_Q16", "G_Q16", "IXX_Q32", "IYY_Q32", "IZZ_Q32", "INV_4B_Q8", "INV_2LB_Q8",
            "INV_4D_Q8", "W2_HOVER", "V_HOVER_MV", "KDC_MV_Q16", "W2_MAX", "U1_MAX_Q16",
            "VDD_NOMINAL_MV", "CODE_MAX", "IR_MIN_MM", "SONAR_MIN_CM", "SONAR_MAX_CM",
-           "ZOBS_AM_ALPHA_Q16", "ZOBS_HIST")
+           "ZOBS_AM_ALPHA_Q16", "ZOBS_FLOOR_Q24", "ZOBS_HIST")
 
 
 def _array(ctype: str, name: str, values: list[int], per_line: int = 8) -> list[str]:

@@ -91,4 +91,5 @@ COS_Q30 = tuple(round(math.cos(math.radians(k)) * (1 << 30)) for k in range(91))
 # (tau = 44 ms); the observer follows the commanded acceleration through the same pole,
 # discretised by backward Euler at the 10 ms cycle: alpha = dt / (tau + dt), Q16.
 ZOBS_AM_ALPHA_Q16 = 12136        # round(65536 * 10 / (10 + 44.0))
+ZOBS_FLOOR_Q24 = SONAR_MIN_CM * 167772   # the ground as the SRF08 reads it (its 3 cm minimum), m Q24 (0.01 m = 167772)
 ZOBS_HIST = 16                   # cycles of estimate history kept for the sensors' lags (ring, power of 2)

@@ -29,7 +29,7 @@ lose their fraction; b and am in m/s^2 Q16; the history and the interface in m Q
 from __future__ import annotations
 
 from firmware.fixed import asr, div_trunc, sat32
-from firmware.control.consts import DT_HZ, ZOBS_AM_ALPHA_Q16, ZOBS_HIST
+from firmware.control.consts import DT_HZ, ZOBS_AM_ALPHA_Q16, ZOBS_FLOOR_Q24, ZOBS_HIST
 
 
 class ZObsState:
@@ -40,20 +40,32 @@ class ZObsState:
     def __init__(self) -> None:
         self.reset(0)
 
-    def reset(self, z_q16: int) -> None:
-        """At rest at the height z (m Q16): v, b and the applied acceleration 0."""
+    def reset(self, z_q16: int, am_q16: int = 0) -> None:
+        """At the height z (m Q16), not climbing, b 0, the applied acceleration am (m/s^2 Q16:
+        0 = the hover thrust, -g = motors stopped)."""
         self.z = sat32(z_q16 * 256)        # m Q24
         self.v = 0                         # m/s Q24
         self.b = 0                         # m/s^2 Q16, the acceleration the model misses
-        self.am = 0                        # m/s^2 Q16, the commanded acceleration after the motor pole
+        self.am = am_q16                   # m/s^2 Q16, the commanded acceleration after the motor pole
         self.hist = [z_q16] * ZOBS_HIST    # m Q16, the estimate stored at the end of each cycle
         self.head = 0                      # next slot to write
 
 
 def zobs_predict(st: ZObsState, a_cmd: int) -> None:
-    """One 10 ms cycle of the model, with last cycle's commanded vertical acceleration (m/s^2 Q16)."""
+    """One 10 ms cycle of the model, with last cycle's commanded vertical acceleration (m/s^2 Q16).
+
+    At or below ZOBS_FLOOR (the height the SRF08 reads on the ground) the ground holds the
+    vehicle: no downward acceleration or speed. Without it a take-off, whose motors start from
+    rest (am = -g) and lift the vehicle only once the thrust passes its weight, would be
+    predicted sinking into the floor and then climbing early."""
     st.am = sat32(st.am + asr((a_cmd - st.am) * ZOBS_AM_ALPHA_Q16, 16))
-    st.v = sat32(st.v + div_trunc((st.am - st.b) * 256, DT_HZ))
+    acc = st.am - st.b
+    grounded = st.z <= ZOBS_FLOOR_Q24
+    if grounded and acc < 0:
+        acc = 0
+    st.v = sat32(st.v + div_trunc(acc * 256, DT_HZ))
+    if grounded and st.v < 0:
+        st.v = 0
     st.z = sat32(st.z + div_trunc(st.v, DT_HZ))
 
 

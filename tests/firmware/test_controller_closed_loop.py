@@ -46,6 +46,7 @@ def fly(seconds: float, rc_of_t, seed: int = 1, z0: float = 0.10, imu_noise_deg:
     vdd = P.VDD
     pending: list[list[int]] = [[0, 0, 0, 0], [0, 0, 0, 0]]   # codes of cycles k-2, k-1
     log = []
+    slants: list[float] = []
     n = round(seconds * 100)
     for k in range(n):
         t = k / 100
@@ -53,6 +54,7 @@ def fly(seconds: float, rc_of_t, seed: int = 1, z0: float = 0.10, imu_noise_deg:
         roll, pitch, yaw = (math.degrees(s[IDX[a]]) for a in ("phi", "theta", "psi"))
         yaw = (yaw + 180) % 360 - 180
         slant = s[IDX["z"]] / max(math.cos(s[IDX["phi"]]) * math.cos(s[IDX["theta"]]), 0.2)
+        slants.append(slant)
         rc = rc_of_t(t)
         if k < 2:                      # arm with the throttle low (ARM_THR_MAX), then the stick
             rc = rc[:2] + [min(rc[2], 1100)] + rc[3:]
@@ -62,8 +64,9 @@ def fly(seconds: float, rc_of_t, seed: int = 1, z0: float = 0.10, imu_noise_deg:
             roll_q20=round((roll + rng.gauss(0, imu_noise_deg)) * (1 << 20)),
             pitch_q20=round((pitch + rng.gauss(0, imu_noise_deg)) * (1 << 20)),
             yaw_q20=round((((yaw + rng.gauss(0, imu_noise_deg)) + 180) % 360 - 180) * (1 << 20)),
-            # the SRF08 reports no less than ~3 cm (its minimum range) sitting on the ground
-            sonar_status=1 if k % 7 == 0 else 0, sonar_cm=max(3, round(slant * 100)),
+            # the SRF08 reports no less than ~3 cm (its minimum range) sitting on the ground; a
+            # reading, every 7th cycle, is of the ranging started 7 cycles before (its ping)
+            sonar_status=1 if k % 7 == 0 else 0, sonar_cm=max(3, round(slants[max(k - 7, 0)] * 100)),
             ir_status=1 if k % 4 == 0 else 0, ir_code=ir_code(slant),
             rc_status=1 if (k % 2 == 0 and rc_ok) else 0,
             rc1_us=rc[0], rc2_us=rc[1], rc3_us=rc[2], rc4_us=rc[3], rc5_us=rc[4],

@@ -31,6 +31,7 @@ def test_imu_silent_more_than_3_cycles_ramps_the_motors_down_then_latches_off():
     before = c.codes
     outs = [c.step(inputs(imu_status=0)) for _ in range(3)]
     assert all(o.mode == FLY and not o.flags & F_IMU_SILENT for o in outs)   # 3 cycles: not yet
+    before = outs[-1].codes       # the height loop still runs on its observer in those 3 cycles
     out = c.step(inputs(imu_status=0))                                        # the 4th
     assert out.mode == RAMPDOWN and out.flags & F_IMU_SILENT
     prev = out.codes

@@ -103,7 +103,9 @@ def test_with_dither_a_fraction_of_a_code_of_torque_is_delivered_on_average():
     def run(dither: int, err_deg: float) -> float:
         c, inp = armed(roll_q20=-round(err_deg * (1 << 20)))   # 1 deg ~ 8 deg/s^2 ~ 1/4 code
         inp.rc3_us = 1300                     # height reference = the 30 cm measured: U1 steady
-        for name, value in (("PWM_DITHER", dither), ("KI_ROLL", 0), ("KI_Z", 0)):
+        # ZOBS_ON 0: the height loop on the reading held, so U1 stays steady in this open loop
+        # (the observer would predict the vehicle moving under the commanded thrust)
+        for name, value in (("PWM_DITHER", dither), ("KI_ROLL", 0), ("KI_Z", 0), ("ZOBS_ON", 0)):
             c.set_param(tunables.BY_NAME[name].id, value)
         got = want = 0.0
         for _ in range(200):
