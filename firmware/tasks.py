@@ -33,7 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from firmware import pins
-from firmware.controller import ST_ERROR, ST_NEW, ST_NONE, Controller, ControllerInputs
+from firmware.controller import INPUT_FIELDS, ST_ERROR, ST_NEW, ST_NONE, Controller, ControllerInputs
 from firmware.fastpath import make_controller
 from firmware.mcu.adc import FULL_SCALE
 from firmware.mcu.tim import pwm_write_group
@@ -109,6 +109,12 @@ class CycleRecord:
     references: tuple | None = None                 # injected references (deg, deg, dps, m), if any
     pc_bytes: int = 0
     late: bool = False            # control started after its acquisition ended (previous overran)
+
+
+# FlightFirmware._inputs builds the controller's input list by position: this order
+assert INPUT_FIELDS == ("imu_status", "roll_q20", "pitch_q20", "yaw_q20", "sonar_status", "sonar_cm", "ir_status",
+                        "ir_code", "rc_status", "rc1_us", "rc2_us", "rc3_us", "rc4_us", "rc5_us", "oc_alarm",
+                        "vdd_mv"), "ControllerInputs changed: update FlightFirmware._inputs"
 
 
 class FlightFirmware:
@@ -510,13 +516,19 @@ class FlightFirmware:
                 self.params_applied += n
                 self.trace.add(t, "param_applied", rec.k, n)
         self._pc_replies = replies
-        inp = self._inputs(t, rec)
-        out = self.ctrl.step(inp)
-        rec.codes = out.codes
-        rec.telemetry = out.values
+        x = self._inputs(t, rec)
+        ctrl = self.ctrl
+        if isinstance(ctrl, Controller):
+            values = ctrl.step_list(x)          # the list form: no ControllerInputs per cycle
+            rec.codes = tuple(values[3:7])
+            rec.telemetry = values
+        else:                                   # any object with step(ControllerInputs)
+            out = ctrl.step(ControllerInputs(*x))
+            rec.codes = out.codes
+            rec.telemetry = out.values
         self.b.sched.at(t + self.ctrl_cost, self._ctrl_check, rec)
 
-    def _inputs(self, t: int, rec: CycleRecord) -> ControllerInputs:
+    def _inputs(self, t: int, rec: CycleRecord) -> list[int]:
         b = self.b
         refs = self.references
         if refs is not None:
@@ -559,12 +571,9 @@ class FlightFirmware:
         rec.oc_alarm = oc
         # thesis ch. 4 / controller: the channel order of ControllerInputs is roll, pitch,
         # throttle, yaw rate, mode; the RC receiver's is throttle, roll, pitch, yaw, mode.
-        return ControllerInputs(
-            imu_status=rec.imu_status, roll_q20=rec.roll_q20, pitch_q20=rec.pitch_q20, yaw_q20=rec.yaw_q20,
-            sonar_status=rec.sonar_status, sonar_cm=rec.sonar_cm,
-            ir_status=rec.ir_status, ir_code=rec.ir_code,
-            rc_status=rc_status, rc1_us=rc[1], rc2_us=rc[2], rc3_us=rc[0], rc4_us=rc[3], rc5_us=rc[4],
-            oc_alarm=oc, vdd_mv=0)
+        # as a list in INPUT_FIELDS order (checked at import below)
+        return [rec.imu_status, rec.roll_q20, rec.pitch_q20, rec.yaw_q20, rec.sonar_status, rec.sonar_cm,
+                rec.ir_status, rec.ir_code, rc_status, rc[1], rc[2], rc[0], rc[3], rc[4], oc, 0]
 
     def _rc_from_refs(self, ref) -> tuple[int, int, int, int, int]:
         """References (roll deg, pitch deg, yaw rate dps, height m) as the pulse widths (us) the

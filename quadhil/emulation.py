@@ -28,6 +28,7 @@ pitch_deg, yaw_rate_dps, height_m)); see firmware/tasks.py `_rc_from_refs`.
 from __future__ import annotations
 
 import math
+import operator
 from collections import deque
 from dataclasses import dataclass, field, fields
 
@@ -488,7 +489,10 @@ class Emulation:
     def columns(self, rows: list[FlightRow] | None = None) -> dict[str, np.ndarray]:
         """The rows as flight-CSV columns (docs/flight-csv.md names, plus the extras)."""
         rows = self._rows if rows is None else rows
-        return {name: np.array([getattr(r, name) for r in rows]) for name in ROW_FIELDS}
+        if not rows:
+            return {name: np.array([]) for name in ROW_FIELDS}
+        get = operator.attrgetter(*ROW_FIELDS)          # one tuple per row, then by column
+        return {name: np.array(col) for name, col in zip(ROW_FIELDS, zip(*map(get, rows)))}
 
     def telemetry_columns(self, rows: list[FlightRow] | None = None) -> dict[str, np.ndarray]:
         """Every telemetry field of the controller (firmware.controller.OUTPUT_FIELDS, raw ints in
