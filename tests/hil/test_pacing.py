@@ -13,15 +13,18 @@ from hil.pacing import Pacer
 @pytest.mark.parametrize("speed", [1.0, 0.5, 2.0])
 def test_virtual_time_runs_at_the_speed_factor_without_drift(speed):
     p = Pacer(speed=speed)
-    t0 = time.perf_counter()
     p.start(0.0)
+    anchor = p.target(0.0)
+    back = []
     for k in range(1, 41):                      # 40 IMU periods of 10 ms
         time.sleep(0.002)                       # the caller's own work between deadlines
         p.wait_until(k * 0.010)
-    wall = time.perf_counter() - t0
-    # the run ends when the last deadline is due (plus however late that wait returned)
-    assert wall == pytest.approx(0.4 / speed + p.lateness_s[-1], abs=0.002)
-    assert min(p.lateness_s) >= 0
+        back.append(time.perf_counter())
+    # virtual k x 10 ms is due at anchor + k x 10 ms / speed: never earlier, and on time
+    # (a host stall only makes a few late)
+    excess = np.array([r - (anchor + (k + 1) * 0.010 / speed) for k, r in enumerate(back)])
+    assert excess.min() >= 0
+    assert np.median(excess) < 0.001
     s = p.stats()
     assert s["deadlines"] == 40 and s["slips"] == 0
     assert s["lateness_p50_ms"] < 1.0           # measured ~0.01 ms; the tail is the host's (docs/hil.md)
