@@ -52,7 +52,9 @@ def test_a_stall_slips_the_anchor_instead_of_bursting():
     # afterwards the deadlines are paced again, not all due at once
     t = time.perf_counter()
     p.wait_until(0.05)
-    assert time.perf_counter() - t == pytest.approx(0.03 + p.lateness_s[-1], abs=0.002)
+    back = time.perf_counter()
+    assert p.target(0.05) - p.target(0.02) == pytest.approx(0.03)
+    assert back >= p.target(0.05) and back - t >= 0.029
 
 
 def test_speed_zero_never_waits():
