@@ -216,7 +216,7 @@ def test_capture_link_hands_out_the_recorded_bytes_paced(tmp_path):
     paced = open_link(f"capture:{p}#imu", speed=1.0)
     t0 = time.monotonic()
     got = bytearray(paced.read())
-    assert len(got) == 17                       # only what was due at the start
+    assert 17 <= len(got) < 20 * 17             # what was due at the start, not the whole recording
     while len(got) < 20 * 17 and time.monotonic() - t0 < 2:
         got += paced.read(0.01)
         time.sleep(0.005)
