@@ -112,7 +112,7 @@ def diagnose_flight(flt: fl.Flight, P: Params, progress: Callable[[str], None] |
     def separation(top, other):
         return scoring.paired_t(held[other.cause][:, used], held[top.cause][:, used], sigma[used], prep.block)
 
-    cause, ordered, tie = scoring.rank(list(cands.values()), separation)
+    cause, ordered, tie, ties = scoring.rank(list(cands.values()), separation)
     notes = identifiability(flt, prep, P) + tie
     for c in ordered:
         for key, grid_key in (("rotor_radius_m", "ground_effect"), ("internal_resistance_ohm", "battery_sag"),
@@ -122,7 +122,7 @@ def diagnose_flight(flt: fl.Flight, P: Params, progress: Callable[[str], None] |
                     c.notes.append(f"{key} reached the end of the searched range ({cd.GRID[grid_key][-1]:g})")
     return {
         "family": "flight", "channels": fl.CHANNELS, "channels_used": used, "sigma": sigma,
-        "candidates": cands, "ranking": ordered, "cause": cause, "notes": notes, "heldout": held,
+        "candidates": cands, "ranking": ordered, "cause": cause, "not_separated_from": ties, "notes": notes, "heldout": held,
         "prep": prep, "rows": flt.n, "usable_s": usable_s, "path": flt.path, "codes": flt.codes, "t": flt.t,
     }
 

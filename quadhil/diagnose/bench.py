@@ -212,11 +212,11 @@ def diagnose(data: BenchData, params_n: float, params_eta: float, progress=None)
     base = cands["none"]
     for c in cands.values():
         scoring.score_against(base, c, sigma, channels, resid["none"], resid[c.cause], group)
-    cause, ordered, tie_notes = scoring.rank(
+    cause, ordered, tie_notes, ties = scoring.rank(
         list(cands.values()), lambda top, other: scoring.paired_t(resid[other.cause], resid[top.cause], sigma, group))
     return {
         "family": "bench", "channels": channels, "sigma": sigma, "candidates": cands,
-        "ranking": ordered, "cause": cause, "notes": notes + tie_notes, "heldout": resid,
+        "ranking": ordered, "cause": cause, "not_separated_from": ties, "notes": notes + tie_notes, "heldout": resid,
         "channels_used": np.ones(len(channels), bool), "order": order, "volts": data.v, "duty": data.duty,
         "measured": y, "speed": data.speed, "rows": n, "excluded_rows": data.excluded, "path": data.path,
     }

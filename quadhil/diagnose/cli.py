@@ -119,7 +119,8 @@ def diagnose_main(argv: list[str]) -> int:
     if args.json:
         report.write_json(doc, args.json)
     ps = ", ".join(f"{k}={v:g}" for k, v in doc["parameters"].items())
-    print(f"{doc['family']}: cause {doc['cause']}" + (f" ({ps})" if ps else "")
+    tie = f" [not separated from {', '.join(doc['not_separated_from'])}]" if doc["not_separated_from"] else ""
+    print(f"{doc['family']}: cause {doc['cause']}" + (f" ({ps})" if ps else "") + tie
           + f"; held-out error {doc['baseline_error']:.3g} -> {doc['extended_error']:.3g} (1 = noise), gain {doc['gain']:.3f}")
     for n in doc["identifiability"]:
         print(f"  note: {n}")

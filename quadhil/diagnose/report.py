@@ -146,6 +146,7 @@ def to_json(result: dict, effects_path: str | None) -> dict:
         "family": result["family"],
         "data": result["path"],
         "cause": cause,
+        "not_separated_from": list(result.get("not_separated_from", [])),
         "parameters": _params(top),
         "uncertainty": {k: _r(v, 3) for k, v in top.uncertainty.items()},
         "gain": _r(gain, 4),
@@ -185,6 +186,9 @@ def markdown(doc: dict, plots: list[str]) -> str:
         ps = ", ".join(f"{k} = {v:g} ± {doc['uncertainty'].get(k) or 0:.2g}" for k, v in doc["parameters"].items())
         L.append(f"**Cause: {cause}** ({ps}). Held-out error {doc['baseline_error']:.3g} -> "
                  f"{doc['extended_error']:.3g} (1 = noise floor): **gain {doc['gain']:.2f}**.")
+        if doc["not_separated_from"]:
+            L.append(f"**Not separated from: {', '.join(doc['not_separated_from'])}**: they explain this data "
+                     "about as well; a flight with more excitation (see below) is needed to tell them apart.")
     L += ["", "## Where the base model is wrong (held-out, per channel)", "",
           "| channel | unit | noise sigma | base RMS | extended RMS | gain |", "|---|---|---|---|---|---|"]
     for ch, v in doc["per_channel"].items():

@@ -124,24 +124,27 @@ def score_against(base: Candidate, cand: Candidate, sigma: np.ndarray, channels:
 
 
 def rank(cands: list[Candidate], separation: Callable[[Candidate, Candidate], float] | None = None
-         ) -> tuple[str, list[Candidate], list[str]]:
+         ) -> tuple[str, list[Candidate], list[str], list[str]]:
     """Order by held-out score; name the best significant cause or 'none'; say which significant
     runners-up the data does not tell apart from it (separation(top, other) = paired t of the
-    top's held-out improvement over the other)."""
+    top's held-out improvement over the other). Returns (cause, ranking, notes, the causes not
+    separated from the named one)."""
     ordered = sorted(cands, key=lambda c: c.score)
     sig = [c for c in ordered if c.significant and c.cause != "none"]
-    notes = []
+    notes: list[str] = []
+    ties: list[str] = []
     if not sig:
-        return "none", ordered, notes
+        return "none", ordered, notes, ties
     top = max(sig, key=lambda c: c.gain)
     for c in sig:
         if c is top or separation is None:
             continue
         t = separation(top, c)
         if t < T_SEPARATE:
+            ties.append(c.cause)
             notes.append(
                 f"{top.cause} and {c.cause} explain the data almost equally well (held-out gains "
                 f"{top.gain:.3f} and {c.gain:.3f}, paired t = {t:.1f} < {T_SEPARATE:g}): this data does not "
                 "separate them"
             )
-    return top.cause, ordered, notes
+    return top.cause, ordered, notes, ties

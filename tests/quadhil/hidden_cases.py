@@ -123,7 +123,7 @@ NEUTRAL = {
 }
 
 
-def _references(rng: np.random.Generator, n: int, low_segments: bool = True):
+def _references(rng: np.random.Generator, n: int, low_segments: bool = True, manoeuvres: bool = True):
     """Random manoeuvres: height holds alternating high (0.5-1.2 m) and low (7-12 cm, the
     ground-effect regime), roll/pitch steps, yaw-rate segments, all repeated through the flight
     so that every cross-validation fold sees every regime."""
@@ -152,6 +152,8 @@ def _references(rng: np.random.Generator, n: int, low_segments: bool = True):
         dur = int(rng.uniform(0.5, 1.5) / ROW_S)
         yaw_rate[i:i + dur] = rng.choice([-1, 1]) * rng.uniform(20, 60) if rng.random() < 0.6 else 0.0
         i += dur
+    if not manoeuvres:   # a plain hover at one height: the data a first test flight often is
+        z_ref[:], att[:], yaw_rate[:] = z_ref[0], 0.0, 0.0
     return t, z_ref, np.radians(att), np.radians(yaw_rate)
 
 
@@ -235,7 +237,7 @@ class Controller:
 
 
 def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: float = 30.0,
-                     turbulence: bool = True, low_segments: bool = True) -> list[Case]:
+                     turbulence: bool = True, low_segments: bool = True, manoeuvres: bool = True) -> list[Case]:
     """Fly one vehicle per (seed, cause) at once with plant.batch and write one flight CSV each."""
     from plant.batch import advance_batch
     from plant.model import IDX, hover_state
@@ -248,7 +250,7 @@ def fly_flight_cases(specs: list[tuple[int, str]], directory: Path, seconds: flo
     params = [draw_flight_effect(r, c) for r, (_, c) in zip(rngs, specs)]
     fx = {name: {k: np.array([float(p.get(k, v)) if c == name else v for p, (_, c) in zip(params, specs)])
                  for k, v in kv.items()} for name, kv in NEUTRAL.items()}
-    refs = [_references(r, n, low_segments) for r in rngs]
+    refs = [_references(r, n, low_segments, manoeuvres) for r in rngs]
     z_ref = np.stack([rf[1] for rf in refs], 1)
     att_ref = np.stack([rf[2] for rf in refs], 1)
     yaw_ref = np.stack([rf[3] for rf in refs], 1)
