@@ -48,7 +48,8 @@ _why_not: str | None = None
 _tried = False
 
 
-def _cache_dir() -> Path:
+def cache_dir() -> Path:
+    """Where built libraries live (never the repository)."""
     d = os.environ.get("QUADHIL_CACHE_DIR")
     if d:
         return Path(d)
@@ -70,18 +71,24 @@ def _py_files() -> list[Path]:
     return out
 
 
-def _build() -> Path:
-    """The verified library's path, building and checking it if this source version has not
-    been seen. Raises OSError with the reason when there is none to use."""
+def compiler() -> str:
+    """$CC, else cc, gcc or clang on PATH; OSError when there is none."""
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
     if not cc:
         raise OSError("no C compiler (cc, gcc or clang) on PATH")
+    return cc
+
+
+def _build() -> Path:
+    """The verified library's path, building and checking it if this source version has not
+    been seen. Raises OSError with the reason when there is none to use."""
+    cc = compiler()
     h = hashlib.sha256()
     for path in [C_DIR / name for name in SOURCES] + _py_files():
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     h.update(cc.encode() + b"\0" + " ".join(CFLAGS).encode() + f"\0verify {VERIFY_VECTORS}".encode())
     key = h.hexdigest()[:16]
-    out_dir = _cache_dir()
+    out_dir = cache_dir()
     lib = out_dir / f"libqc-{key}.so"
     bad = out_dir / f"libqc-{key}.mismatch"
     if lib.exists():

@@ -12,7 +12,7 @@ frame start). Between changes the plant advances by fixed RK4 steps of `plant_dt
 10 ms, docs/plant.md); a step never crosses a voltage change (the step before it is shortened
 to land on it), so about 2 RK4 steps run per 10 ms cycle. A device asking for the truth at t
 between two grid points gets a cubic Hermite interpolation of the grid states on both sides
-(`_interp`; the step ahead is computed with the voltages in force, which cannot change before
+(`_interp_py`, or its C copy; the step ahead is computed with the voltages in force, which cannot change before
 `now`). Measured against a 0.1 ms reference (tests/quadhil/test_emulation_plant.py, docs/mcu.md):
 position 3e-6 m, attitude 5e-5 deg, rotor speed 6e-4 rad/s at 10 ms.
 
@@ -50,11 +50,12 @@ class LazyPlant:
     """The plant as a bus.TruthSource: advanced on demand, voltages piecewise constant."""
 
     __slots__ = ("step", "s", "t_c", "dt", "hz", "v", "vdd", "changes", "ahead", "history",
-                 "wind", "disturbance", "steps", "_sched", "motor", "_last", "_recent")
+                 "wind", "disturbance", "steps", "_sched", "motor", "_last", "_recent", "interp")
 
     def __init__(self, stepper, state, dt_cycles: int, mclk_hz: int, vdd: float, sched,
-                 wind=None, disturbance=None, motor=None) -> None:
+                 wind=None, disturbance=None, motor=None, interp=None) -> None:
         self.step = stepper
+        self.interp = interp if interp is not None else _interp_py   # or firmware.fastplant's C
         self.s = [float(x) for x in state]
         self.t_c = 0
         self.dt = dt_cycles
@@ -121,8 +122,8 @@ class LazyPlant:
         ahead = self.ahead
         if ahead is None or ahead[0] != t_next:
             ahead = self.ahead = (t_next, self._step_to(t_next))
-        return _interp(self.s, ahead[1], (t - self.t_c) / (t_next - self.t_c), (t_next - self.t_c) / self.hz,
-                       self.v, self.motor)
+        return self.interp(self.s, ahead[1], (t - self.t_c) / (t_next - self.t_c), (t_next - self.t_c) / self.hz,
+                           self.v, self.motor)
 
     def _past(self, t: int) -> list:
         hist = self.history
@@ -135,7 +136,7 @@ class LazyPlant:
                 t1, s1, v = item
                 if t1 <= t0:
                     return list(s1)
-                return _interp(s0, s1, (t - t0) / (t1 - t0), (t1 - t0) / self.hz, v, self.motor)
+                return self.interp(s0, s1, (t - t0) / (t1 - t0), (t1 - t0) / self.hz, v, self.motor)
             prev = item
         return list(self.s)
 
@@ -183,7 +184,7 @@ def _rates(s: list) -> tuple:
     return r
 
 
-def _interp(s0: list, s1: list, a: float, h: float, v=None, motor=None) -> list:
+def _interp_py(s0: list, s1: list, a: float, h: float, v=None, motor=None) -> list:
     """The state at fraction a of a step of h seconds between grid states s0 and s1.
 
     Cubic Hermite with the derivatives at both ends for position (velocity), attitude (Euler
@@ -212,6 +213,9 @@ def _interp(s0: list, s1: list, a: float, h: float, v=None, motor=None) -> list:
             out[12 + j] = (h00 * w0 + h10 * (u - am * w0 - djk[j] * w0 * w0)
                            + h01 * w1 + h11 * (u - am * w1 - djk[j] * w1 * w1))
     return out
+
+
+_interp = _interp_py
 
 
 @dataclass(slots=True)
@@ -280,7 +284,7 @@ class Emulation:
                  imu_phase_s: float = DEFAULT_IMU_PHASE_S, config: TaskConfig | None = None,
                  controller: Controller | None = None, trace_bytes: bool = False,
                  pc_baud: int | None = None, imu_device=None, pc_device=None, rc_device=None,
-                 rc_loss: list[tuple[float, float]] = ()) -> None:
+                 rc_loss: list[tuple[float, float]] = (), fast_plant: bool = True) -> None:
         from plant.effects import Effects
         from plant.model import ground_state, hover_state, make_stepper
         from plant.params import load_params
@@ -307,9 +311,16 @@ class Emulation:
         from plant.model import Coeffs
 
         co = Coeffs(P, fx)
-        self.plant = LazyPlant(make_stepper(P, fx), state, dt_cycles, mclk_hz, float(P.VDD), b.sched,
+        # the C copies of the RK4 step and of _interp_py when they build and check out bit-identical
+        # (firmware/fastplant.py), else the Python; fast_plant=False forces the Python
+        stepper = interp = None
+        if fast_plant:
+            from firmware import fastplant
+
+            stepper, interp = fastplant.make_stepper(P, fx), fastplant.make_interpolator()
+        self.plant = LazyPlant(stepper or make_stepper(P, fx), state, dt_cycles, mclk_hz, float(P.VDD), b.sched,
                                _callable(wind, "force_n"), _callable(disturbance, "torque_nm"),
-                               (co.am, co.djk, co.bm, co.dz))
+                               (co.am, co.djk, co.bm, co.dz), interp)
         seeds = np.random.SeedSequence(seed).spawn(8)
         rng = [np.random.default_rng(s) for s in seeds]
         # --- devices ---
