@@ -86,7 +86,7 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(39, "Z_RATE_MAX", "mm s^-1", 0, 10, 5000, 500, "the height reference follows the throttle at most this fast"),
     _t(40, "IERR_ATT", "deg", 20, 0, 180, 2.0, "roll/pitch integrate only while |error| <= this (integrator separation)"),
     _t(41, "IERR_YAW", "deg", 20, 0, 180, 5.0, "yaw integrates only while |error| <= this"),
-    _t(42, "IERR_Z", "m", 16, 0, 10, 0.1, "height integrates only while |error| <= this"),
+    _t(42, "IERR_Z", "m", 16, 0, 10, 0.05, "height integrates only while |error| <= this"),
     _t(43, "DESC_BLIND_ACC", "m s^-2", 16, 0, 5, 0.3, "RC failsafe with no height: thrust this far below the hover trim"),
     _t(44, "DESC_BLIND_MAX", "cycles", 0, 1, 3000, 500, "RC failsafe with no height: motors off after this many cycles"),
     _t(45, "ZOBS_ON", "-", 0, 0, 1, 1, "1: the height loop flies on the height observer; 0: on the MIXER's reading held"),
