@@ -113,6 +113,7 @@ class PowerBoard:
         self.truth = truth
         self.motor = motor
         self.tb = timebase
+        self._hz = timebase.mclk_hz
         self.K_E, self.N, self.R = float(params.K_E), float(params.N), float(params.R)
         self.vdd_v = float(params.VDD if vdd_v is None else vdd_v)
         self.trip_a = trip_a
@@ -130,12 +131,13 @@ class PowerBoard:
 
     # --- bus.PwmSink ---
     def set_duty(self, t: int, code: int) -> None:
-        try:
-            code = operator.index(code)          # int or numpy integer; not a float or bool
-        except TypeError:
-            raise ValueError(f"PWM code must be an int 0..255, got {code!r}") from None
-        if isinstance(code, bool) or not 0 <= code <= CODE_MAX:
-            raise ValueError(f"PWM code must be an int 0..255, got {code!r}")
+        if type(code) is not int or not 0 <= code <= CODE_MAX:     # the common case: a plain int in range
+            try:
+                code = operator.index(code)          # int or numpy integer; not a float or bool
+            except TypeError:
+                raise ValueError(f"PWM code must be an int 0..255, got {code!r}") from None
+            if isinstance(code, bool) or not 0 <= code <= CODE_MAX:
+                raise ValueError(f"PWM code must be an int 0..255, got {code!r}")
         self._advance(t)
         self.code = code
         if code == 0 and self.tripped_at is not None:
@@ -177,7 +179,7 @@ class PowerBoard:
     def _advance(self, t: int) -> None:
         if t < self._t:
             raise ValueError(f"PowerBoard: time went back from {self._t} to {t}")
-        self.filter.advance(self.tb.seconds(t - self._t), self._u)
+        self.filter.advance((t - self._t) / self._hz, self._u)        # TimeBase.seconds, inlined
         self._t = t
 
     def _sample(self, t: int, omega: float | None = None) -> None:

@@ -42,6 +42,7 @@ NO_TARGET_MV = 250.0
 PERIOD_MEAN_S = 0.0383
 PERIOD_SPREAD_S = 0.0096
 NOISE_MV = 10.0                     # our choice: 10 mV standard deviation per measurement
+NOISE_BLOCK = 256                   # noise samples drawn per numpy call
 
 _CM = np.array([c for _, c in CURVE_MV_CM], dtype=np.float64)       # increasing
 _MV = np.array([m for m, _ in CURVE_MV_CM], dtype=np.float64)       # decreasing
@@ -94,6 +95,8 @@ class SharpGP2D12:
         self.period = timebase.cycles(period_s)
         self.first = timebase.cycles(period_s if first_update_s is None else first_update_s)
         self.noise_mv = noise_mv
+        self._noise_block: list[float] = []
+        self._noise_i = 0
         self._k = -1                     # index of the update the output shows
         self._v = 0.0                    # volts on the pin
         self.last_distance_cm: float | None = None
@@ -113,6 +116,15 @@ class SharpGP2D12:
         self._catch_up(t)
         return self._v
 
+    def _noise(self) -> float:
+        """The next N(0, noise_mv) sample, mV. Drawn NOISE_BLOCK at a time: the Generator gives
+        the same numbers as one scalar draw per update (the device owns its generator)."""
+        if self._noise_i >= len(self._noise_block):
+            self._noise_block = self.rng.normal(0.0, self.noise_mv, NOISE_BLOCK).tolist()
+            self._noise_i = 0
+        self._noise_i += 1
+        return self._noise_block[self._noise_i - 1]
+
     def _catch_up(self, t: int) -> None:
         if t < self.first:
             return
@@ -123,5 +135,5 @@ class SharpGP2D12:
         self._k = k
         d_cm = axis_range_m(self.truth.at(t)) * 100.0
         self.last_distance_cm = d_cm
-        mv = voltage_for_distance_mv(d_cm) + self.rng.normal(0.0, self.noise_mv)
+        mv = voltage_for_distance_mv(d_cm) + self._noise()
         self._v = max(mv, 0.0) / 1000.0
