@@ -109,6 +109,23 @@ def edge_sequences() -> list[list[Row]]:
                               rc_status=1 if k < 10 else 0, sonar_status=1 if k < 30 else 0,
                               ir_status=1 if k < 30 else 0))
                  for k in range(620)])
+    # 10. the height observer: SONAR every 7th cycle and IR every 4th on a climb and descent,
+    # both silent for a while (the estimate held, then restarted), ZOBS_ON off and on again,
+    # the lags and gains at their limits, and a saturating climb with no corrections
+    zob = {n: tunables.BY_NAME[n] for n in ("ZOBS_ON", "SONAR_LAG", "IR_LAG", "ZOBS_L1", "ZOBS_L2", "ZOBS_L3")}
+    sets = {250: (zob["ZOBS_ON"].id, 0), 300: (zob["ZOBS_ON"].id, 1), 320: (zob["SONAR_LAG"].id, 15),
+            330: (zob["IR_LAG"].id, 1), 350: (zob["ZOBS_L1"].id, zob["ZOBS_L1"].max),
+            360: (zob["ZOBS_L2"].id, zob["ZOBS_L2"].max), 370: (zob["ZOBS_L3"].id, zob["ZOBS_L3"].max),
+            420: (zob["ZOBS_L1"].id, 0), 421: (zob["ZOBS_L2"].id, 0), 422: (zob["ZOBS_L3"].id, 0)}
+    rows = []
+    for k in range(700):
+        cm = 10 + (k % 200 if k % 400 < 200 else 200 - k % 200) // 4
+        silent = 150 <= k < 175
+        x = _with(_base(sonar_cm=cm, ir_code=max(81, 600 - 8 * cm),
+                        rc=(1500, 1500, 1000 + min(1000, 4 * k) if k < 420 else 2000, 1500, 2000)),
+                  sonar_status=0 if silent or k % 7 else 1, ir_status=0 if silent or k % 4 else 1)
+        rows.append((*sets.get(k, (0, 0)), x))
+    seqs.append(rows)
     return seqs
 
 
