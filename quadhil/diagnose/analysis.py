@@ -113,7 +113,7 @@ def diagnose_flight(flt: fl.Flight, P: Params, progress: Callable[[str], None] |
         return scoring.paired_t(held[other.cause][:, used], held[top.cause][:, used], sigma[used], prep.block)
 
     cause, ordered, tie, ties = scoring.rank(list(cands.values()), separation)
-    notes = identifiability(flt, prep, P) + tie
+    notes = list(flt.notes) + identifiability(flt, prep, P) + tie
     for c in ordered:
         for key, grid_key in (("rotor_radius_m", "ground_effect"), ("internal_resistance_ohm", "battery_sag"),
                               ("deadzone_v", "motor_deadzone"), ("loss", "weak_motor")):

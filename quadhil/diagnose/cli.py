@@ -23,8 +23,8 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="quadhil diagnose",
                 description="Where the base thesis model disagrees with measured data, the cause, the "
                             "extended model and its held-out gain. DATA: a flight CSV or a bench CSV "
-                            "(docs/flight-csv.md); the family is found from the columns.")
-    p.add_argument("data", help="flight or bench CSV")
+                            "(docs/flight-csv.md; the family is found from the columns) or a capture.")
+    p.add_argument("data", help="flight CSV, bench CSV, or a quadhil capture (.qcap) with the PC-link telemetry")
     p.add_argument("--json", metavar="REPORT.json", help="write the diagnosis as JSON")
     p.add_argument("--report", metavar="DIR", help="write report.md, PNG plots and effects.toml into DIR")
     p.add_argument("--effects-out", metavar="FILE",
@@ -35,15 +35,14 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def detect_family(path: Path) -> str:
-    """'flight' or 'bench' from the header; anything else is an InputError saying what is missing."""
+    """'flight', 'bench' (from the header) or 'capture' (from the magic); anything else is an
+    InputError saying what is missing."""
     try:
         head = path.read_bytes()[:65536]
     except OSError as exc:
         raise InputError(f"cannot open: {exc.strerror}", where=str(path)) from None
     if head.startswith(CAPTURE_MAGIC):
-        raise InputError("this is a quadhil capture (.qcap): diagnose reads flight or bench CSVs; turning a "
-                         "capture's IMU, sensor and code streams into a flight table is not available yet "
-                         "(see docs/diagnose.md)", where=str(path))
+        return "capture"
     try:
         first = head.decode("utf-8").splitlines()[0] if head else ""
     except UnicodeDecodeError as exc:
@@ -76,8 +75,14 @@ def run(path: Path, params_file: str | None = None, progress=None) -> dict:
     else:
         from quadhil.diagnose import analysis
         from quadhil.diagnose import flight as fl
-        say("reading the flight table")
-        result = analysis.diagnose_flight(fl.load(path), P, say)
+        if family == "capture":
+            from quadhil.diagnose.capture_table import load_capture
+            say("capture: the PC-link telemetry as the flight table")
+            flt = load_capture(path, P.VDD)
+        else:
+            say("reading the flight table")
+            flt = fl.load(path)
+        result = analysis.diagnose_flight(flt, P, say)
     result["params"] = P
     result["baseline_error"] = result["candidates"]["none"].score
     result["extended_error"] = result["candidates"][result["cause"]].score

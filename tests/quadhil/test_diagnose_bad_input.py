@@ -51,7 +51,7 @@ def test_not_a_table_at_all(tmp_path, capsys):
     assert code == 2 and "neither a flight CSV" in line and "roll_deg" in line
 
 
-def test_a_capture_is_recognised_and_refused_plainly(tmp_path, capsys):
+def test_a_damaged_capture_without_telemetry_is_refused_plainly(tmp_path, capsys):
     p = tmp_path / "c.qcap"
     p.write_bytes(b"\x89QCAP\r\n\x1a" + b"\0" * 64)
     code, err = _run(capsys, p)
