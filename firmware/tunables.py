@@ -42,8 +42,10 @@ def _t(id_: int, name: str, unit: str, q: int, lo: float, hi: float, default: fl
 
 
 # Default gains: pole placement on a / (s (s + a)) e^{-sT} / s with a = 22.5 1/s (eq. 3.50) and
-# T = 12 ms pipeline + 5 ms zero-order hold; crossover 5 rad/s for attitude, 1.7 rad/s for height
-# (whose SONAR adds ~100 ms); see docs/controller.md. Phase margins 48 and 49 degrees.
+# T = 12 ms pipeline + 5 ms zero-order hold; crossover 5 rad/s for attitude (48 deg of phase
+# margin); height flies on the height observer (control/zobs.py), which takes the SONAR's ~100 ms
+# out of the loop: the attitude design scaled to 4 rad/s (3.9 rad/s, 52 deg by gains.observer_loop).
+# See docs/controller.md, "Gains".
 TUNABLES: tuple[Tunable, ...] = (
     _t(1, "KP_ROLL", "s^-2", 16, 0, 200, 8.1, "roll proportional gain"),
     _t(2, "KI_ROLL", "s^-3", 16, 0, 200, 4.0, "roll integral gain"),
