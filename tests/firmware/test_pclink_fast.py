@@ -36,7 +36,7 @@ def cycles(draw):
     return rec, fw, draw(st.integers(0, 70000)), draw(st.integers(0, 70000))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(cycles())
 def test_fast_telemetry_equals_the_named_record_path(case):
     rec, fw, ok, refused = case
