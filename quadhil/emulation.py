@@ -481,6 +481,12 @@ class Emulation:
         c = self.board.counters()
         c["plant_steps"] = self.plant.steps
         c["rows"] = len(self._rows)
+        # which implementation ran (docs/speed.md): the C fast paths give the same bytes, but a
+        # user comparing real-time factors wants to know
+        from firmware.fastpath import CController
+
+        c["native_controller"] = int(isinstance(self.board.firmware.ctrl, CController))
+        c["native_plant"] = int(self.plant.interp is not _interp_py)
         return c
 
     def snapshot(self) -> "Emulation":
