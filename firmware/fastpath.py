@@ -210,10 +210,21 @@ class CController(Controller):
         super().__init__()                    # params = defaults, then reset()
         self._synced = None
 
+    # what is mirrored in Python; the rest of qc_state_t lives only in C
+    MIRRORED = ("params", "cycle", "mode", "codes")
+
     def reset(self) -> None:
-        super().reset()                       # the Python attributes at power-on
+        super().reset()                       # the Python attributes at power-on ...
+        for name in [k for k in self.__dict__ if not k.startswith("_") and k not in self.MIRRORED]:
+            del self.__dict__[name]           # ... but only the mirrored ones stay: no stale copies
         self._lib.qc_reset(self._st)
         self._synced = None
+
+    def __getattr__(self, name: str):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        raise AttributeError(f"CController keeps {name!r} in C (qc_state_t): run with QUADHIL_FASTPATH=0 "
+                             "or pass controller=Controller() to read it from Python")
 
     def _sync_params(self) -> None:
         p = self.params

@@ -97,3 +97,13 @@ def test_the_build_time_check_covers_every_edge_sequence():
     from firmware.control.vectors import edge_sequences
 
     assert fastpath.VERIFY_VECTORS > sum(len(s) for s in edge_sequences())
+
+
+@needs_c
+def test_state_kept_in_c_is_not_shown_as_a_stale_python_copy():
+    c = fastpath.CController(LIB)
+    x = [1, 1 << 20, 0, 0, 1, 50, 1, 300, 1, 1500, 1500, 1400, 1500, 2000, 0, 11000]
+    c.step_list(list(x))
+    with pytest.raises(AttributeError, match="keeps 'pid' in C"):
+        c.pid
+    assert c.cycle == 1 and len(c.params) == len(Controller().params)
