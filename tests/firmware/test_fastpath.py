@@ -81,6 +81,7 @@ def test_the_guard_names_the_first_differing_output(monkeypatch):
 
 def test_no_compiler_or_disabled_falls_back_to_python(monkeypatch, tmp_path):
     monkeypatch.setenv("QUADHIL_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("QUADHIL_FASTPATH", raising=False)       # the suite may run with it set
     for env, value, word in (("CC", str(tmp_path / "no-such-cc"), "no-such-cc"), ("QUADHIL_FASTPATH", "0", "disabled")):
         monkeypatch.setattr(fastpath, "_tried", False)
         monkeypatch.setattr(fastpath, "_lib", None)
