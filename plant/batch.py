@@ -142,6 +142,7 @@ class Workspace:
         self.t = [np.empty(n) for _ in range(8)]  # row temporaries
         self.T3 = np.empty((3, n))
         self.C3 = np.empty((3, n))
+        self.A2 = np.empty((2, n))
         self.W4 = np.empty((4, n))
 
     @staticmethod
@@ -206,7 +207,18 @@ def _deriv_t(X: np.ndarray, ws: Workspace, out: np.ndarray) -> np.ndarray:
         U[0:3] *= k
     S3, C3 = ws.T3, ws.C3
     np.sin(X[6:9], out=S3)
-    np.cos(X[6:9], out=C3)
+    # cos(phi), cos(theta): where every |angle| < 1 rad (cos > 0.54) sqrt(1 - sin^2) is exact to
+    # ~1e-16 relative and costs half of np.cos (8 ns a value here); tumbling vehicles take np.cos
+    A2 = ws.A2
+    np.abs(X[6:8], out=A2)
+    if A2.max() < 1.0:
+        C2 = C3[0:2]
+        np.multiply(S3[0:2], S3[0:2], out=C2)
+        np.subtract(1.0, C2, out=C2)
+        np.sqrt(C2, out=C2)
+        np.cos(X[8], out=C3[2])
+    else:
+        np.cos(X[6:9], out=C3)
     sph, sth, sps = S3
     cph, cth, cps = C3
     p, q, r = X[9], X[10], X[11]
