@@ -186,6 +186,9 @@ class FlightFirmware:
         self.on_cycle = None           # callback(rec) when a cycle's telemetry is complete
         self.on_pwm = None             # callback(t_apply, codes) when new codes take effect
         self.references = None         # callable t_s -> (roll_deg, pitch_deg, yawrate_dps, z_m)
+        self.rc_pulses = None          # callable t_s -> (5 pulse widths in us, receiver order
+                                       # throttle, roll, pitch, yaw, mode; rc status): recorded RC
+                                       # replayed exactly, in place of the timers (hil/replay.py)
         self.pc_link = None            # object with submit(bytes), apply_pending(ctrl)->bytes, telemetry(rec, ...)->bytes
 
     # ------------------------------------------------------------------ start
@@ -536,6 +539,9 @@ class FlightFirmware:
             rc = self._rc_from_refs(ref)
             rec.references = ref
             rc_status = ST_NEW
+        elif self.rc_pulses is not None:
+            pulses, rc_status = self.rc_pulses(t / b.tb.mclk_hz)
+            rc = tuple(pulses)
         else:
             # a new RC set = every channel has captured a new pulse since the last complete set
             # (the receiver staggers its five pulses over up to 10 ms of each 20 ms frame, so a

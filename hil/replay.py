@@ -107,7 +107,7 @@ def _telemetry(data: bytes):
 
 
 def replay(cap: Capture, *, max_seconds: float | None = None) -> ReplayResult:
-    from firmware import pins, tunables
+    from firmware import pins
     from firmware.board import Board
     from firmware.pclink import PC_BAUD
     from hil.hil_devices import FedAnalog, FedSrf08, Sequence, code_to_volts
@@ -144,7 +144,7 @@ def replay(cap: Capture, *, max_seconds: float | None = None) -> ReplayResult:
 
     sonar_vals = [f.sonar_cm for f in rec_tel if st(f, 2) == 1]
     ir_volts = [code_to_volts(f.ir_code) for f in rec_tel if st(f, 4) != 0]
-    rc_seq = [(f.rc3_us, f.rc1_us, f.rc2_us, f.rc4_us, f.rc5_us) for f in rec_tel]
+    rc_seq = [((f.rc3_us, f.rc1_us, f.rc2_us, f.rc4_us, f.rc5_us), st(f, 6)) for f in rec_tel]
     oc_bits = [f.oc_alarm for f in rec_tel]
 
     b = Board(mclk_hz)
@@ -159,19 +159,10 @@ def replay(cap: Capture, *, max_seconds: float | None = None) -> ReplayResult:
         seq = Sequence([(x >> i) & 1 for x in oc_bits]) if oc_bits else (lambda t: 0)
         b.attach_oc_alarm(i + 1, (lambda s: (lambda t: bool(s(t))))(seq))
     fw = b.firmware
-    rc_src = Sequence(rc_seq) if rc_seq else None
-    if rc_src is not None:
-        def references(t_s: float, _src=rc_src, _fw=fw):
-            # the recorded pulse widths as the references the firmware turns back into them
-            thr, roll, pitch, yaw, _mode = _src(0)
-            p = _fw.ctrl.params
-            att = p[tunables.BY_NAME["REF_ATT_MAX"].id] / (1 << 20)
-            rate = p[tunables.BY_NAME["REF_YAWR_MAX"].id] / (1 << 16)
-            zmax = p[tunables.BY_NAME["REF_Z_MAX"].id] / (1 << 16)
-            return ((roll - 1500) * att / 500.0, (pitch - 1500) * att / 500.0,
-                    (yaw - 1500) * rate / 500.0, (thr - 1000) * zmax / 1000.0)
-
-        fw.references = references
+    if rc_seq:
+        # the recorded pulse widths go in exactly where the timers' captures would (the
+        # earlier path through float references could round a pulse by 1 us)
+        fw.rc_pulses = Sequence(rc_seq)
     else:
         notes.append("no recorded telemetry: RC, SONAR and IR inputs are absent")
 
@@ -187,9 +178,17 @@ def replay(cap: Capture, *, max_seconds: float | None = None) -> ReplayResult:
     out_bytes = bytes(log.tx_bytes)
     out_times = list(log.tx_t)
     rep_tel, _, _ = _telemetry(out_bytes)
-    n_rec = len(pc_out[0])
-    bytes_equal = n_rec > 0 and out_bytes[:n_rec] == bytes(pc_out[0])
-    times_equal = bytes_equal and out_times[:n_rec] == list(pc_out[1])
+    # compare up to the end of the last complete recorded frame: a recording may stop mid-frame
+    # (the board hands a frame's bytes to the line ahead of their time, and a kill -9 can land
+    # in between), and the inputs of that cycle are not in any complete telemetry frame
+    from firmware.pclink import CRC_LEN, HEADER_LEN, PAYLOAD_LEN
+
+    n_rec = max((f.offset + HEADER_LEN + PAYLOAD_LEN[f.type] + CRC_LEN for f in rec_frames), default=0)
+    if len(pc_out[0]) > n_rec:
+        notes.append(f"the last {len(pc_out[0]) - n_rec} recorded PC-link bytes are not a complete "
+                     "frame (the recording ended mid-frame): not compared")
+    bytes_equal = n_rec > 0 and out_bytes[:n_rec] == bytes(pc_out[0][:n_rec])
+    times_equal = bytes_equal and out_times[:n_rec] == list(pc_out[1][:n_rec])
     identical = bytes_equal and times_equal and cap.damage.ok
     first, stats = _compare(rec_tel, rep_tel)
     if n_rec == 0:
