@@ -79,18 +79,22 @@ def compiler() -> str:
     return cc
 
 
-def _build() -> Path:
-    """The verified library's path, building and checking it if this source version has not
-    been seen. Raises OSError with the reason when there is none to use."""
+def build_verified(stem: str, sources: list[Path], hashed: list[Path], flags: tuple[str, ...],
+                   check, *, libs: tuple[str, ...] = (), salt: str = "") -> Path:
+    """A shared library built from `sources` with the system compiler and cached in cache_dir()
+    under a key of everything it depends on (`hashed`: the C and the Python it must equal, the
+    compiler, the flags, `salt`). `check(path)` returns None when the freshly built library
+    equals the Python, else the reason: then it is never used, and the reason is remembered so
+    the same sources are not rebuilt. OSError with the reason when there is none to use."""
     cc = compiler()
     h = hashlib.sha256()
-    for path in [C_DIR / name for name in SOURCES] + _py_files():
+    for path in hashed:
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    h.update(cc.encode() + b"\0" + " ".join(CFLAGS).encode() + f"\0verify {VERIFY_VECTORS}".encode())
+    h.update(cc.encode() + b"\0" + " ".join(flags).encode() + b"\0" + salt.encode())
     key = h.hexdigest()[:16]
     out_dir = cache_dir()
-    lib = out_dir / f"libqc-{key}.so"
-    bad = out_dir / f"libqc-{key}.mismatch"
+    lib = out_dir / f"{stem}-{key}.so"
+    bad = out_dir / f"{stem}-{key}.mismatch"
     if lib.exists():
         return lib
     if bad.exists():
@@ -99,14 +103,12 @@ def _build() -> Path:
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
     os.close(fd)
     try:
-        res = subprocess.run([cc, *CFLAGS, "-o", tmp, str(C_DIR / "controller.c")],
+        res = subprocess.run([cc, *flags, "-o", tmp, *map(str, sources), *libs],
                              capture_output=True, text=True, timeout=120)
         if res.returncode != 0:
             raise OSError(f"{cc} failed: {res.stderr.strip().splitlines()[-1:] or res.returncode}")
-        why = verify(_open(tmp))
+        why = check(tmp)
         if why is not None:
-            # the C and the Python disagree (one edited without the other): never use this C
-            why = f"C reference differs from the Python controller: {why}"
             bad.write_text(why + "\n")
             raise OSError(why)
         os.replace(tmp, lib)
@@ -114,6 +116,17 @@ def _build() -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return lib
+
+
+def _build() -> Path:
+    """The verified controller library: the C and the Python disagreeing (one edited without
+    the other) means this C is never used."""
+    def check(path: str) -> str | None:
+        why = verify(_open(path))
+        return None if why is None else f"C reference differs from the Python controller: {why}"
+
+    return build_verified("libqc", [C_DIR / "controller.c"], [C_DIR / n for n in SOURCES] + _py_files(),
+                          CFLAGS, check, salt=f"verify {VERIFY_VECTORS}")
 
 
 def _open(path: str | Path) -> ctypes.CDLL:

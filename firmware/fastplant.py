@@ -20,13 +20,11 @@ mismatch, no compiler, or QUADHIL_FASTPATH=0 leaves the Python in place (why_not
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import math
 import os
 import random
 import struct
 import subprocess
-import tempfile
 from pathlib import Path
 
 from firmware import fastpath
@@ -181,37 +179,12 @@ def verify(native: _Native) -> str | None:
 
 
 def _build() -> Path:
-    cc = fastpath.compiler()
-    h = hashlib.sha256(C_SOURCE.read_bytes())
-    for rel in PY_SOURCES:
-        h.update(rel.encode() + b"\0" + (ROOT / rel).read_bytes())
-    h.update(cc.encode() + b"\0" + " ".join(CFLAGS).encode() + f"\0check {CHECK_STATES} {CHECK_EFFECTS}".encode())
-    key = h.hexdigest()[:16]
-    out_dir = fastpath.cache_dir()
-    lib = out_dir / f"libqplant-{key}.so"
-    bad = out_dir / f"libqplant-{key}.mismatch"
-    if lib.exists():
-        return lib
-    if bad.exists():
-        raise OSError(bad.read_text().strip())
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
-    os.close(fd)
-    try:
-        res = subprocess.run([cc, *CFLAGS, "-o", tmp, str(C_SOURCE), "-lm"], capture_output=True, text=True,
-                             timeout=120)
-        if res.returncode != 0:
-            raise OSError(f"{cc} failed: {res.stderr.strip().splitlines()[-1:] or res.returncode}")
-        why = verify(_Native(_open(tmp)))
-        if why is not None:
-            why = f"C plant differs from the Python: {why}"
-            bad.write_text(why + "\n")
-            raise OSError(why)
-        os.replace(tmp, lib)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return lib
+    def check(path: str) -> str | None:
+        why = verify(_Native(_open(path)))
+        return None if why is None else f"C plant differs from the Python: {why}"
+
+    return fastpath.build_verified("libqplant", [C_SOURCE], [C_SOURCE] + [ROOT / rel for rel in PY_SOURCES],
+                                   CFLAGS, check, libs=("-lm",), salt=f"check {CHECK_STATES} {CHECK_EFFECTS}")
 
 
 def load() -> _Native | None:
