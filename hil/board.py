@@ -136,11 +136,9 @@ class BoardOnSerial:
         self.bridge = None
         self._param_client = None
         if mavlink:
-            from hil.mavlink import MavlinkBridge, PcParamClient
+            from hil.mavlink import pc_param_bridge
 
-            self._param_client = PcParamClient()
-            self.bridge = MavlinkBridge(mavlink, sysid=mavlink_sysid, send_param=self._param_client.send, tlog=tlog)
-            self._param_client.bridge = self.bridge
+            self.bridge, self._param_client = pc_param_bridge(mavlink, sysid=mavlink_sysid, tlog=tlog)
         self._rows_seen = 0
         self.link_events: list[dict] = []
         self.t_wait_s = 0.0

@@ -295,6 +295,15 @@ def add_mavlink_arguments(parser) -> None:
     parser.add_argument("--tlog", default=None, help="write the MAVLink traffic to this .tlog")
 
 
+def pc_param_bridge(url: str, *, sysid: int, tlog=None) -> tuple["MavlinkBridge", "PcParamClient"]:
+    """A ground-station bridge whose PARAM_SETs travel as PC-link commands: the pair the bench
+    PC (`quadhil hil`) and the emulated board (`quadhil board`) both serve."""
+    client = PcParamClient()
+    bridge = MavlinkBridge(url, sysid=sysid, send_param=client.send, tlog=tlog)
+    client.bridge = bridge
+    return bridge, client
+
+
 class PcParamClient:
     """The bridge's end of the PC link: PARAM_SET frames out, ACK/NACK frames watched.
 
