@@ -59,7 +59,7 @@ class Board:
                  eic_latency_cycles: int = 40, trace_bytes: bool = False, i2c_hz: int = 100_000,
                  start_firmware: bool = True, priorities: dict[str, int] | None = None) -> None:
         pclink = _pclink()
-        if pc_baud is None:      # the PC link's own choice (firmware/pclink.py: 500 kbaud, BR = 4)
+        if pc_baud is None:      # the PC link's own choice (firmware/pclink.py: 333333 baud, BR = 6)
             pc_baud = getattr(pclink, "PC_BAUD", 115_200) if pclink is not None else 115_200
         if not isinstance(mclk_hz, int) or mclk_hz <= 0:
             raise InputError(f"MCLK {mclk_hz!r}: expected a positive whole number of Hz")

@@ -16,8 +16,10 @@ Every frame (docs/wire-formats.md "PC link", docs/controller.md):
 
 Byte budget: a telemetry frame is 156 bytes. At 115200 baud 8N1 (86.8 us a byte) that is 13.5 ms,
 far beyond the 5 ms PC-communication phase (which holds ~57 bytes). The PC UART therefore runs at
-500000 baud: 20 us a byte, 3.12 ms a frame; on the STR730 it is the exact divisor BR = 4 at
-32 MHz (baud = f / (16 BR)), and FTDI adapters make it exactly (3 MHz / 6).
+333333 baud: 30 us a byte, 4.68 ms a frame, so the PC phase (frame build + line time) lasts the
+4.8 ms of the thesis's "5 ms" and a telemetry frame is complete ~17 ms after its IMU frame began
+(8 + 4 + 5, thesis ch. 9.3). On the STR730 it is the exact divisor BR = 6 at 32 MHz
+(baud = f / (16 BR)), and FTDI adapters make it exactly (3 MHz / 9).
 
 Commands are parsed as bytes arrive (`PcLink.submit`), and applied at the next cycle boundary
 (`PcLink.apply_pending`, called before the control law runs); every command is answered by one
@@ -44,7 +46,7 @@ SYNC = b"\xA5\x5A"
 T_TELEMETRY, T_PARAM_SET, T_PARAM_GET, T_ACK, T_NACK = 0x01, 0x10, 0x11, 0x20, 0x21
 TYPE_NAMES = {T_TELEMETRY: "TELEMETRY", T_PARAM_SET: "PARAM_SET", T_PARAM_GET: "PARAM_GET",
               T_ACK: "ACK", T_NACK: "NACK"}
-PC_BAUD = 500_000              # see the byte budget above
+PC_BAUD = 333_333              # see the byte budget above (BR = 6 at 32 MHz)
 HEADER_LEN, CRC_LEN = 4, 2
 
 # NACK reasons

@@ -9,7 +9,7 @@
   its completion instant comes (~494 us apart, the frame spread over 8 ms as the thesis measured),
   so a pty, which does not pace, carries the real line timing. Bytes the board sends on that line
   (MT configuration messages) reach the model, which answers them.
-- **PC link** (`--pc`, 500 kbaud, firmware/pclink.py): the board's TELEMETRY frames give its
+- **PC link** (`--pc`, 333333 baud, firmware/pclink.py): the board's TELEMETRY frames give its
   motor codes; each set of codes reaches the plant at the instant the board applied it,
   reconstructed as the arrival of the frame's last byte less its line time and the board's
   telemetry preparation time (`--pc-prep-us`, 150 us in firmware/tasks.py), and never before the
@@ -374,7 +374,7 @@ def hil_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="quadhil hil", description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario", nargs="?", default="default")
     ap.add_argument("--imu", required=True, help="the board's IMU UART: /dev/ttyUSB0:115200, a pty path, tcp:...")
-    ap.add_argument("--pc", required=True, help="the board's PC link: /dev/ttyUSB1:500000, a pty path, tcp:...")
+    ap.add_argument("--pc", required=True, help="the board's PC link: /dev/ttyUSB1:333333, a pty path, tcp:...")
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pc-prep-us", type=float, default=150.0,

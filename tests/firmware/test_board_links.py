@@ -22,7 +22,7 @@ def test_a_replayed_imu_stream_drives_the_cycle_and_every_byte_is_tapped():
     b.on_uart_byte(lambda t, name, d, byte: tapped.append((t, name, d, byte)))
     recs: list[CycleRecord] = []
     b.firmware.on_cycle = recs.append
-    b.run_until(58 * MS)
+    b.run_until(60 * MS)                                 # cycle 5's telemetry ends ~17 ms after its frame
     rx = [(t, byte) for t, name, d, byte in tapped if name == "UART0" and d == "rx"]
     assert rx == items
     log = b.uart_log["UART0"]

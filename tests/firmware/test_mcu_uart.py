@@ -42,10 +42,10 @@ def test_mcu_tx_byte_time_comes_from_the_divisor():
     assert u.log.tx_bytes == bytearray(b"\x01\x02\x03\x04")
 
 
-def test_pc_link_runs_at_500_kbaud_with_an_exact_divisor():
+def test_pc_link_runs_at_333333_baud_with_an_exact_divisor():
     b = Board(start_firmware=False)
     u = b.uart["UART1"]
-    assert u.regs.read("BR") == 4 and u.baud == 500_000 and u.byte_cycles == 640   # 20 us a byte
+    assert u.regs.read("BR") == 6 and round(u.baud) == 333_333 and u.byte_cycles == 960   # 30 us a byte
 
 
 def test_a_second_write_queues_behind_the_first():

@@ -64,4 +64,5 @@ def test_telemetry_fits_the_5ms_pc_phase_at_the_chosen_baud_and_not_at_115200():
     byte_s = lambda baud: 10 / baud                   # 8N1
     assert TELEMETRY_FRAME_LEN * byte_s(PC_BAUD) < 5e-3
     assert TELEMETRY_FRAME_LEN * byte_s(115_200) > 5e-3   # why the PC UART is not at 115200
-    assert PC_BAUD == 32_000_000 // (16 * 4)               # exact STR730 divisor BR = 4 at 32 MHz
+    assert PC_BAUD == 32_000_000 // (16 * 6)               # STR730 divisor BR = 6 at 32 MHz
+    assert TELEMETRY_FRAME_LEN * byte_s(PC_BAUD) > 4.5e-3  # fills the thesis's ~5 ms PC phase

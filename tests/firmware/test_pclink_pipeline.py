@@ -41,9 +41,12 @@ def test_telemetry_every_cycle_and_a_command_applied_with_its_ack():
     telem = [f for f in frames if f.name == "TELEMETRY"]
     assert len(telem) >= 8
     assert [f.cycle for f in telem] == list(range(1, len(telem) + 1))
-    # the previous cycle's PC phase: the frame at 20 us a byte (plus the 16-byte ACK once)
-    assert {f.t_pc_us for f in telem[1:]} == {TELEMETRY_FRAME_LEN * 20, (TELEMETRY_FRAME_LEN + 16) * 20}
-    assert all(f.t_pc_us < 5000 for f in telem)
+    # the previous cycle's PC phase: the frame at 30 us a byte (333333 baud 8N1, BR = 6), plus the
+    # 16-byte ACK once
+    byte_us = 16 * 6 * 10 / 32                      # 16 x BR clocks a bit, 10 bits, at 32 MHz
+    assert byte_us == 30.0 and PC_BAUD == 32_000_000 // (16 * 6)
+    assert {f.t_pc_us for f in telem[1:]} == {TELEMETRY_FRAME_LEN * 30, (TELEMETRY_FRAME_LEN + 16) * 30}
+    assert all(f.t_pc_us < 1000 * b.firmware.cfg.pc_budget_ms for f in telem)   # 6 ms: thesis 5 + 1
     [ack] = [f for f in frames if f.name == "ACK"]
     assert (ack.seq, ack.id, ack.value) == (42, KP.id, KP.to_raw(3.5))
     assert b.firmware.ctrl.params[KP.id] == KP.to_raw(3.5)

@@ -29,7 +29,7 @@ def _record(path: Path, *, param_at_s: float | None = None) -> object:
     if param_at_s is not None:
         cmd = encode_param_set(7, KP.id, KP.to_raw(12.0))
         t0 = int(param_at_s * 32_000_000)
-        pc = TimedBytes(cmd, [t0 + i * 640 for i in range(len(cmd))])   # 20 us a byte at 500 kbaud
+        pc = TimedBytes(cmd, [t0 + i * 960 for i in range(len(cmd))])   # 30 us a byte at 333333 baud
     emu = make_emulation(load_scenario("default"), seed=3, pc_device=pc)
     emu.run(SECONDS)
     write_capture(emu, path)
@@ -151,7 +151,7 @@ def test_a_host_clock_capture_replays_with_divergence_statistics(recorded, tmp_p
     chunks.sort(key=lambda c: c[0])
     with CaptureWriter(host, CLOCK_HOST_NS) as w:
         w.declare_stream("imu", baud=115200)
-        w.declare_stream("pc", baud=500000)
+        w.declare_stream("pc", baud=333333)
         for t, (stream, direction), data in chunks:
             w.write(t, stream, direction, data)
     res = replay(read_capture(host))
