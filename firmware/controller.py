@@ -339,11 +339,11 @@ class Controller:
         e_pitch = sat32(ref_pitch - self.meas[1])
         e_yaw = sat32(folder(self.ref_yaw - self.meas[2]))          # FOLDER
         a_roll = pid_step(pr, e_roll, d_roll, ncyc_att, new_att, 20, p[1], p[2], p[3], p[4], p[17], p[20],
-                          p[40])
+                          p[40], 0, None, p[51])
         a_pitch = pid_step(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[5], p[6], p[7], p[8], p[17], p[20],
-                           p[40])
+                           p[40], 0, None, p[51])
         a_yaw = pid_step(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[9], p[10], p[11], p[12], p[18], p[21],
-                         p[41], ref_yawrate)
+                         p[41], ref_yawrate, None, p[51])
         e_z = sat32(self.ref_z - z_est)
         if self.zo_run:
             # every cycle has a new estimate, and the observer's climb rate for the D term
@@ -380,7 +380,7 @@ class Controller:
         elif mode == OFF:
             codes = [0, 0, 0, 0]
         else:
-            volts = [volts_mv(w2, vdd) for w2 in omega2(u1, u2, u3, u4)]
+            volts = [volts_mv(w2, vdd) for w2 in omega2(u1, u2, u3, u4, vdd)]
             if p[37]:
                 codes = [0, 0, 0, 0]
                 for i in range(4):

@@ -47,14 +47,14 @@ def _t(id_: int, name: str, unit: str, q: int, lo: float, hi: float, default: fl
 # out of the loop: the attitude design scaled to 4 rad/s (3.9 rad/s, 52 deg by gains.observer_loop).
 # See docs/controller.md, "Gains".
 TUNABLES: tuple[Tunable, ...] = (
-    _t(1, "KP_ROLL", "s^-2", 16, 0, 200, 8.1, "roll proportional gain"),
-    _t(2, "KI_ROLL", "s^-3", 16, 0, 200, 4.0, "roll integral gain"),
-    _t(3, "KD_ROLL", "s^-1", 16, 0, 50, 4.9, "roll derivative gain (on the measured roll)"),
-    _t(4, "TF_ROLL", "ms", 0, 0, 1000, 20, "roll derivative filter time constant (eq. 4.8 pole at 1/Tf)"),
-    _t(5, "KP_PITCH", "s^-2", 16, 0, 200, 8.1, "pitch proportional gain"),
-    _t(6, "KI_PITCH", "s^-3", 16, 0, 200, 4.0, "pitch integral gain"),
-    _t(7, "KD_PITCH", "s^-1", 16, 0, 50, 4.9, "pitch derivative gain (on the measured pitch)"),
-    _t(8, "TF_PITCH", "ms", 0, 0, 1000, 20, "pitch derivative filter time constant"),
+    _t(1, "KP_ROLL", "s^-2", 16, 0, 200, 14.0, "roll proportional gain"),
+    _t(2, "KI_ROLL", "s^-3", 16, 0, 200, 12.0, "roll integral gain"),
+    _t(3, "KD_ROLL", "s^-1", 16, 0, 50, 9.0, "roll derivative gain (on the measured roll)"),
+    _t(4, "TF_ROLL", "ms", 0, 0, 1000, 10, "roll derivative filter time constant (eq. 4.8 pole at 1/Tf)"),
+    _t(5, "KP_PITCH", "s^-2", 16, 0, 200, 14.0, "pitch proportional gain"),
+    _t(6, "KI_PITCH", "s^-3", 16, 0, 200, 12.0, "pitch integral gain"),
+    _t(7, "KD_PITCH", "s^-1", 16, 0, 50, 9.0, "pitch derivative gain (on the measured pitch)"),
+    _t(8, "TF_PITCH", "ms", 0, 0, 1000, 10, "pitch derivative filter time constant"),
     _t(9, "KP_YAW", "s^-2", 16, 0, 200, 8.1, "yaw proportional gain"),
     _t(10, "KI_YAW", "s^-3", 16, 0, 200, 4.0, "yaw integral gain"),
     _t(11, "KD_YAW", "s^-1", 16, 0, 50, 4.9, "yaw derivative gain (on the measured yaw, sign-coherent)"),
@@ -63,8 +63,8 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(14, "KI_Z", "s^-3", 16, 0, 200, 2.0, "height integral gain"),
     _t(15, "KD_Z", "s^-1", 16, 0, 50, 3.9, "height derivative gain (on the observer's climb rate)"),
     _t(16, "TF_Z", "ms", 0, 0, 1000, 20, "height derivative filter time constant"),
-    _t(17, "ILIM_ATT", "deg s", 20, 0, 100, 10.0, "roll/pitch integrator clamp |integral of error|"),
-    _t(18, "ILIM_YAW", "deg s", 20, 0, 100, 20.0, "yaw integrator clamp"),
+    _t(17, "ILIM_ATT", "deg s", 20, 0, 2000, 125.0, "roll/pitch integrator clamp |integral of error| (KI x ILIM = ALIM_ATT: 0.21 N m)"),
+    _t(18, "ILIM_YAW", "deg s", 20, 0, 2000, 50.0, "yaw integrator clamp (KI_YAW x ILIM_YAW = ALIM_YAW)"),
     _t(19, "ILIM_Z", "m s", 16, 0, 10, 6.0, "height integrator clamp (KI_Z x 6 m s: 0.9 m/s^2, 9 % of g)"),
     _t(20, "ALIM_ATT", "deg s^-2", 16, 0, 20000, 1500, "roll/pitch output clamp (angular acceleration)"),
     _t(21, "ALIM_YAW", "deg s^-2", 16, 0, 20000, 200, "yaw output clamp (angular acceleration)"),
@@ -97,6 +97,7 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(48, "ZOBS_L3", "s^-2", 16, 0, 100, 1.0, "height observer: acceleration-bias correction per reading, per m"),
     _t(49, "SONAR_LAG", "cycles", 0, 1, 15, 7, "height observer: an SRF08 reading describes its ping, this many cycles before"),
     _t(50, "IR_LAG", "cycles", 0, 1, 15, 3, "height observer: a GP2D12 reading describes this many cycles before"),
+    _t(51, "ISEP_TAU", "ms", 0, 0, 10000, 1000, "roll/pitch/yaw: beyond IERR the integrator holds only while the error closes within this; 0: whenever |error| > IERR"),
 )
 
 BY_ID: dict[int, Tunable] = {t.id: t for t in TUNABLES}

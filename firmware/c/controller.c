@@ -34,9 +34,10 @@ static int64_t qc_folder(int64_t x)
 
 static int32_t qc_pid(qc_pid_t *st, int32_t e, int32_t delta, int32_t ncyc, int new_, int qe,
                       int32_t kp, int32_t ki, int32_t kd, int32_t tf_ms, int32_t ilim, int32_t ulim,
-                      int32_t ierr, int32_t ref_rate, const int32_t *rate_in)
+                      int32_t ierr, int32_t ref_rate, const int32_t *rate_in, int32_t sep_tau_ms)
 {
     int64_t p, i, d, u_raw, u;
+    int separated;
     if (new_) {
         /* rate_in: the measurement's rate from an estimator (the height observer), else delta / ncyc */
         int32_t rate = rate_in ? *rate_in : qc_sat32(qc_asr64(((int64_t)delta * QC_DT_HZ) / ncyc, qe - 16));
@@ -48,7 +49,16 @@ static int32_t qc_pid(qc_pid_t *st, int32_t e, int32_t delta, int32_t ncyc, int 
     d = qc_sat32(qc_asr64(-((int64_t)kd * ((int64_t)st->rate_f - ref_rate)), 16));
     u_raw = p + i + d;
     u = qc_sat(u_raw, -(int64_t)ulim, ulim);
-    if (new_ && -(int64_t)ierr <= e && e <= ierr && !((u_raw > ulim && e > 0) || (u_raw < -(int64_t)ulim && e < 0)))
+    if (sep_tau_ms && (e > ierr || e < -(int64_t)ierr)) {
+        /* beyond IERR, hold the integrator only while the error closes within sep_tau_ms:
+           |de| tau > |e| with de = ref_rate - rate_f of the sign opposite to e (pid.py) */
+        int64_t de = (int64_t)ref_rate - st->rate_f;
+        int64_t ade = de < 0 ? -de : de, ae = e < 0 ? -(int64_t)e : (int64_t)e;
+        separated = (de < 0) == (e > 0) && de != 0 && ade * sep_tau_ms * ((int64_t)1 << (qe - 16)) > ae * 1000;
+    } else {
+        separated = !(-(int64_t)ierr <= e && e <= ierr);
+    }
+    if (new_ && !separated && !((u_raw > ulim && e > 0) || (u_raw < -(int64_t)ulim && e < 0)))
         st->integ = (int32_t)qc_sat((int64_t)st->integ + e / QC_DT_HZ, -(int64_t)ilim, ilim);
     st->p = (int32_t)p;
     st->i = (int32_t)i;
@@ -160,16 +170,38 @@ static int32_t qc_mixer(int ir_ok, int32_t sonar_mm, int sonar_ok, int32_t z_ir_
 
 /* ---- output chain (firmware/control/output.py) ---- */
 
-static void qc_omega2(int32_t u1, int32_t u2, int32_t u3, int32_t u4, int64_t w2[4])
+/* the largest Omega^2 the chain can deliver: the one whose DC-gain voltage is VDD (output.py w2_top) */
+static int64_t qc_w2_top(int32_t vdd)
+{
+    return qc_sat(QC_W2_HOVER + (((int64_t)vdd - QC_V_HOVER_MV) * 65536) / QC_KDC_MV_Q16, 0, QC_W2_MAX);
+}
+
+/* attitude before thrust: the U1 part gives way so that the U2..U4 parts are delivered whole (output.py omega2) */
+static void qc_omega2(int32_t u1, int32_t u2, int32_t u3, int32_t u4, int32_t vdd, int64_t w2[4])
 {
     int64_t t1 = qc_asr64((int64_t)u1 * QC_INV_4B_Q8, 24);
     int64_t t2 = qc_asr64((int64_t)u2 * QC_INV_2LB_Q8, 32);
     int64_t t3 = qc_asr64((int64_t)u3 * QC_INV_2LB_Q8, 32);
     int64_t t4 = qc_asr64((int64_t)u4 * QC_INV_4D_Q8, 32);
-    w2[0] = qc_sat(t1 - t3 - t4, 0, QC_W2_MAX);
-    w2[1] = qc_sat(t1 - t2 + t4, 0, QC_W2_MAX);
-    w2[2] = qc_sat(t1 + t3 - t4, 0, QC_W2_MAX);
-    w2[3] = qc_sat(t1 + t2 + t4, 0, QC_W2_MAX);
+    int64_t d[4], hi, lo, top = qc_w2_top(vdd);
+    int k;
+    d[0] = -t3 - t4;
+    d[1] = -t2 + t4;
+    d[2] = t3 - t4;
+    d[3] = t2 + t4;
+    hi = lo = d[0];
+    for (k = 1; k < 4; k++) {
+        if (d[k] > hi)
+            hi = d[k];
+        if (d[k] < lo)
+            lo = d[k];
+    }
+    if (hi - lo <= top)
+        t1 = qc_sat(t1, -lo, top - hi);
+    else
+        t1 = qc_asr64(top - hi - lo, 1);
+    for (k = 0; k < 4; k++)
+        w2[k] = qc_sat(t1 + d[k], 0, QC_W2_MAX);
 }
 
 static int64_t qc_volts_mv(int64_t w2, int32_t vdd)
@@ -431,24 +463,24 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
     e_yaw = qc_sat32(qc_folder((int64_t)s->ref_yaw - s->meas[2])); /* FOLDER */
     a_roll = qc_pid(pr, e_roll, d_roll, ncyc_att, new_att, 20, p[QC_P_KP_ROLL], p[QC_P_KI_ROLL],
                     p[QC_P_KD_ROLL], p[QC_P_TF_ROLL], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT],
-                    p[QC_P_IERR_ATT], 0, NULL);
+                    p[QC_P_IERR_ATT], 0, NULL, p[QC_P_ISEP_TAU]);
     a_pitch = qc_pid(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[QC_P_KP_PITCH], p[QC_P_KI_PITCH],
                      p[QC_P_KD_PITCH], p[QC_P_TF_PITCH], p[QC_P_ILIM_ATT], p[QC_P_ALIM_ATT],
-                     p[QC_P_IERR_ATT], 0, NULL);
+                     p[QC_P_IERR_ATT], 0, NULL, p[QC_P_ISEP_TAU]);
     a_yaw = qc_pid(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[QC_P_KP_YAW], p[QC_P_KI_YAW],
                    p[QC_P_KD_YAW], p[QC_P_TF_YAW], p[QC_P_ILIM_YAW], p[QC_P_ALIM_YAW],
-                   p[QC_P_IERR_YAW], (int32_t)ref_yawrate, NULL);
+                   p[QC_P_IERR_YAW], (int32_t)ref_yawrate, NULL, p[QC_P_ISEP_TAU]);
     e_z = qc_sat32((int64_t)s->ref_z - z_est);
     if (s->zo_run) {
         /* every cycle has a new estimate, and the observer's climb rate for the D term */
         int32_t v_q16 = (int32_t)qc_asr64(s->zo.v, 8);
         a_z = qc_pid(pz, e_z, 0, 1, 1, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z], p[QC_P_TF_Z],
-                     p[QC_P_ILIM_Z], p[QC_P_ALIM_Z], p[QC_P_IERR_Z], ref_zrate, &v_q16);
+                     p[QC_P_ILIM_Z], p[QC_P_ALIM_Z], p[QC_P_IERR_Z], ref_zrate, &v_q16, 0);
     } else {
         new_z = z_new && !switched && active;
         a_z = qc_pid(pz, e_z, d_z, ncyc_z, new_z, 16, p[QC_P_KP_Z], p[QC_P_KI_Z], p[QC_P_KD_Z],
                      p[QC_P_TF_Z], p[QC_P_ILIM_Z], p[QC_P_ALIM_Z],
-                     p[QC_P_IERR_Z], ref_zrate, NULL);
+                     p[QC_P_IERR_Z], ref_zrate, NULL, 0);
     }
     blind = mode == QC_MODE_DESCENT && src == SRC_NONE;
     if (blind) {
@@ -487,7 +519,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
             codes[k] = 0;
     } else {
         int64_t w2[4];
-        qc_omega2(u1, u2, u3, u4, w2);
+        qc_omega2(u1, u2, u3, u4, vdd, w2);
         for (k = 0; k < 4; k++) {
             int64_t v = qc_volts_mv(w2[k], vdd);
             codes[k] = p[QC_P_PWM_DITHER] ? qc_code_dithered(v, vdd, &s->resid[k]) : qc_code(v, vdd);

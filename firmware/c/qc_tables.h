@@ -84,7 +84,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_RESID0 5500
 
 /* tunables: raw int32, index = PC-link id (0 unused) */
-#define QC_N_PARAMS 51
+#define QC_N_PARAMS 52
 #define QC_P_KP_ROLL 1  /* s^-2, Q16: roll proportional gain */
 #define QC_P_KI_ROLL 2  /* s^-3, Q16: roll integral gain */
 #define QC_P_KD_ROLL 3  /* s^-1, Q16: roll derivative gain (on the measured roll) */
@@ -101,8 +101,8 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_KI_Z 14  /* s^-3, Q16: height integral gain */
 #define QC_P_KD_Z 15  /* s^-1, Q16: height derivative gain (on the observer's climb rate) */
 #define QC_P_TF_Z 16  /* ms, Q0: height derivative filter time constant */
-#define QC_P_ILIM_ATT 17  /* deg s, Q20: roll/pitch integrator clamp |integral of error| */
-#define QC_P_ILIM_YAW 18  /* deg s, Q20: yaw integrator clamp */
+#define QC_P_ILIM_ATT 17  /* deg s, Q20: roll/pitch integrator clamp |integral of error| (KI x ILIM = ALIM_ATT: 0.21 N m) */
+#define QC_P_ILIM_YAW 18  /* deg s, Q20: yaw integrator clamp (KI_YAW x ILIM_YAW = ALIM_YAW) */
 #define QC_P_ILIM_Z 19  /* m s, Q16: height integrator clamp (KI_Z x 6 m s: 0.9 m/s^2, 9 % of g) */
 #define QC_P_ALIM_ATT 20  /* deg s^-2, Q16: roll/pitch output clamp (angular acceleration) */
 #define QC_P_ALIM_YAW 21  /* deg s^-2, Q16: yaw output clamp (angular acceleration) */
@@ -135,38 +135,39 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_ZOBS_L3 48  /* s^-2, Q16: height observer: acceleration-bias correction per reading, per m */
 #define QC_P_SONAR_LAG 49  /* cycles, Q0: height observer: an SRF08 reading describes its ping, this many cycles before */
 #define QC_P_IR_LAG 50  /* cycles, Q0: height observer: a GP2D12 reading describes this many cycles before */
-static const int32_t QC_P_DEFAULT[51] = {
-    0, 530842, 262144, 321126, 20, 530842, 262144, 321126,
-    20, 530842, 262144, 321126, 20, 340787, 131072, 255590,
-    20, 10485760, 20971520, 393216, 98304000, 13107200, 262144, 20971520,
+#define QC_P_ISEP_TAU 51  /* ms, Q0: roll/pitch/yaw: beyond IERR the integrator holds only while the error closes within this; 0: whenever |error| > IERR */
+static const int32_t QC_P_DEFAULT[52] = {
+    0, 917504, 786432, 589824, 10, 917504, 786432, 589824,
+    10, 530842, 262144, 321126, 20, 340787, 131072, 255590,
+    20, 131072000, 52428800, 393216, 98304000, 13107200, 262144, 20971520,
     5898240, 65536, 536870912, 600, 10, 15, 3, 2,
     10, 200, 30, 100, 1100, 1, 200, 500,
     2097152, 5242880, 3277, 19661, 500, 1, 26214, 131072,
-    65536, 7, 3,
+    65536, 7, 3, 1000,
 };
-static const int32_t QC_P_MIN[51] = {
+static const int32_t QC_P_MIN[52] = {
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 0, 0, 0, 0, 0, 0,
     0, 0, 107374182, 100, 1, 1, 1, 1,
     1, 10, 0, 0, 1000, 0, 100, 10,
     0, 0, 0, 0, 1, 0, 0, 0,
-    0, 1, 1,
+    0, 1, 1, 0,
 };
-static const int32_t QC_P_MAX[51] = {
+static const int32_t QC_P_MAX[52] = {
     0, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
     1000, 13107200, 13107200, 3276800, 1000, 13107200, 13107200, 3276800,
-    1000, 104857600, 104857600, 655360, 1310720000, 1310720000, 642253, 62914560,
+    1000, 2097152000, 2097152000, 655360, 1310720000, 1310720000, 642253, 62914560,
     47185920, 393216, 1073741824, 800, 255, 255, 100, 255,
     255, 2000, 500, 255, 1500, 1, 800, 5000,
     188743680, 188743680, 655360, 327680, 3000, 1, 65536, 3276800,
-    6553600, 15, 15,
+    6553600, 15, 15, 10000,
 };
-static const uint8_t QC_P_KNOWN[51] = {
+static const uint8_t QC_P_KNOWN[52] = {
     0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
     1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
     1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
-    1, 1, 1,
+    1, 1, 1, 1,
 };
 
 /* the flat input and output records (order of the vectors CSV) */

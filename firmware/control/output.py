@@ -3,7 +3,9 @@
 1. Omega_i^2 from U1..U4 by inverting eq. 3.21 (motor 1 front, 2 right, 3 rear, 4 left):
      Omega_1^2 = U1/(4b) - U3/(2lb) - U4/(4d)     Omega_2^2 = U1/(4b) - U2/(2lb) + U4/(4d)
      Omega_3^2 = U1/(4b) + U3/(2lb) - U4/(4d)     Omega_4^2 = U1/(4b) + U2/(2lb) + U4/(4d)
-   each clamped to [0, W2_MAX].
+   with saturation priority to the attitude: the U1 part gives way so that every motor stays
+   within [0, the Omega^2 whose voltage is VDD] with the U2..U4 parts whole; then each is
+   clamped to [0, W2_MAX].
 2. Omega^2 -> volts by the DC gain the thesis chose instead of the first-order motor model:
    the tangent of the steady state of eq. 3.47 at hover, v = v_H + KDC (Omega^2 - Omega_H^2),
    clamped to [0, VDD].
@@ -22,14 +24,34 @@ from firmware.control.consts import (CODE_MAX, INV_2LB_Q8, INV_4B_Q8, INV_4D_Q8,
                                      V_HOVER_MV, W2_HOVER, W2_MAX)
 
 
-def omega2(u1_q16: int, u2_q24: int, u3_q24: int, u4_q24: int) -> tuple[int, int, int, int]:
-    """Commanded Omega_i^2 (rad^2 s^-2) of the four motors."""
+def w2_top(vdd_mv: int) -> int:
+    """The largest Omega^2 the output chain can deliver: the one whose DC-gain voltage is VDD."""
+    return sat(W2_HOVER + div_trunc((vdd_mv - V_HOVER_MV) * 65536, KDC_MV_Q16), 0, W2_MAX)
+
+
+def omega2(u1_q16: int, u2_q24: int, u3_q24: int, u4_q24: int, vdd_mv: int) -> tuple[int, int, int, int]:
+    """Commanded Omega_i^2 (rad^2 s^-2) of the four motors, attitude before thrust.
+
+    The torque parts d_i of eq. 3.21 inverted are kept whole and the thrust part t1 gives way:
+    it is clamped to [-min d_i, w2_top - max d_i], so that no motor is asked beyond 0 or the
+    speed VDD gives and the differences between motors (the torques) are delivered as
+    commanded. Clamping each motor alone would cut the torque of every saturated one: with
+    the tilt compensation asking up to 2 m g, all four motors at VDD give no torque at all and
+    a tilt that needs torque to recover cannot (a 10 mm COM offset flipped the vehicle). If the
+    torques alone span more than [0, w2_top], t1 centres them and both ends clip.
+    """
     t1 = asr(u1_q16 * INV_4B_Q8, 24)
     t2 = asr(u2_q24 * INV_2LB_Q8, 32)
     t3 = asr(u3_q24 * INV_2LB_Q8, 32)
     t4 = asr(u4_q24 * INV_4D_Q8, 32)
-    return (sat(t1 - t3 - t4, 0, W2_MAX), sat(t1 - t2 + t4, 0, W2_MAX),
-            sat(t1 + t3 - t4, 0, W2_MAX), sat(t1 + t2 + t4, 0, W2_MAX))
+    d = (-t3 - t4, -t2 + t4, t3 - t4, t2 + t4)
+    hi, lo, top = max(d), min(d), w2_top(vdd_mv)
+    if hi - lo <= top:
+        t1 = sat(t1, -lo, top - hi)
+    else:
+        t1 = asr(top - hi - lo, 1)
+    return (sat(t1 + d[0], 0, W2_MAX), sat(t1 + d[1], 0, W2_MAX),
+            sat(t1 + d[2], 0, W2_MAX), sat(t1 + d[3], 0, W2_MAX))
 
 
 def volts_mv(w2: int, vdd_mv: int) -> int:

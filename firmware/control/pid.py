@@ -43,7 +43,7 @@ class PidState:
 
 def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
              kp: int, ki: int, kd: int, tf_ms: int, ilim: int, ulim: int, ierr: int,
-             ref_rate: int = 0, rate_in: int | None = None) -> int:
+             ref_rate: int = 0, rate_in: int | None = None, sep_tau_ms: int = 0) -> int:
     """One cycle of a loop; returns the clamped output u (Q16).
 
     e: error (int32, Q qe); delta: change of the measurement since its previous sample (int32,
@@ -54,6 +54,12 @@ def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
     so their D sees the measurement only); the yaw-rate reference for yaw, whose reference is a
     ramp: without it the D term would fight every commanded turn. rate_in: the measurement's
     rate (Q16 per second) when an estimator gives it (the height observer), in place of delta / ncyc.
+    sep_tau_ms: 0 (height): the separation holds the integrator whenever |e| > ierr. > 0 (roll,
+    pitch, yaw): only while the error is closing fast, within sep_tau_ms at its present rate
+    (de/dt = ref_rate - rate_f against e: |de/dt| tau > |e|, the sign opposite): a reference
+    step is then the P and D terms' business, but a large error they are not removing, held by
+    a steady disturbance torque (a COM offset, a weak motor), is integrated, as is one closing
+    slowly only because the integrator has not yet reached the torque.
     """
     if new:
         if rate_in is None:
@@ -67,7 +73,13 @@ def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
     d = sat32(asr(-(kd * (st.rate_f - ref_rate)), 16))
     u_raw = p + i + d
     u = sat(u_raw, -ulim, ulim)
-    if new and -ierr <= e <= ierr and not ((u_raw > ulim and e > 0) or (u_raw < -ulim and e < 0)):
+    if sep_tau_ms and (e > ierr or e < -ierr):
+        de = ref_rate - st.rate_f                  # the error's own rate, Q16 per second
+        # closing within tau: |de| tau > |e|, both in Q qe: |de| [Q16/s] x tau [ms] x 2^(qe-16) / 1000
+        separated = (de < 0) == (e > 0) and de != 0 and abs(de) * sep_tau_ms * (1 << (qe - 16)) > abs(e) * 1000
+    else:
+        separated = not -ierr <= e <= ierr
+    if new and not separated and not ((u_raw > ulim and e > 0) or (u_raw < -ulim and e < 0)):
         st.integ = sat(st.integ + div_trunc(e, DT_HZ), -ilim, ilim)
     st.p, st.i, st.d, st.u = p, i, d, u
     return u

@@ -16,6 +16,7 @@ import pytest
 
 from firmware.control.consts import ADC_FULL, GP2D12_MV_CM, IR_VREF_MV
 from firmware.controller import DESCENT, F_GROUND_IDLE, FLY, ControllerInputs, Controller
+from plant.effects import Effects
 from plant.model import IDX, Plant, ground_state, hover_state
 from plant.params import load_params
 
@@ -36,11 +37,14 @@ def rc_for(z_ref_m: float, yaw_rate_stick_us: int = 1500) -> list[int]:
 
 
 def fly(seconds: float, rc_of_t, seed: int = 1, z0: float = 0.10, imu_noise_deg: float = 0.05,
-        rc_dropout: tuple[float, float] | None = None):
-    """Returns per-cycle arrays: t, roll, pitch, yaw (deg, true), z (m, true), outputs."""
+        rc_dropout: tuple[float, float] | None = None, effects: tuple[str, ...] = (),
+        torque_of_t=None):
+    """Returns per-cycle arrays: t, roll, pitch, yaw (deg, true), z (m, true), outputs.
+
+    effects: plant effects (docs/effects.md, as `--effect`); torque_of_t: t -> body torque (N m)."""
     rng = random.Random(seed)
     P = load_params()
-    plant = Plant(P, dt=1e-3)
+    plant = Plant(P, Effects.parse(list(effects)), dt=1e-3)
     plant.reset(hover_state(P, z0) if z0 > 0 else ground_state(P))
     ctl = Controller()
     vdd = P.VDD
@@ -76,8 +80,9 @@ def fly(seconds: float, rc_of_t, seed: int = 1, z0: float = 0.10, imu_noise_deg:
         old, prev = pending
         v_old = [vdd * c / 255 for c in old]
         v_prev = [vdd * c / 255 for c in prev]
-        plant.advance(v_old, (DELAY_MS - 10) / 1000)
-        plant.advance(v_prev, (20 - DELAY_MS) / 1000)
+        tq = torque_of_t(t) if torque_of_t else None
+        plant.advance(v_old, (DELAY_MS - 10) / 1000, ext_torque_nm=tq)
+        plant.advance(v_prev, (20 - DELAY_MS) / 1000, ext_torque_nm=tq)
         pending = [prev, list(out.codes)]
         log.append((t, roll, pitch, yaw, s[IDX["z"]], out))
     return log

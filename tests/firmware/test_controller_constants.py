@@ -68,4 +68,4 @@ def test_tunable_defaults_are_inside_their_ranges_and_ids_unique():
         assert tunables.check(t.id, t.default) is None
         assert tunables.check(t.id, t.max + 1) == "out of range"
     assert tunables.check(0, 0) == "unknown id"
-    assert tunables.BY_NAME["KP_ROLL"].to_value(tunables.BY_NAME["KP_ROLL"].default) == pytest.approx(8.1, abs=1e-4)
+    assert tunables.BY_NAME["KP_ROLL"].to_value(tunables.BY_NAME["KP_ROLL"].default) == pytest.approx(14.0, abs=1e-4)

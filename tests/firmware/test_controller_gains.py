@@ -27,7 +27,8 @@ def test_default_gains_have_45_deg_and_10_db_in_every_loop():
     for loop, m in loop_margins().items():
         assert m["phase_margin_deg"] > 45, loop
         assert m["gain_margin_db"] > 10, loop
-    assert loop_margins()["roll"]["crossover_rad_s"] == pytest.approx(5.0, rel=0.02)
+    assert loop_margins()["roll"]["crossover_rad_s"] == pytest.approx(8.5, rel=0.02)
+    assert loop_margins()["yaw"]["crossover_rad_s"] == pytest.approx(5.0, rel=0.02)
     assert loop_margins()["z"]["crossover_rad_s"] == pytest.approx(3.9, rel=0.03)
 
 

@@ -65,10 +65,11 @@ def test_integrator_clamped_at_ilim_and_not_winding_while_saturated():
         out = c.step(inputs(roll_q20=-30 * Q20))
     assert c.pid[0].integ == 0                 # conditional integration: nothing while saturated
     c = Controller()
+    assert c.set_param(17, 10 * Q20) is None   # ILIM_ATT 10 deg s (default 125: 62 s of 2 deg)
     for _ in range(1200):
         out = c.step(inputs(roll_q20=-2 * Q20))
-    assert c.pid[0].integ == 10 * Q20          # ILIM_ATT = 10 deg s
-    assert out.i_roll == 4 * 10 * 65536        # KI 4 s^-3 x 10 deg s
+    assert c.pid[0].integ == 10 * Q20
+    assert out.i_roll == 12 * 10 * 65536       # KI 12 s^-3 x 10 deg s
 
 
 def test_cycles_without_an_imu_frame_hold_the_last_angles():
@@ -80,9 +81,10 @@ def test_cycles_without_an_imu_frame_hold_the_last_angles():
     assert c.meas[0] == 2 * Q20 and out.imu_age == 1
 
 
-def test_no_integration_while_the_error_exceeds_ierr():
+def test_no_integration_while_the_error_exceeds_ierr_with_isep_tau_0():
     ierr = tunables.BY_NAME["IERR_ATT"].default       # 2 deg
     c = Controller()
+    assert c.set_param(tunables.BY_NAME["ISEP_TAU"].id, 0) is None   # the plain separation
     for _ in range(100):
         c.step(inputs(roll_q20=-ierr - 1))
     assert c.pid[0].integ == 0

@@ -24,23 +24,23 @@ def armed(**kw) -> tuple[Controller, ControllerInputs]:
 
 
 def test_hover_thrust_gives_the_hover_code_on_all_motors():
-    w2 = omega2(K.M_Q16 * K.G_Q16 >> 16, 0, 0, 0)
+    w2 = omega2(K.M_Q16 * K.G_Q16 >> 16, 0, 0, 0, 11000)
     assert all(abs(w - K.W2_HOVER) <= 2 for w in w2)
     codes = [code_of(volts_mv(w, 11000), 11000) for w in w2]
     assert codes == [196] * 4                    # facts.md: code ~196 at 11 V
 
 
 def test_positive_u2_speeds_up_motor_4_and_slows_motor_2():
-    w1, w2, w3, w4 = omega2(10 << 16, 1 << 22, 0, 0)      # U2 = 0.25 N m
+    w1, w2, w3, w4 = omega2(10 << 16, 1 << 22, 0, 0, 11000)      # U2 = 0.25 N m
     assert w4 > w1 == w3 > w2
     # U2 = l b (w4^2 - w2^2) recovered to 1 %
     assert 0.235 * 54.2e-6 * (w4 - w2) == pytest.approx(0.25, rel=0.01)
 
 
 def test_positive_u3_speeds_up_motor_3_and_u4_the_clockwise_pair():
-    w1, w2, w3, w4 = omega2(10 << 16, 0, 1 << 22, 0)
+    w1, w2, w3, w4 = omega2(10 << 16, 0, 1 << 22, 0, 11000)
     assert w3 > w2 == w4 > w1
-    w1, w2, w3, w4 = omega2(10 << 16, 0, 0, 1 << 20)      # U4 = 1/16 N m
+    w1, w2, w3, w4 = omega2(10 << 16, 0, 0, 1 << 20, 11000)      # U4 = 1/16 N m
     assert w2 == w4 > w1 == w3
     assert 1.1e-6 * (w2 + w4 - w1 - w3) == pytest.approx(1 / 16, rel=0.01)
 
@@ -49,7 +49,7 @@ def test_roll_below_reference_commands_positive_roll_torque():
     c, inp = armed(roll_q20=-5 * Q20)
     out = c.step(inp)
     assert out.p_roll > 0 and out.u2_q24 > 0 and out.code4 > out.code2
-    assert out.p_roll == pytest.approx(8.1 * 5 * 65536, rel=1e-3)   # KP [s^-2] x 5 deg, Q16 deg/s^2
+    assert out.p_roll == pytest.approx(14.0 * 5 * 65536, rel=1e-3)  # KP [s^-2] x 5 deg, Q16 deg/s^2
 
 
 def test_pitch_and_yaw_errors_have_the_thesis_signs():
@@ -110,7 +110,7 @@ def test_with_dither_a_fraction_of_a_code_of_torque_is_delivered_on_average():
         got = want = 0.0
         for _ in range(200):
             o = c.step(inp)
-            w = omega2(o.u1_q16, o.u2_q24, o.u3_q24, o.u4_q24)
+            w = omega2(o.u1_q16, o.u2_q24, o.u3_q24, o.u4_q24, 11000)
             want += (volts_mv(w[3], 11000) - volts_mv(w[1], 11000)) * 255 / 11000
             got += o.code4 - o.code2
         return abs(got - want) / 200
