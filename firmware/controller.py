@@ -343,7 +343,7 @@ class Controller:
         a_pitch = pid_step(pp, e_pitch, d_pitch, ncyc_att, new_att, 20, p[5], p[6], p[7], p[8], p[17], p[20],
                            p[40], 0, None, p[51])
         a_yaw = pid_step(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[9], p[10], p[11], p[12], p[18], p[21],
-                         p[41], ref_yawrate, None, p[51])
+                         p[41], ref_yawrate)
         e_z = sat32(self.ref_z - z_est)
         if self.zo_run:
             # every cycle has a new estimate, and the observer's climb rate for the D term

@@ -42,8 +42,9 @@ def _t(id_: int, name: str, unit: str, q: int, lo: float, hi: float, default: fl
 
 
 # Default gains: pole placement on a / (s (s + a)) e^{-sT} / s with a = 22.5 1/s (eq. 3.50) and
-# T = 12 ms pipeline + 5 ms zero-order hold; crossover 5 rad/s for attitude (48 deg of phase
-# margin); height flies on the height observer (control/zobs.py), which takes the SONAR's ~100 ms
+# T = 12 ms pipeline + 5 ms zero-order hold; crossover 8.5 rad/s for roll and pitch (45.6 deg of
+# phase margin, sized for disturbance rejection), 5 rad/s for yaw (48 deg); height flies on the
+# height observer (control/zobs.py), which takes the SONAR's ~100 ms
 # out of the loop: the attitude design scaled to 4 rad/s (3.9 rad/s, 52 deg by gains.observer_loop).
 # See docs/controller.md, "Gains".
 TUNABLES: tuple[Tunable, ...] = (
@@ -97,7 +98,7 @@ TUNABLES: tuple[Tunable, ...] = (
     _t(48, "ZOBS_L3", "s^-2", 16, 0, 100, 1.0, "height observer: acceleration-bias correction per reading, per m"),
     _t(49, "SONAR_LAG", "cycles", 0, 1, 15, 7, "height observer: an SRF08 reading describes its ping, this many cycles before"),
     _t(50, "IR_LAG", "cycles", 0, 1, 15, 3, "height observer: a GP2D12 reading describes this many cycles before"),
-    _t(51, "ISEP_TAU", "ms", 0, 0, 10000, 1000, "roll/pitch/yaw: beyond IERR the integrator holds only while the error closes within this; 0: whenever |error| > IERR"),
+    _t(51, "ISEP_TAU", "ms", 0, 0, 10000, 1000, "roll/pitch: beyond IERR_ATT the integrator holds only while the error closes within this; 0: whenever |error| > IERR_ATT"),
 )
 
 BY_ID: dict[int, Tunable] = {t.id: t for t in TUNABLES}

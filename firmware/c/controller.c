@@ -469,7 +469,7 @@ void qc_step(qc_state_t *s, const int32_t *in, int32_t *out)
                      p[QC_P_IERR_ATT], 0, NULL, p[QC_P_ISEP_TAU]);
     a_yaw = qc_pid(py, e_yaw, d_yaw, ncyc_att, new_att, 20, p[QC_P_KP_YAW], p[QC_P_KI_YAW],
                    p[QC_P_KD_YAW], p[QC_P_TF_YAW], p[QC_P_ILIM_YAW], p[QC_P_ALIM_YAW],
-                   p[QC_P_IERR_YAW], (int32_t)ref_yawrate, NULL, p[QC_P_ISEP_TAU]);
+                   p[QC_P_IERR_YAW], (int32_t)ref_yawrate, NULL, 0);
     e_z = qc_sat32((int64_t)s->ref_z - z_est);
     if (s->zo_run) {
         /* every cycle has a new estimate, and the observer's climb rate for the D term */

@@ -135,7 +135,7 @@ static const int32_t QC_COS_Q30[91] = {
 #define QC_P_ZOBS_L3 48  /* s^-2, Q16: height observer: acceleration-bias correction per reading, per m */
 #define QC_P_SONAR_LAG 49  /* cycles, Q0: height observer: an SRF08 reading describes its ping, this many cycles before */
 #define QC_P_IR_LAG 50  /* cycles, Q0: height observer: a GP2D12 reading describes this many cycles before */
-#define QC_P_ISEP_TAU 51  /* ms, Q0: roll/pitch/yaw: beyond IERR the integrator holds only while the error closes within this; 0: whenever |error| > IERR */
+#define QC_P_ISEP_TAU 51  /* ms, Q0: roll/pitch: beyond IERR_ATT the integrator holds only while the error closes within this; 0: whenever |error| > IERR_ATT */
 static const int32_t QC_P_DEFAULT[52] = {
     0, 917504, 786432, 589824, 10, 917504, 786432, 589824,
     10, 530842, 262144, 321126, 20, 340787, 131072, 255590,

@@ -54,8 +54,8 @@ def pid_step(st: PidState, e: int, delta: int, ncyc: int, new: int, qe: int,
     so their D sees the measurement only); the yaw-rate reference for yaw, whose reference is a
     ramp: without it the D term would fight every commanded turn. rate_in: the measurement's
     rate (Q16 per second) when an estimator gives it (the height observer), in place of delta / ncyc.
-    sep_tau_ms: 0 (height): the separation holds the integrator whenever |e| > ierr. > 0 (roll,
-    pitch, yaw): only while the error is closing fast, within sep_tau_ms at its present rate
+    sep_tau_ms: 0 (yaw, height): the separation holds the integrator whenever |e| > ierr. > 0 (roll,
+    pitch): only while the error is closing fast, within sep_tau_ms at its present rate
     (de/dt = ref_rate - rate_f against e: |de/dt| tau > |e|, the sign opposite): a reference
     step is then the P and D terms' business, but a large error they are not removing, held by
     a steady disturbance torque (a COM offset, a weak motor), is integrated, as is one closing
