@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from firmware import tunables
 from firmware.control import consts as K
@@ -110,3 +112,25 @@ def test_mixer_keeps_the_torque_when_the_thrust_asks_beyond_vdd():
     # without saturation the thrust part is the one asked for
     w = omega2(K.M_Q16 * K.G_Q16 >> 16, u2, 0, 0, 11000)
     assert (w[1] + w[3]) // 2 == pytest.approx(K.W2_HOVER, abs=2)
+
+
+@settings(max_examples=300, deadline=None)
+@given(u1=st.integers(0, K.U1_MAX_Q16), u2=st.integers(-(1 << 23), 1 << 23),
+       u3=st.integers(-(1 << 23), 1 << 23), u4=st.integers(-(1 << 21), 1 << 21),
+       vdd=st.integers(9000, 12600))
+def test_mixer_priority_delivers_the_torques_whenever_they_fit(u1, u2, u3, u4, vdd):
+    # U2, U3 up to +/-0.5 N m, U4 up to +/-0.125 N m, any thrust, supplies of 9..12.6 V
+    w = omega2(u1, u2, u3, u4, vdd)
+    top = w2_top(vdd)
+    t2 = (u2 * K.INV_2LB_Q8) >> 32
+    t3 = (u3 * K.INV_2LB_Q8) >> 32
+    t4 = (u4 * K.INV_4D_Q8) >> 32
+    d = (-t3 - t4, -t2 + t4, t3 - t4, t2 + t4)
+    if max(d) - min(d) <= top:
+        assert all(0 <= x <= top for x in w)          # no motor asked beyond 0 or VDD
+        # the differences between motors (the torques) are exactly those asked for
+        assert [w[i] - w[0] for i in range(4)] == [d[i] - d[0] for i in range(4)]
+        # and the thrust part is the one asked for whenever it fits as it is
+        t1 = (u1 * K.INV_4B_Q8) >> 24
+        if -min(d) <= t1 <= top - max(d):
+            assert w[0] - d[0] == t1
