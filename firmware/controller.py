@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, fields
 
 from firmware import tunables
 from firmware.control import consts as K
-from firmware.control.height import (SRC_IR, SRC_NONE, SRC_SONAR, cos_q30, ir_code_to_mm,
+from firmware.control.height import (SRC_IR, SRC_NONE, cos_q30, ir_code_to_mm,
                                      mixer, sonar_cm_to_mm)
 from firmware.control.output import code_dithered, code_of, omega2, volts_mv
 from firmware.control.pid import PidState, pid_step

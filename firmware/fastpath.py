@@ -43,9 +43,34 @@ N_IN = len(INPUT_FIELDS)
 N_OUT = len(OUTPUT_FIELDS)
 N_PARAMS = len(tunables.defaults())
 
-_lib: ctypes.CDLL | None = None
-_why_not: str | None = None
-_tried = False
+
+
+class Loader:
+    """A checked native library, made once on first use by `make()`: `get()` gives it, or None
+    when QUADHIL_FASTPATH=0, no compiler, or a failed check; `why_not` says which."""
+
+    def __init__(self, what: str, make) -> None:
+        self.what = what
+        self.make = make
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the outcome: the next get() tries again (tests, a changed environment)."""
+        self.lib = None
+        self.why_not: str | None = None
+        self.tried = False
+
+    def get(self):
+        if not self.tried:
+            self.tried = True
+            if os.environ.get("QUADHIL_FASTPATH", "1") == "0":
+                self.why_not = "disabled by QUADHIL_FASTPATH=0"
+            else:
+                try:
+                    self.lib = self.make()
+                except (OSError, subprocess.SubprocessError) as exc:
+                    self.why_not = f"{self.what} unavailable: {exc}"
+        return self.lib
 
 
 def cache_dir() -> Path:
@@ -174,28 +199,18 @@ def verify(lib: ctypes.CDLL, n_vectors: int = VERIFY_VECTORS) -> str | None:
     return None
 
 
+LOADER = Loader("C controller", lambda: _open(_build()))
+
+
 def load() -> ctypes.CDLL | None:
     """The C controller library, built on first use; None (see why_not()) when unavailable."""
-    global _lib, _why_not, _tried
-    if _tried:
-        return _lib
-    _tried = True
-    if os.environ.get("QUADHIL_FASTPATH", "1") == "0":
-        _why_not = "disabled by QUADHIL_FASTPATH=0"
-        return None
-    try:
-        lib = _open(_build())
-    except (OSError, subprocess.SubprocessError) as exc:
-        _why_not = f"C controller unavailable: {exc}"
-        return None
-    _lib = lib
-    return lib
+    return LOADER.get()
 
 
 def why_not() -> str | None:
     """Why make_controller() gave the Python controller (None when it gave the C one)."""
-    load()
-    return _why_not
+    LOADER.get()
+    return LOADER.why_not
 
 
 def make_controller() -> Controller:

@@ -21,10 +21,8 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 import random
 import struct
-import subprocess
 from pathlib import Path
 
 from firmware import fastpath
@@ -41,9 +39,6 @@ CHECK_STATES = 400             # random states per effect set
 N_COEF = 38
 
 _D16 = ctypes.c_double * 16
-_lib = None
-_why_not: str | None = None
-_tried = False
 
 
 def _coefficients(P, fx) -> list[float]:
@@ -187,25 +182,17 @@ def _build() -> Path:
                                    CFLAGS, check, libs=("-lm",), salt=f"check {CHECK_STATES} {CHECK_EFFECTS}")
 
 
+LOADER = fastpath.Loader("C plant", lambda: _Native(_open(_build())))
+
+
 def load() -> _Native | None:
     """The checked C plant, built on first use; None (see why_not()) when unavailable."""
-    global _lib, _why_not, _tried
-    if _tried:
-        return _lib
-    _tried = True
-    if os.environ.get("QUADHIL_FASTPATH", "1") == "0":
-        _why_not = "disabled by QUADHIL_FASTPATH=0"
-        return None
-    try:
-        _lib = _Native(_open(_build()))
-    except (OSError, subprocess.SubprocessError) as exc:
-        _why_not = f"C plant unavailable: {exc}"
-    return _lib
+    return LOADER.get()
 
 
 def why_not() -> str | None:
-    load()
-    return _why_not
+    LOADER.get()
+    return LOADER.why_not
 
 
 def make_stepper(P, fx):

@@ -12,7 +12,6 @@ import math
 import random
 
 import numpy as np
-import pytest
 
 from firmware.control.consts import ADC_FULL, GP2D12_MV_CM, IR_VREF_MV
 from firmware.controller import DESCENT, F_GROUND_IDLE, FLY, ControllerInputs, Controller

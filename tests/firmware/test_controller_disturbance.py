@@ -15,10 +15,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware import tunables
+from tests.firmware._inputs import inputs
 from firmware.control import consts as K
 from firmware.control.output import omega2, volts_mv, w2_top
-from firmware.controller import FLY, Controller, ControllerInputs
+from firmware.controller import FLY, Controller
 from tests.firmware.test_controller_closed_loop import fly, rc_for
 
 Q20 = 1 << 20
@@ -69,18 +69,11 @@ def test_roll_torque_gusts_at_the_crossover_stay_within_the_static_figure():
     assert roll < 1.5, roll
 
 
-def _inputs(**kw) -> ControllerInputs:
-    base = dict(imu_status=1, sonar_status=1, sonar_cm=30, ir_status=1, ir_code=199, rc_status=1,
-                rc1_us=1500, rc2_us=1500, rc3_us=1100, rc4_us=1500, rc5_us=2000, vdd_mv=11000)
-    base.update(kw)
-    return ControllerInputs(**base)
-
-
 def test_a_steady_error_beyond_ierr_is_integrated():
     # 10 deg of roll held by a torque the P and D terms cannot remove: the integrator must act
     c = Controller()
     for _ in range(100):
-        out = c.step(_inputs(roll_q20=-10 * Q20))
+        out = c.step(inputs(roll_q20=-10 * Q20))
     assert c.pid[0].integ == pytest.approx(99 * 10 * Q20 // 100, rel=0.02)   # ~1 s x 10 deg
     assert out.i_roll > 0
 
@@ -89,12 +82,12 @@ def test_an_error_closing_fast_beyond_ierr_is_not_integrated():
     # a reference step being flown out: 10 deg of error closing at 40 deg/s (0.25 s to go,
     # inside ISEP_TAU = 0.5 s): the P and D terms' business, the integrator holds
     c = Controller()
-    c.step(_inputs(roll_q20=-30 * Q20))
+    c.step(inputs(roll_q20=-30 * Q20))
     for k in range(40):
-        c.step(_inputs(roll_q20=round((-30 + 0.4 * k) * Q20)))
+        c.step(inputs(roll_q20=round((-30 + 0.4 * k) * Q20)))
     integ = c.pid[0].integ
     for k in range(40, 45):
-        c.step(_inputs(roll_q20=round((-30 + 0.4 * k) * Q20)))
+        c.step(inputs(roll_q20=round((-30 + 0.4 * k) * Q20)))
     assert c.pid[0].integ == integ
 
 

@@ -4,18 +4,12 @@ from __future__ import annotations
 
 from firmware import tunables
 from firmware.control.height import SRC_IR, SRC_NONE, SRC_SONAR
+from tests.firmware._inputs import inputs
 from firmware.controller import (DESCENT, F_BLIND_DESCENT, F_HEIGHT_LOST, F_IMU_SILENT, F_IR_LOST, F_LATCHED,
                                  F_OC_SHIFT, F_RC_LOST, F_SONAR_LOST, FLY, OFF, RAMPDOWN,
-                                 Controller, ControllerInputs)
+                                 Controller)
 
 RAMP = tunables.BY_NAME["RAMP_STEP"].default
-
-
-def inputs(**kw) -> ControllerInputs:
-    base = dict(imu_status=1, sonar_status=1, sonar_cm=30, ir_status=1, ir_code=199, rc_status=1,
-                rc1_us=1500, rc2_us=1500, rc3_us=1100, rc4_us=1500, rc5_us=2000, vdd_mv=11000)
-    base.update(kw)
-    return ControllerInputs(**base)
 
 
 def flying(n: int = 20) -> Controller:

@@ -3,16 +3,10 @@
 from __future__ import annotations
 
 from firmware import tunables
-from firmware.controller import FLY, OFF, Controller, ControllerInputs
+from tests.firmware._inputs import inputs
+from firmware.controller import FLY, OFF, Controller
 
 Q20 = 1 << 20
-
-
-def inputs(**kw) -> ControllerInputs:
-    base = dict(imu_status=1, sonar_status=1, sonar_cm=30, ir_status=1, ir_code=199, rc_status=1,
-                rc1_us=1500, rc2_us=1500, rc3_us=1100, rc4_us=1500, rc5_us=2000, vdd_mv=11000)
-    base.update(kw)
-    return ControllerInputs(**base)
 
 
 def test_disarmed_codes_are_zero_whatever_the_errors():

@@ -8,16 +8,14 @@ from firmware.control.output import code_of, omega2, volts_mv
 from firmware.control import consts as K
 from firmware import tunables
 from firmware.controller import FLY, Controller, ControllerInputs
+from tests.firmware._inputs import inputs
 
 Q20 = 1 << 20
 
 
 def armed(**kw) -> tuple[Controller, ControllerInputs]:
     c = Controller()
-    base = dict(imu_status=1, sonar_status=1, sonar_cm=30, ir_status=1, ir_code=199, rc_status=1,
-                rc1_us=1500, rc2_us=1500, rc3_us=1100, rc4_us=1500, rc5_us=2000, vdd_mv=11000)
-    base.update(kw)
-    inp = ControllerInputs(**base)
+    inp = inputs(**kw)
     out = c.step(inp)
     assert out.mode == FLY
     return c, inp

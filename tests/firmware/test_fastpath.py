@@ -83,15 +83,14 @@ def test_no_compiler_or_disabled_falls_back_to_python(monkeypatch, tmp_path):
     monkeypatch.setenv("QUADHIL_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("QUADHIL_FASTPATH", raising=False)       # the suite may run with it set
     for env, value, word in (("CC", str(tmp_path / "no-such-cc"), "no-such-cc"), ("QUADHIL_FASTPATH", "0", "disabled")):
-        monkeypatch.setattr(fastpath, "_tried", False)
-        monkeypatch.setattr(fastpath, "_lib", None)
+        fastpath.LOADER.reset()
         monkeypatch.setenv(env, value)
         ctrl = fastpath.make_controller()
         assert type(ctrl) is Controller
         assert word in fastpath.why_not()
         monkeypatch.delenv(env)
     assert not list(tmp_path.glob("*.so"))
-    monkeypatch.setattr(fastpath, "_tried", False)
+    fastpath.LOADER.reset()             # the next test builds or loads afresh
 
 
 def test_the_build_time_check_covers_every_edge_sequence():

@@ -61,9 +61,8 @@ def test_the_check_finds_a_one_bit_difference(monkeypatch):
 
 
 def test_disabled_gives_the_python_plant(monkeypatch):
-    monkeypatch.setattr(fastplant, "_tried", False)
-    monkeypatch.setattr(fastplant, "_lib", None)
+    fastplant.LOADER.reset()
     monkeypatch.setenv("QUADHIL_FASTPATH", "0")
     assert fastplant.make_stepper(None, None) is None and fastplant.make_interpolator() is None
     assert "disabled" in fastplant.why_not()
-    monkeypatch.setattr(fastplant, "_tried", False)
+    fastplant.LOADER.reset()             # the next test builds or loads afresh

@@ -3,7 +3,7 @@ within the 5 ms phase, and a parameter command from the PC applied at a cycle bo
 
 from __future__ import annotations
 
-from firmware import pins, tunables
+from firmware import tunables
 from firmware.board import Board
 from firmware.pclink import (PC_BAUD, TELEMETRY_FRAME_LEN, PcLinkStreamDecoder, encode_param_set)
 

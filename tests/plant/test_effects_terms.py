@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from plant.effects import Effects
-from plant.model import IDX, Plant, hover_state, make_derivative
+from plant.model import IDX, Plant, make_derivative
 
 W = np.array([205.0, 215.0, 222.0, 209.0])  # unequal rotors: every term is non-zero
 VOLTS = [8.1, 8.6, 8.9, 8.3]

@@ -226,7 +226,6 @@ class Controller:
         ])
         # saturation: keep the torques, give up collective thrust (attitude first)
         w_max2 = ((-self.am + np.sqrt(self.am**2 + 4 * self.dj * self.bm * 0.95 * vdd)) / (2 * self.dj)) ** 2
-        mean = u1 / (4 * b)
         over = np.max(sq, axis=1) - w_max2
         under = -np.min(sq, axis=1)
         shift = np.where(over > 0, -over, 0.0) + np.where(under > 0, under, 0.0)
