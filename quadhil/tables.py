@@ -36,9 +36,6 @@ class Table(dict):
     n: int
     lines: np.ndarray
 
-    def has(self, name: str) -> bool:
-        return name in self
-
 
 def read_table(
     path: str | Path,
