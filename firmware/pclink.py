@@ -32,6 +32,7 @@ Two codecs, tested equal: `construct` declarations (FRAME, the reference) and pr
 """
 
 from __future__ import annotations
+from typing import Any
 
 import binascii
 import struct
@@ -118,7 +119,7 @@ _RANGE = {"i": (-(1 << 31), (1 << 31) - 1), "I": (0, (1 << 32) - 1), "H": (0, 0x
 _LIMITS = tuple(_RANGE[f[1]] for f in TELEMETRY_FIELDS)
 
 # ---------------------------------------------------------------- construct declarations
-TelemetryPayload = Struct(*(name / ctype for name, _, ctype, _ in TELEMETRY_FIELDS))
+TelemetryPayload = Struct(*(name / ctype for name, _, ctype, _ in TELEMETRY_FIELDS))  # type: ignore
 ParamSetPayload = Struct("seq" / Int8ul, "id" / Int8ul, "value" / Int32sl)
 ParamGetPayload = Struct("seq" / Int8ul, "id" / Int8ul)
 AckPayload = Struct("seq" / Int8ul, "id" / Int8ul, "value" / Int32sl, "cycle" / Int32ul)

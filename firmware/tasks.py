@@ -29,6 +29,7 @@ Parameter commands received on the PC UART are applied at the cycle boundary (co
 """
 
 from __future__ import annotations
+from typing import Any
 
 from dataclasses import dataclass, field
 
@@ -183,13 +184,13 @@ class FlightFirmware:
         self._raw_t: list[int] = []
         self.imu_junk_bytes = 0
         self._t_pre = 0
-        self.on_cycle = None           # callback(rec) when a cycle's telemetry is complete
-        self.on_pwm = None             # callback(t_apply, codes) when new codes take effect
-        self.references = None         # callable t_s -> (roll_deg, pitch_deg, yawrate_dps, z_m)
-        self.rc_pulses = None          # callable t_s -> (5 pulse widths in us, receiver order
+        self.on_cycle: Any = None           # callback(rec) when a cycle's telemetry is complete
+        self.on_pwm: Any = None             # callback(t_apply, codes) when new codes take effect
+        self.references: Any = None         # callable t_s -> (roll_deg, pitch_deg, yawrate_dps, z_m)
+        self.rc_pulses: Any = None          # callable t_s -> (5 pulse widths in us, receiver order
                                        # throttle, roll, pitch, yaw, mode; rc status): recorded RC
                                        # replayed exactly, in place of the timers (hil/replay.py)
-        self.pc_link = None            # object with submit(bytes), apply_pending(ctrl)->bytes, telemetry(rec, ...)->bytes
+        self.pc_link: Any = None            # object with submit(bytes), apply_pending(ctrl)->bytes, telemetry(rec, ...)->bytes
 
     # ------------------------------------------------------------------ start
     def start(self, t: int) -> None:
@@ -207,7 +208,7 @@ class FlightFirmware:
     def _setup_send(self, t: int) -> None:
         from peripherals.xsens_protocol import build_message
 
-        mid, data = IMU_SETUP[self._setup_step]
+        mid, data = IMU_SETUP[self._setup_step]  # type: ignore
         self._setup_tries += 1
         self._setup_gen += 1
         self.trace.add(t, "imu_setup", -1, mid)
@@ -216,9 +217,9 @@ class FlightFirmware:
                         self._setup_gen)
 
     def _setup_reply(self, t: int, mid: int, data: bytes) -> bool:
-        want = IMU_SETUP[self._setup_step][0] + 1
+        want = IMU_SETUP[self._setup_step][0] + 1  # type: ignore
         if mid == want:
-            self._setup_step += 1
+            self._setup_step += 1  # type: ignore
             self._setup_tries = 0
             if self._setup_step == len(IMU_SETUP):
                 self._setup_step = None
@@ -347,7 +348,7 @@ class FlightFirmware:
         self.imu_junk_bytes += j if j > 0 else len(raw)
         if j < 0:
             return posted
-        for tb, bb in zip(times[j:], raw[j:]):
+        for tb, bb in zip(times[j:], list(raw[j:])):
             posted = self._imu_rx(tb, exit_, exit_, bb) or posted
         return posted
 
@@ -467,12 +468,12 @@ class FlightFirmware:
 
     def _imu_part_done(self, t: int, st: int, roll: int, pitch: int, yaw: int) -> None:
         rec = self._acq
-        rec.imu_status = st
-        rec.roll_q20, rec.pitch_q20, rec.yaw_q20 = roll, pitch, yaw
-        rec.t_frame_end = t
+        rec.imu_status = st  # type: ignore
+        rec.roll_q20, rec.pitch_q20, rec.yaw_q20 = roll, pitch, yaw  # type: ignore
+        rec.t_frame_end = t  # type: ignore
         if st == ST_NEW:
             self.imu_frames += 1
-        self.trace.add(t, "imu_frame_end", rec.k, 1 if st == ST_NEW else 0)
+        self.trace.add(t, "imu_frame_end", rec.k, 1 if st == ST_NEW else 0)  # type: ignore
         self._acq_imu_done = True
         if self._acq_pending == 0:
             self._acq_end(t)
@@ -485,20 +486,20 @@ class FlightFirmware:
     def _acq_end(self, t: int) -> None:
         rec = self._acq
         self._acq = None
-        rec.t_acq_end = t
-        dur = t - rec.t_frame_start
-        self.trace.add(t, "acq_end", rec.k, dur)
+        rec.t_acq_end = t  # type: ignore
+        dur = t - rec.t_frame_start  # type: ignore
+        self.trace.add(t, "acq_end", rec.k, dur)  # type: ignore
         if dur > self.budget[PHASE_ACQ]:
-            self._overrun(t, rec.k, PHASE_ACQ)
+            self._overrun(t, rec.k, PHASE_ACQ)  # type: ignore
         if self._ctrl_busy:
-            self._overrun(t, rec.k, PHASE_CYCLE)
+            self._overrun(t, rec.k, PHASE_CYCLE)  # type: ignore
             if self._queued is not None:
                 self.missed_frames += 1
                 self.trace.add(t, "imu_missed", self._queued.k, 1)
-            rec.late = True
+            rec.late = True  # type: ignore
             self._queued = rec
         else:
-            self._ctrl_start(t, rec)
+            self._ctrl_start(t, rec)  # type: ignore
 
     def _overrun(self, t: int, k: int, phase: int) -> None:
         self.overruns[phase] += 1
@@ -563,7 +564,7 @@ class FlightFirmware:
                     fresh = False
             if fresh:
                 self._rc_counts = counts
-            rc = tuple(rc_list)
+            rc = tuple(rc_list)  # type: ignore
             rc_status = ST_NEW if fresh else ST_NONE
         rec.rc_us = rc
         rec.rc_status = rc_status

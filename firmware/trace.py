@@ -14,6 +14,7 @@ Byte-level records (each UART byte) are not in the trace by default: they live i
 """
 
 from __future__ import annotations
+from typing import Any
 
 import csv
 from pathlib import Path

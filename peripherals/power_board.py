@@ -29,6 +29,7 @@ Our modelling choices (docs/peripherals.md):
 """
 
 from __future__ import annotations
+from typing import Any
 
 import math
 import operator

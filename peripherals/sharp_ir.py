@@ -20,6 +20,7 @@ Our modelling choices (docs/peripherals.md):
 """
 
 from __future__ import annotations
+from typing import Any
 
 import numpy as np
 

@@ -30,12 +30,14 @@ Our modelling choices (docs/peripherals.md):
 """
 
 from __future__ import annotations
+from typing import Any
 
 import math
 import struct
 
 import numpy as np
 from construct import Array, Int8ub, Int16ub, Struct
+from mypy_extensions import mypyc_attr
 
 from peripherals.bus import TruthSource
 from peripherals.ground import beam_range_m
@@ -98,6 +100,7 @@ def hearing_range_m(gain_register: int) -> float:
     return MAX_HEARING_M * analog / ANALOG_GAIN_MAX
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)   # hil/hil_devices.py FedSrf08 feeds it measured ranges
 class SRF08:
     """The SRF08 as an I2C slave (bus.I2cDevice) with bus.TimedDevice end-of-ranging events."""
 

@@ -44,6 +44,7 @@ Configuration (MT0101P, a minimal but real subset; every request is answered):
 """
 
 from __future__ import annotations
+from typing import Any
 
 import math
 from collections import deque

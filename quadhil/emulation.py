@@ -31,6 +31,7 @@ import math
 import operator
 from collections import deque
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -284,7 +285,7 @@ class Emulation:
                  imu_phase_s: float = DEFAULT_IMU_PHASE_S, config: TaskConfig | None = None,
                  controller: Controller | None = None, trace_bytes: bool = False,
                  pc_baud: int | None = None, imu_device=None, pc_device=None, rc_device=None,
-                 rc_loss: list[tuple[float, float]] = (), fast_plant: bool = True) -> None:
+                 rc_loss: list[tuple[float, float]] = (), fast_plant: bool = True) -> None:  # type: ignore
         from plant.effects import Effects
         from plant.model import ground_state, hover_state, make_stepper
         from plant.params import load_params
@@ -337,7 +338,7 @@ class Emulation:
         b.attach_ir(self.ir)
         if pc_device is not None:
             b.attach_pc(pc_device)
-        self.rc = None
+        self.rc: Any = None
         if sticks is not None or rc_device is not None:
             self.rc = rc_device if rc_device is not None else _make_rc(sticks, rng[3], tb, rc_loss)
             for i in range(5):
@@ -345,8 +346,8 @@ class Emulation:
         if references is not None:
             b.firmware.references = _callable(references, "at")
         self.power_boards = _attach_power_boards(b, P, self.plant, rng[4:8], tb)
-        b.firmware.on_pwm = self._on_pwm
-        b.firmware.on_cycle = self._on_cycle
+        b.firmware.on_pwm = self._on_pwm  # type: ignore
+        b.firmware.on_cycle = self._on_cycle  # type: ignore
         self._pwm_hist: deque[tuple[int, tuple]] = deque([(0, (0, 0, 0, 0))], maxlen=16)
         self._records: list[CycleRecord] = []
         self._rows: list[FlightRow] = []
@@ -470,11 +471,11 @@ class Emulation:
         return self._rows
 
     @property
-    def trace(self):
+    def trace(self) -> Any:
         return self.board.trace
 
     @property
-    def uart_log(self):
+    def uart_log(self) -> Any:
         return self.board.uart_log
 
     def summary_counters(self) -> dict[str, int]:

@@ -15,6 +15,7 @@ for the board, documented in docs/mcu.md, the same constant the firmware's IR ta
 """
 
 from __future__ import annotations
+from typing import Any
 
 from typing import Callable
 
@@ -91,7 +92,7 @@ class Adc:
         self.regs.values["CLR3"] = (first & 0xF) | ((n - 1) & 0xF) << 4
         if self.trace is not None:
             self.trace.add(t, "adc_start", self.cycle_of(), first)
-        job = (first, n, [], done)
+        job = (first, n, [], done)  # type: ignore
         self._convert(t, (0, job))
         return t + n * self.conv_cycles
 
@@ -100,7 +101,7 @@ class Adc:
         first, n, codes, done = job
         ch = first + i
         dev = self.pins.get(ch)
-        code = volts_to_code(dev.voltage(t)) if dev is not None else 0
+        code = volts_to_code(dev.voltage(t)) if dev is not None else 0  # type: ignore
         self.regs.values[f"D{ch}"] = code
         codes.append(code)
         if i + 1 < n:

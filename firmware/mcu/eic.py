@@ -18,6 +18,7 @@ Thread-level code (the control law) asks `busy_between(a, b)` for the ISR time s
 """
 
 from __future__ import annotations
+from typing import Any
 
 from functools import partial
 
@@ -73,7 +74,7 @@ class Eic:
         self.free_at = 0                        # every booked ISR has returned by then
         self._isr_fixed = 0                     # CPU cycles of booked ISRs already forgotten (see window_start)
         self._periodic: list[tuple[int, int, int, int]] = []   # (t_first, spacing, count, cycles) ISR trains
-        self._sched_of_exit = None
+        self._sched_of_exit: Any = None
         self.requests = 0
         self.preemptions = 0
         self.max_nesting = 0
@@ -127,7 +128,7 @@ class Eic:
     def _exit_check(self, t: int, a) -> None:
         handle, fn, arg = a
         if handle[3] > t:
-            self._sched_of_exit.at(handle[3], self._exit_check, a)
+            self._sched_of_exit.at(handle[3], self._exit_check, a)  # type: ignore
             return
         fn(t, arg)
 

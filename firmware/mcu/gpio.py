@@ -13,6 +13,7 @@ start of the control law (firmware/pins.py).
 """
 
 from __future__ import annotations
+from typing import Any
 
 from firmware.mcu.registers import Register, RegisterFile
 
@@ -51,6 +52,6 @@ class Gpio:
         """PD as read at t: attached inputs give their level, other pins read their latch."""
         v = self.regs.values["PD"] if latches is None else latches
         for pin, src in self.sources.items():
-            level = src.level(t) if hasattr(src, "level") else src(t)
+            level = src.level(t) if hasattr(src, "level") else src(t)  # type: ignore
             v = (v | (1 << pin)) if level else (v & ~(1 << pin))
         return v & 0xFFFF

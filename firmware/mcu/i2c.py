@@ -22,7 +22,7 @@ Both are counted.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable
 
 from firmware.mcu.registers import Field, Register, RegisterFile
 
@@ -71,7 +71,7 @@ class I2c:
         self.nacks = 0
         self.timeouts = 0
         self.transactions = 0
-        self._job = None
+        self._job: Any = None
         self.cycle_of: Callable[[], int] = _no_cycle
 
     def configure(self, scl_hz: int = 100_000) -> None:
@@ -109,26 +109,26 @@ class I2c:
         addr0 = segments[0][1]
         if self.trace is not None:
             self.trace.add(t, "i2c_start", self.cycle_of(), addr0)
-        self._job = {"pieces": pieces, "i": 0, "dev": self.devices.get((addr0 >> 1) & 0x7F),
+        self._job = {"pieces": pieces, "i": 0, "dev": self.devices.get((addr0 >> 1) & 0x7F),  # type: ignore
                      "data": bytearray(), "done": done, "deadline": t + self.timeout_cycles,
                      "t0": t, "fail": ""}
         self._next_piece(t)
 
     def _next_piece(self, t: int) -> None:
         job = self._job
-        piece = job["pieces"][job["i"]]
+        piece = job["pieces"][job["i"]]  # type: ignore
         T = self.scl_period
         dur = T if piece[0] in ("start", "stop") else 9 * T
         begin = t if t >= self.hold_until else self.hold_until
         tc = begin + dur
-        if tc > job["deadline"] and piece[0] != "stop":
-            self.sched.at(job["deadline"], self._abort, "timeout")
+        if tc > job["deadline"] and piece[0] != "stop":  # type: ignore
+            self.sched.at(job["deadline"], self._abort, "timeout")  # type: ignore
             return
         self.sched.at(tc, self._piece_done, piece)
 
     def _piece_done(self, t: int, piece: tuple) -> None:
         job = self._job
-        dev = job["dev"]
+        dev = job["dev"]  # type: ignore
         kind = piece[0]
         ok = True
         if kind == "start":
@@ -140,18 +140,18 @@ class I2c:
             ok = bool(dev.i2c_write(t, piece[1]))
         elif kind == "read":
             last = piece[1]
-            job["data"].append(dev.i2c_read(t, not last) & 0xFF)
+            job["data"].append(dev.i2c_read(t, not last) & 0xFF)  # type: ignore
         else:  # stop
             if dev is not None:
                 dev.i2c_stop(t)
-            self._finish(t, not job["fail"], job["fail"] or "ok")
+            self._finish(t, not job["fail"], job["fail"] or "ok")  # type: ignore
             return
         if not ok:
             self.nacks += 1
-            job["fail"] = "nack"
-            job["i"] = len(job["pieces"]) - 1      # straight to STOP
+            job["fail"] = "nack"  # type: ignore
+            job["i"] = len(job["pieces"]) - 1      # straight to STOP  # type: ignore
         else:
-            job["i"] += 1
+            job["i"] += 1  # type: ignore
         h = self.eic.irq_handle(t, self.irq_channel, self.isr_cycles)
         if h is None:
             self._next_piece(t)          # interrupt masked: a polling driver goes on at once
@@ -164,8 +164,8 @@ class I2c:
     def _abort(self, t: int, reason: str) -> None:
         self.timeouts += 1
         job = self._job
-        if job["dev"] is not None:
-            job["dev"].i2c_stop(t)
+        if job["dev"] is not None:  # type: ignore
+            job["dev"].i2c_stop(t)  # type: ignore
         self._finish(t, False, reason)
 
     def _finish(self, t: int, ok: bool, reason: str) -> None:
@@ -174,4 +174,4 @@ class I2c:
         self.busy = False
         if self.trace is not None:
             self.trace.add(t, "i2c_end", self.cycle_of(), 1 if ok else (2 if reason == "timeout" else 0))
-        job["done"](t, ok, reason, bytes(job["data"]))
+        job["done"](t, ok, reason, bytes(job["data"]))  # type: ignore

@@ -16,6 +16,7 @@ state in plain attributes and the register file reads it on demand.
 """
 
 from __future__ import annotations
+from typing import Any
 
 from dataclasses import dataclass, field
 from typing import Callable

@@ -24,6 +24,7 @@ Two modes are modelled, the two the flight firmware uses:
 """
 
 from __future__ import annotations
+from typing import Any
 
 from firmware.mcu.registers import Field, Register, RegisterFile
 
@@ -65,8 +66,8 @@ class Tim:
         self.regs.on_read["SR"] = self._read_sr
         self.regs.on_write["CR1"] = self._write_cr1
         self.t_start = 0
-        self.pin = None           # bus.PinSource for PWM-input
-        self.sink = None          # bus.PwmSink for PWM output
+        self.pin: Any = None           # bus.PinSource for PWM-input
+        self.sink: Any = None          # bus.PwmSink for PWM output
         self._edge_t = -1         # time of the last edge consumed
         self._edge_level = 0
         self._last_rise: int | None = None
@@ -139,7 +140,7 @@ class Tim:
 
     def _apply(self, t: int, ocar: int) -> None:
         self.applied_code = ocar
-        self.sink.set_duty(t, ocar)
+        self.sink.set_duty(t, ocar)  # type: ignore
 
 
     def duty(self) -> float:

@@ -25,6 +25,7 @@ handler returns True when it has posted an event (e.g. a frame completed), which
 """
 
 from __future__ import annotations
+from typing import Any
 
 from array import array
 from collections import deque
@@ -91,12 +92,12 @@ class Uart:
         self.regs.on_write["TxBUFR"] = self._write_txbufr
         self.regs.on_write["RxRSTR"] = self._rx_reset
         self.log = UartLog(name)
-        self.device = None
+        self.device: Any = None
         self.rx_handler: RxHandler | None = None
         # optional, with rx_handler: rx_quiet() -> how many next bytes the handler would take with
         # no effect but storing them (e.g. the data of a message); rx_bulk(times, data) takes them
-        self.rx_quiet = None
-        self.rx_bulk = None
+        self.rx_quiet: Any = None
+        self.rx_bulk: Any = None
         self.rx_isr_cycles = rx_isr_cycles        # RX ISR body: read RxBUFR, feed the parser
         self.tx_isr_cycles = tx_isr_cycles        # TX half-empty ISR: refill 8 bytes
         self.taps: list = []
@@ -181,8 +182,8 @@ class Uart:
         handler = self.rx_handler
         trace = self.trace if (self.trace is not None and self.trace.bytes) else None
         bad = self._mismatch > RX_TOLERANCE
-        pop = dev.pop_tx
-        nxt = dev.next_tx_time
+        pop = dev.pop_tx  # type: ignore
+        nxt = dev.next_tx_time  # type: ignore
         rx_t = log.rx_t.append
         rx_b = log.rx_bytes.append
         taps = self.taps

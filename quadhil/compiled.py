@@ -1,0 +1,58 @@
+"""Which modules are compiled with mypyc, and whether this process is running them compiled.
+
+The emulation's hot path (scheduler, on-chip blocks, main cycle, devices, lazy plant) is plain
+typed Python. `pip install .` compiles the modules listed here with mypyc (setup.py) into C
+extensions of the same source: the same code, the same bytes (tests/quadhil/test_golden_hashes.py
+and tests/quadhil/test_compiled_build.py), about 4x faster (docs/speed.md). Anything else, and a
+checkout imported from the source tree, runs as Python. QUADHIL_PURE=1 at install time skips the
+compilation.
+
+This file is read by setup.py without importing the package: keep it free of imports but the
+standard library.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# repository-relative paths, in dependency order; one place for setup.py, the tests and the bench
+MODULES: tuple[str, ...] = (
+    "firmware/scheduler.py",
+    "firmware/trace.py",
+    "firmware/mcu/registers.py",
+    "firmware/mcu/eic.py",
+    "firmware/mcu/uart.py",
+    "firmware/mcu/i2c.py",
+    "firmware/mcu/adc.py",
+    "firmware/mcu/tim.py",
+    "firmware/mcu/gpio.py",
+    "firmware/tasks.py",
+    "firmware/pclink.py",
+    "peripherals/xsens_mtig.py",
+    "peripherals/srf08.py",
+    "peripherals/sharp_ir.py",
+    "peripherals/power_board.py",
+    "quadhil/emulation.py",
+)
+
+
+def module_names() -> list[str]:
+    return [p[:-3].replace("/", ".") for p in MODULES]
+
+
+def status() -> dict[str, bool]:
+    """module name -> True if this process runs it compiled (a C extension, not a .py)."""
+    out = {}
+    for name in module_names():
+        mod = sys.modules.get(name) or importlib.import_module(name)
+        f = getattr(mod, "__file__", "") or ""
+        out[name] = not f.endswith((".py", ".pyc"))
+    return out
+
+
+def summary() -> str:
+    """'all' | 'none' | 'k of n' modules compiled: for summary.json and the bench."""
+    st = status()
+    k = sum(st.values())
+    return "all" if k == len(st) else "none" if k == 0 else f"{k} of {len(st)}"
