@@ -1,13 +1,17 @@
 """Build: the package as plain Python, plus the emulation's hot modules compiled with mypyc.
 
 The module list is quadhil/compiled.py (read here as a file, not imported). QUADHIL_PURE=1
-builds without compiling (every module runs as Python, about 4x slower; docs/speed.md)."""
+builds without compiling (every module runs as Python, slower: docs/speed.md).
+The C compilation runs on every core (QUADHIL_BUILD_JOBS=N to choose): mypyc puts all the
+modules' code into one extension of ~36 C files, which setuptools alone compiles one by one."""
 
 import ast
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from setuptools import setup
+from setuptools.command.build_ext import build_ext
 
 HERE = Path(__file__).resolve().parent
 
@@ -20,6 +24,49 @@ def _modules() -> list[str]:
     raise SystemExit("setup.py: quadhil/compiled.py has no MODULES")
 
 
+def _jobs(parallel) -> int:
+    env = os.environ.get("QUADHIL_BUILD_JOBS", "")
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    if isinstance(parallel, int) and not isinstance(parallel, bool) and parallel > 0:
+        return parallel
+    return os.cpu_count() or 1
+
+
+class ParallelBuildExt(build_ext):
+    """build_ext that compiles the C files of one extension in parallel (the compiler is a
+    subprocess per file, so threads suffice), then the one-file extensions in parallel."""
+
+    def build_extensions(self) -> None:
+        self.check_extensions_list(self.extensions)
+        jobs = _jobs(self.parallel)
+        if jobs < 2:
+            self._build_extensions_serial()
+            return
+        compile_one = self.compiler.compile
+
+        def compile_many(sources, *args, **kwargs):
+            if len(sources) < 2:
+                return compile_one(sources, *args, **kwargs)
+            big_first = sorted(range(len(sources)), key=lambda i: -os.path.getsize(sources[i]))
+            with ThreadPoolExecutor(max_workers=jobs) as pool:
+                done = dict(zip(big_first, pool.map(lambda i: compile_one([sources[i]], *args, **kwargs),
+                                                    big_first)))
+            return [obj for i in range(len(sources)) for obj in done[i]]   # the order asked for
+
+        self.compiler.compile = compile_many
+        big = [e for e in self.extensions if len(e.sources) > 1]
+        small = [e for e in self.extensions if len(e.sources) <= 1]
+        for ext in big:
+            with self._filter_build_errors(ext):
+                self.build_extension(ext)
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            futures = [(ext, pool.submit(self.build_extension, ext)) for ext in small]
+            for ext, fut in futures:
+                with self._filter_build_errors(ext):
+                    fut.result()
+
+
 ext_modules = []
 if os.environ.get("QUADHIL_PURE", "") not in ("1", "true", "yes"):
     from mypyc.build import mypycify
@@ -29,4 +76,4 @@ if os.environ.get("QUADHIL_PURE", "") not in ("1", "true", "yes"):
     ext_modules = mypycify(["--ignore-missing-imports", "--follow-imports=silent", *_modules()],
                            opt_level="3", multi_file=True)
 
-setup(ext_modules=ext_modules)
+setup(ext_modules=ext_modules, cmdclass={"build_ext": ParallelBuildExt})
