@@ -1,5 +1,5 @@
 """Optional fast path for the plant inside the emulation: plant/model.py's RK4 step and
-quadhil/emulation.py's truth interpolation in C (firmware/c/plant_rk4.c), through ctypes.
+quadhil/emulation.py's truth interpolation in C (firmware/c/plant_rk4.c).
 
 Why: the Python step costs ~23 us and an interpolation ~10 us; the emulation runs about two
 steps and two or three interpolations per 10 ms cycle, ~70 us of the cycle. The C copy does the
@@ -7,6 +7,12 @@ same IEEE double operations in the same order, so it returns the same bits.
 
     step = fastplant.make_stepper(P, fx)     # plant.model.make_stepper's signature; None: use Python
     interp = fastplant.make_interpolator()   # emulation._interp_py's signature; None: use Python
+
+Two ways in, the first that builds and checks out: (1) a CPython extension module (`_qplant`:
+plant_rk4.c plus the glue of c/qp_module.c, built with the Python headers: a call converts its
+list straight into doubles and returns a new list, ~1 us), (2) plant_rk4.c alone as a shared
+library through ctypes (no Python headers needed; buffer copies and argument conversion,
+~10-20 us a call). `load().kind` says which.
 
 Trust, not hope: before first use the library is run side by side with the Python on random
 states (flying, resting on the ground, touching down, a rotor stopping) under every plant
@@ -23,12 +29,16 @@ import ctypes
 import math
 import random
 import struct
+import subprocess
+import sys
 from pathlib import Path
+from types import ModuleType
 
 from firmware import fastpath
 
 ROOT = Path(__file__).resolve().parents[1]
 C_SOURCE = Path(__file__).resolve().parent / "c" / "plant_rk4.c"
+EXT_SOURCE = Path(__file__).resolve().parent / "c" / "qp_module.c"
 PY_SOURCES = ("plant/model.py", "plant/effects.py", "plant/params.py", "quadhil/emulation.py")
 # no fused multiply-add, no folding of sin/cos/pow into other forms: the bits of CPython's math
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-builtin")
@@ -70,8 +80,10 @@ def _open(path) -> ctypes.CDLL:
 
 
 class _Native:
-    """The C library; stepper() and interpolator() give functions with their own ctypes
-    buffers (one per Emulation: two emulations in two threads share nothing)."""
+    """The C library through ctypes; stepper() and interpolator() give functions with their own
+    ctypes buffers (one per Emulation: two emulations in two threads share nothing)."""
+
+    kind = "ctypes"
 
     def __init__(self, lib) -> None:
         self.lib = lib
@@ -115,6 +127,25 @@ class _Native:
         return interp_c
 
 
+class _Extension:
+    """The C as the CPython extension module _qplant (c/qp_module.c): stepper() and
+    interpolator() give builtin functions, each with its own coefficients or memo of Euler rates
+    (one per Emulation)."""
+
+    kind = "extension"
+
+    def __init__(self, mod: ModuleType) -> None:
+        self.mod = mod
+        if mod.ncoef() != N_COEF:
+            raise OSError(f"plant_rk4.c has {mod.ncoef()} coefficients, fastplant.py packs {N_COEF}")
+
+    def stepper(self, P, fx):
+        return self.mod.make_stepper(_coefficients(P, fx))
+
+    def interpolator(self):
+        return self.mod.make_interpolator()
+
+
 def _bits(x) -> bytes:
     return struct.pack(f"{len(x)}d", *x)
 
@@ -141,7 +172,7 @@ def _random_states(rng: random.Random, n: int):
         yield s, h, volts, ext
 
 
-def verify(native: _Native) -> str | None:
+def verify(native) -> str | None:
     """None when the C equals the Python bit for bit on CHECK_STATES random cases for each
     effect set of CHECK_EFFECTS (step and interpolation); else the first difference."""
     from plant.effects import Effects
@@ -173,19 +204,48 @@ def verify(native: _Native) -> str | None:
     return None
 
 
-def _build() -> Path:
-    def check(path: str) -> str | None:
-        why = verify(_Native(_open(path)))
-        return None if why is None else f"C plant differs from the Python: {why}"
-
-    return fastpath.build_verified("libqplant", [C_SOURCE], [C_SOURCE] + [ROOT / rel for rel in PY_SOURCES],
-                                   CFLAGS, check, libs=("-lm",), salt=f"check {CHECK_STATES} {CHECK_EFFECTS}")
+def _check(native) -> str | None:
+    why = verify(native)
+    return None if why is None else f"C plant differs from the Python: {why}"
 
 
-LOADER = fastpath.Loader("C plant", lambda: _Native(_open(_build())))
+def _hashed() -> list[Path]:
+    return [C_SOURCE] + [ROOT / rel for rel in PY_SOURCES]
 
 
-def load() -> _Native | None:
+SALT = f"check {CHECK_STATES} {CHECK_EFFECTS}"
+
+
+def _build_extension() -> _Extension:
+    flags = CFLAGS + fastpath.extension_flags()
+    path = fastpath.build_verified("_qplant", [EXT_SOURCE, C_SOURCE], _hashed() + [EXT_SOURCE], flags,
+                                   lambda p: _check(_Extension(fastpath.load_extension("_qplant", p))),
+                                   libs=("-lm",), salt=f"{SALT} {sys.version}", suffix=fastpath.extension_suffix())
+    return _Extension(fastpath.load_extension("_qplant", path))
+
+
+def _build_ctypes() -> _Native:
+    path = fastpath.build_verified("libqplant", [C_SOURCE], _hashed(), CFLAGS,
+                                   lambda p: _check(_Native(_open(p))), libs=("-lm",), salt=SALT)
+    return _Native(_open(path))
+
+
+def _make():
+    """The extension module, else (no Python headers, a failed build or check) the ctypes
+    library; OSError naming both reasons when neither is there."""
+    try:
+        return _build_extension()
+    except (OSError, subprocess.SubprocessError) as first:
+        try:
+            return _build_ctypes()
+        except (OSError, subprocess.SubprocessError) as second:
+            raise OSError(f"{second} (extension module: {first})") from second
+
+
+LOADER = fastpath.Loader("C plant", _make)
+
+
+def load() -> _Extension | _Native | None:
     """The checked C plant, built on first use; None (see why_not()) when unavailable."""
     return LOADER.get()
 

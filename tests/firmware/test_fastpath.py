@@ -107,3 +107,37 @@ def test_state_kept_in_c_is_not_shown_as_a_stale_python_copy():
     with pytest.raises(AttributeError, match="keeps 'pid' in C"):
         c.pid
     assert c.cycle == 1 and len(c.params) == len(Controller().params)
+
+
+@pytest.mark.parametrize("kind", ["extension", "ctypes"])
+def test_both_ways_in_build_check_and_copy(kind, tmp_path, monkeypatch):
+    monkeypatch.setenv("QUADHIL_CACHE_DIR", str(tmp_path))
+    build = fastpath._build_extension if kind == "extension" else fastpath._build_ctypes
+    try:
+        lib = build()
+    except OSError as exc:
+        pytest.skip(f"{kind} not built here: {exc}")
+    assert lib.kind == kind
+    py, c = Controller(), fastpath.CController(lib)
+    x = [1, 1 << 20, 0, 0, 1, 50, 1, 300, 1, 1500, 1500, 1400, 1500, 2000, 0, 11000]
+    for _ in range(10):
+        assert py.step_list(list(x)) == c.step_list(tuple(x))
+    d = copy.deepcopy(c)
+    assert [c.step_list(x) for _ in range(5)] == [d.step_list(x) for _ in range(5)] == [py.step_list(x) for _ in range(5)]
+    assert len(c.py_state()["words"]) > 20 and c.py_state() == d.py_state()
+    c.reset()
+    assert c.cycle == 0 and c.py_state() != d.py_state()
+
+
+@needs_c
+def test_inputs_are_taken_as_ctypes_takes_them():
+    """An int32 input: Python ints masked to 32 bits; a float refused."""
+    a, b = fastpath.CController(LIB), fastpath.CController(LIB)
+    x = [1, 1 << 20, 0, 0, 1, 50, 1, 300, 1, 1500, 1500, 1400, 1500, 2000, 0, 11000]
+    y = list(x)
+    y[1] += 1 << 32
+    assert a.step_list(x) == b.step_list(y)
+    with pytest.raises(TypeError):
+        a.step_list(x[:-1] + [1.0])
+    with pytest.raises(ValueError):
+        a.step_list(x[:-1])

@@ -44,7 +44,7 @@ def fastplant_py_interp():
 
 @needs_c
 def test_the_check_finds_a_one_bit_difference(monkeypatch):
-    real = fastplant._Native.stepper
+    real = type(NATIVE).stepper
 
     def off_by_one_ulp(self, P, fx):
         step = real(self, P, fx)
@@ -55,7 +55,7 @@ def test_the_check_finds_a_one_bit_difference(monkeypatch):
             return out
         return bad
 
-    monkeypatch.setattr(fastplant._Native, "stepper", off_by_one_ulp)
+    monkeypatch.setattr(type(NATIVE), "stepper", off_by_one_ulp)
     why = fastplant.verify(NATIVE)
     assert why is not None and "state[7]" in why
 
@@ -66,3 +66,72 @@ def test_disabled_gives_the_python_plant(monkeypatch):
     assert fastplant.make_stepper(None, None) is None and fastplant.make_interpolator() is None
     assert "disabled" in fastplant.why_not()
     fastplant.LOADER.reset()             # the next test builds or loads afresh
+
+
+@pytest.mark.parametrize("kind", ["extension", "ctypes"])
+def test_both_ways_in_build_and_check_out(kind, tmp_path, monkeypatch):
+    """The extension module and the ctypes library each pass the bit-for-bit check (run at
+    their build) and give the same bits as each other and the Python, -0.0 included."""
+    monkeypatch.setenv("QUADHIL_CACHE_DIR", str(tmp_path))
+    build = fastplant._build_extension if kind == "extension" else fastplant._build_ctypes
+    try:
+        nat = build()
+    except OSError as exc:
+        pytest.skip(f"{kind} not built here: {exc}")
+    assert nat.kind == kind
+    from plant.effects import Effects
+    from plant.model import Coeffs, make_stepper
+    from plant.params import load_params
+    from quadhil.emulation import _interp_py
+
+    P = load_params()
+    fx = Effects.parse(["ground_effect:rotor_radius_m=0.25"])
+    co = Coeffs(P, fx)
+    motor = (co.am, co.djk, co.bm, co.dz)
+    s = [0.0, 0.0, 0.0, -0.0, 0.0, -0.0, 0.01, -0.02, 0.3, 0.0, -0.0, 0.0, 0.0, -0.0, 10.0, 350.0]
+    a = make_stepper(P, fx)(list(s), 0.004, 3.0, 0.0, 11.1, 2.0, P.VDD)
+    b = nat.stepper(P, fx)(tuple(s), 0.004, 3.0, 0.0, 11.1, 2.0, P.VDD)
+    assert struct.pack("16d", *a) == struct.pack("16d", *b)
+    it = nat.interpolator()
+    for _ in range(3):          # the second and third calls meet the memo of Euler rates
+        for vm in (((3.0, 0.0, 11.1, 2.0), motor), (None, None)):
+            x, y = _interp_py(s, a, 0.25, 0.004, *vm), it(s, a, 0.25, 0.004, *vm)
+            assert struct.pack("16d", *x) == struct.pack("16d", *y)
+
+
+@needs_c
+def test_bad_arguments_raise_instead_of_reading_garbage():
+    from plant.effects import Effects
+    from plant.params import load_params
+
+    P = load_params()
+    step, it = NATIVE.stepper(P, Effects()), NATIVE.interpolator()
+    s = [0.0] * 16
+    with pytest.raises(ValueError):
+        step(s[:15], 0.01, 0.0, 0.0, 0.0, 0.0, 11.1)
+    with pytest.raises(TypeError):
+        step(s[:15] + ["x"], 0.01, 0.0, 0.0, 0.0, 0.0, 11.1)
+    with pytest.raises(ValueError):
+        it(s, s + [0.0], 0.5, 0.01)
+    with pytest.raises(TypeError):
+        it(s, s, "half", 0.01)
+
+
+def test_no_python_headers_gives_the_ctypes_library(tmp_path, monkeypatch):
+    from firmware import fastpath
+
+    monkeypatch.setenv("QUADHIL_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("QUADHIL_FASTPATH", raising=False)
+
+    def no_headers():
+        raise OSError("no Python headers (Python.h) in /nowhere")
+
+    monkeypatch.setattr(fastpath, "extension_flags", no_headers)
+    try:
+        fastplant.LOADER.reset()
+        nat = fastplant.load()
+        if nat is None:
+            pytest.skip(f"no compiler here: {fastplant.why_not()}")
+        assert nat.kind == "ctypes" and fastplant.why_not() is None
+    finally:
+        fastplant.LOADER.reset()
