@@ -83,9 +83,9 @@ def main() -> int:
         print(line)
 
     ctrls: dict[str, Controller] = {"python": Controller()}
-    for kind, build in (("ctypes", fastpath._build_ctypes), ("extension", fastpath._build_extension)):
+    for kind, cbuild in (("ctypes", fastpath._build_ctypes), ("extension", fastpath._build_extension)):
         try:
-            ctrls[kind] = fastpath.CController(build())
+            ctrls[kind] = fastpath.CController(cbuild())
         except OSError as exc:
             print(f"controller, {kind}: not built here ({exc})")
     x = [1, 0, 0, 0, 1, 50, 1, 300, 1, 1500, 1500, 1400, 1500, 2000, 0, 11000]

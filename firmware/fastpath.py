@@ -373,15 +373,16 @@ class CController(Controller):
     directly to it reach the C at the next step), cycle and mode (read back after each step),
     reset()."""
 
-    def __init__(self, lib=None) -> None:
-        self._lib = lib if lib is not None else load()
-        if self._lib is None:
+    def __init__(self, lib: ExtensionQC | CtypesQC | None = None) -> None:
+        got = lib if lib is not None else load()
+        if got is None:
             raise RuntimeError(why_not() or "C controller unavailable")
+        self._lib: ExtensionQC | CtypesQC = got
         self._st = self._lib.new_state()
         self._step = self._lib.stepper()
         self._set_params = self._lib.set_params
         super().__init__()                    # params = defaults, then reset()
-        self._synced = None
+        self._synced: list[int] | None = None
 
     # what is mirrored in Python; the rest of qc_state_t lives only in C
     MIRRORED = ("params", "cycle", "mode", "codes")
@@ -406,7 +407,7 @@ class CController(Controller):
 
     def step(self, inp: ControllerInputs) -> ControllerOutput:
         values = self.step_list(inp.as_list())
-        return ControllerOutput(tuple(values[3:7]), values)
+        return ControllerOutput((values[3], values[4], values[5], values[6]), values)
 
     def step_list(self, x: list[int]) -> list[int]:
         if self.params != self._synced:
