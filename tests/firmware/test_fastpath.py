@@ -141,3 +141,21 @@ def test_inputs_are_taken_as_ctypes_takes_them():
         a.step_list(x[:-1] + [1.0])
     with pytest.raises(ValueError):
         a.step_list(x[:-1])
+
+
+def test_an_extension_that_fails_the_check_is_never_used(tmp_path, monkeypatch):
+    monkeypatch.setenv("QUADHIL_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("QUADHIL_FASTPATH", raising=False)
+    real = fastpath.verify
+    monkeypatch.setattr(fastpath, "verify", lambda lib, n_vectors=fastpath.VERIFY_VECTORS:
+                        "drifted" if lib.kind == "extension" else real(lib, n_vectors))
+    try:
+        fastpath.LOADER.reset()
+        lib = fastpath.load()
+        if lib is None:
+            pytest.skip(f"no compiler here: {fastpath.why_not()}")
+        assert lib.kind == "ctypes" and isinstance(fastpath.make_controller(), fastpath.CController)
+        assert len(list(tmp_path.glob("_qcontrol-*.mismatch"))) == 1
+        assert not list(tmp_path.glob("_qcontrol-*.so"))
+    finally:
+        fastpath.LOADER.reset()

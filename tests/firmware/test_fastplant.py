@@ -135,3 +135,23 @@ def test_no_python_headers_gives_the_ctypes_library(tmp_path, monkeypatch):
         assert nat.kind == "ctypes" and fastplant.why_not() is None
     finally:
         fastplant.LOADER.reset()
+
+
+def test_an_extension_that_fails_the_check_is_never_used(tmp_path, monkeypatch):
+    """A failed bit-for-bit check of the extension module leaves it unused (and remembered as a
+    .mismatch); the ctypes library, checked on its own, takes its place."""
+    monkeypatch.setenv("QUADHIL_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("QUADHIL_FASTPATH", raising=False)
+    real = fastplant.verify
+    monkeypatch.setattr(fastplant, "verify", lambda nat: "drifted" if nat.kind == "extension" else real(nat))
+    try:
+        fastplant.LOADER.reset()
+        nat = fastplant.load()
+        if nat is None:
+            pytest.skip(f"no compiler here: {fastplant.why_not()}")
+        assert nat.kind == "ctypes"
+        assert [p.read_text().strip() for p in tmp_path.glob("_qplant-*.mismatch")] == \
+            ["C plant differs from the Python: drifted"]
+        assert not list(tmp_path.glob("_qplant-*.so"))
+    finally:
+        fastplant.LOADER.reset()
