@@ -1,84 +1,354 @@
-"""Real-time factor of the whole emulation (MCU model, devices, plant) and where the time goes.
+"""Real-time factor of the whole emulation (MCU model, devices, plant), pure Python against the
+mypyc-compiled build, and where the time goes in each.
 
-    python bench/bench_run.py [SCENARIO] [--repeat N] [--top K]
+    python bench/bench_run.py [SCENARIO] [--repeat N] [--duration S] [--top K]
+                              [--compiled-tree DIR] [--profile-duration S] [--no-profile] [--json OUT]
 
-Flies SCENARIO (default: the default scenario, 60 s) N times with quadhil.run.fly, which is the
-Emulation alone (no files, no plots), and reports simulated seconds per wall second (target:
->= 100, issue 5), then one more run under cProfile with the top K functions by own time and by
-cumulative time. All figures are measured in this one run on this machine.
+Two trees fly SCENARIO (default: the default scenario, 60 s) with quadhil.run.fly (the Emulation
+alone: no files, no plots), each run in a fresh Python process after a 1 s warm-up flight
+(imports, the C libraries' checks), the two trees interleaved N times so that a change in the
+machine's load hits both alike:
+- "pure": this checkout's source tree (it never holds compiled modules: plain Python);
+- "compiled": the installed package (`pip install .`) when it is a fresh copy of this checkout
+  with every module of quadhil/compiled.py compiled, else this working tree built by
+  tools/build_inplace.py into a temporary folder (or --compiled-tree DIR, built already).
+Reported: best and median time inside Emulation.run (the issue 5 figure; target >= 100x real
+time, a 60 s flight in < 0.6 s) and of the whole fly() call, CPU time, real-time factors, the
+compiled/pure ratio, the 1-minute load average at each run (2 cores shared: wall ~ CPU only at
+load < 2). Then where the time goes: cProfile own time for the pure tree; for the compiled tree
+`perf record` of the flight alone, own time by function (mypyc's CPyDef_ names mapped back to
+module.Class.method), grouped into the compiled modules, the mypyc runtime, the CPython runtime
+(interpreted code, object allocation, dict and attribute lookups) and the rest. All figures are
+measured in this one run on this machine.
 """
 
 from __future__ import annotations
 
 import argparse
-import cProfile
 import io
+import json
+import os
 import pstats
+import re
+import shutil
+import signal
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
+from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-from quadhil.run import fly  # noqa: E402
-from quadhil.scenario import load_scenario  # noqa: E402
+CHILD = r"""
+import json, os, sys, time
+tree, scenario, dur, mode, out = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4], sys.argv[5]
+if tree:
+    sys.path.insert(0, tree)
+import quadhil
+from quadhil import compiled
+from quadhil.run import fly
+from quadhil.scenario import load_scenario
+sc = load_scenario(scenario)
+fly(sc, duration_s=min(1.0, dur), seed=0)          # imports, C library checks, caches
+prof = None
+if mode == "perf":
+    print("READY", flush=True)
+    sys.stdin.readline()
+elif mode == "cprofile":
+    import cProfile
+    prof = cProfile.Profile()
+    prof.enable()
+load = os.getloadavg()[0]
+t0, c0 = time.perf_counter(), time.process_time()
+f = fly(sc, duration_s=dur, seed=0)
+wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+if prof is not None:
+    prof.disable()
+    prof.dump_stats(out)
+print(json.dumps({"emu": f.wall_s, "wall": wall, "cpu": cpu, "load": max(load, os.getloadavg()[0]),
+                  "compiled": compiled.summary(), "quadhil": quadhil.__file__}), flush=True)
+"""
+
+
+class Tree:
+    """How to start a Python that imports one tree: argv prefix, cwd, the path to insert."""
+
+    def __init__(self, name: str, label: str, path: Path | None, isolated: bool) -> None:
+        self.name, self.label, self.path, self.isolated = name, label, path, isolated
+
+    def argv(self, *args: str) -> tuple[list[str], str]:
+        cwd = str(self.path) if self.path else tempfile.gettempdir()
+        flags = ["-I"] if self.isolated else []
+        return [sys.executable, *flags, "-c", CHILD, str(self.path or ""), *args], cwd
+
+
+def run_child(tree: Tree, scenario: str, duration: float, mode: str = "time", out: str = "-") -> dict[str, Any]:
+    argv, cwd = tree.argv(scenario, str(duration), mode, out)
+    res = subprocess.run(argv, cwd=cwd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise SystemExit(f"bench_run: the {tree.name} run failed:\n{res.stderr[-3000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def compiled_tree(args: argparse.Namespace, tmp: Path) -> Tree:
+    """The installed package if it is this checkout, compiled; else a fresh in-place build."""
+    if args.compiled_tree:
+        d = Path(args.compiled_tree).resolve()
+        return Tree("compiled", f"compiled ({d})", d, False)
+    why = "cannot check the installed package"
+    try:
+        from tests.quadhil import test_compiled_build as tcb
+
+        info = tcb.probe_installed()
+        if "missing" in info:
+            why = "quadhil is not installed"
+        elif tcb.is_source_tree(info):
+            why = "the installed quadhil is this source tree (editable)"
+        elif tcb.not_compiled(info) or tcb.unlisted_extensions(info):
+            why = f"the installed quadhil is not compiled as quadhil/compiled.py says ({tcb.not_compiled(info)[:2]}...)"
+        elif tcb.stale_files(info):
+            stale = tcb.stale_files(info)
+            why = f"the installed quadhil is not this checkout ({len(stale)} files differ, e.g. {stale[0]})"
+        else:
+            return Tree("compiled", f"compiled (installed: {Path(info['roots']['quadhil']).parent})", None, True)
+    except Exception as e:                     # no pytest, a broken install: build instead
+        why = f"cannot check the installed package ({type(e).__name__}: {e})"
+    dest = tmp / "compiled"
+    print(f"{why}: building this working tree into {dest} (tools/build_inplace.py) ...", flush=True)
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / "build_inplace.py"), str(dest)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"bench_run: the build failed:\n{r.stdout[-2000:]}{r.stderr[-3000:]}")
+    print("  " + r.stdout.strip().splitlines()[-1], flush=True)
+    return Tree("compiled", "compiled (this working tree, built in place into a temporary folder)", dest, False)
+
+
+def stats(xs: list[float]) -> tuple[float, float]:
+    return min(xs), statistics.median(xs)
+
+
+# ---- where the time goes: the pure tree under cProfile -----------------------------------------
+
+def cprofile_report(tree: Tree, scenario: str, duration: float, top: int, tmp: Path) -> None:
+    out = tmp / "pure.prof"
+    r = run_child(tree, scenario, duration, "cprofile", str(out))
+    buf = io.StringIO()
+    st = pstats.Stats(str(out), stream=buf).strip_dirs().sort_stats("tottime")
+    st.print_stats(top)
+    text = buf.getvalue()
+    print(f"\n--- pure: top {top} by own time, cProfile of a {duration:g} s flight "
+          f"({r['emu']:.2f} s inside Emulation.run under the profiler, which slows Python calls ~2x) ---")
+    print(text[text.find("   ncalls"):].rstrip())
+
+
+# ---- where the time goes: the compiled tree under perf ------------------------------------------
+
+def perf_why_not() -> str | None:
+    if shutil.which("perf") is None:
+        return "perf is not installed"
+    r = subprocess.run(["perf", "record", "-q", "-o", os.devnull, "--", "true"], capture_output=True, text=True)
+    if r.returncode != 0:
+        return f"perf record does not work here ({(r.stderr.strip().splitlines() or ['?'])[-1]})"
+    return None
+
+
+def module_prefixes() -> list[tuple[str, str]]:
+    """(C name prefix, module) for every compiled module: mypyc names a function
+    CPyDef_<module>___<Class>___<method> with the module's shortest unique dotted suffix
+    ('.' -> '___'); every suffix is tried, the longest match wins."""
+    from quadhil.compiled import module_names
+
+    out = []
+    for name in module_names():
+        parts = name.split(".")
+        for k in range(len(parts)):
+            out.append(("___".join(parts[k:]) + "___", name))
+    return sorted(out, key=lambda t: -len(t[0]))
+
+
+def python_name(sym: str, prefixes: list[tuple[str, str]]) -> str | None:
+    """CPyDef_uart___Uart____rx_event -> firmware.mcu.uart.Uart._rx_event (None: not a module's)."""
+    m = re.match(r"(CPyDef|CPyPy)_(.*)$", sym)
+    if not m:
+        return None
+    rest = m.group(2)
+    for prefix, module in prefixes:
+        if rest.startswith(prefix):
+            tail = rest[len(prefix):]
+            cls, sep, meth = tail.partition("___")
+            dotted = f"{module}.{cls}.{meth}" if sep else f"{module}.{tail}"
+            return dotted + (" (Python-call wrapper)" if m.group(1) == "CPyPy" else "")
+    return None
+
+
+CPYTHON_KINDS = (
+    ("garbage collector", r"gc_|visit_|_traverse$|move_unreachable|subtract_refs|update_refs|deduce_unreachable"),
+    ("interpreter loop (code still interpreted)", r"_PyEval_|initialize_locals|_PyFrame_|_PyFunction_Vectorcall|"
+                                                  r"_PyEvalFramePushAndInit|clear_thread_frame"),
+    ("allocation, deallocation", r"Malloc|Free|alloc|dealloc|_New|FromDouble|FromLong|FromSsize|_Pack|"
+                                 r"PyObject_GC_|_PyLong_Copy|long_"),
+    ("attribute, dict and type lookups", r"[Ll]ookup|GetAttr|SetAttr|GetItem|SetItem|dict_|_PyDict_|"
+                                         r"PyType_IsSubtype|_PyObject_GetMethod|unicode"),
+    ("calls (vectorcall, arguments)", r"[Cc]all|_PyArg_|Vectorcall|method_"),
+)
+
+
+def group_of(dso: str, sym: str, mapped: str | None) -> str:
+    """The share a symbol is counted in: the compiled modules' own code, mypyc's runtime
+    library, CPython's runtime by kind, the C twins, the libraries."""
+    if mapped is not None:
+        return "compiled modules' own code"
+    if "__mypyc" in dso:
+        return "mypyc runtime (lib-rt, in the extension)"
+    if dso.startswith(("libpython", "python")):
+        for kind, pattern in CPYTHON_KINDS:
+            if re.search(pattern, sym):
+                return f"CPython runtime: {kind}"
+        return "CPython runtime: other"
+    if dso.startswith(("_qcontrol", "_qplant", "libqc", "libqp")):
+        return "C controller and plant"
+    if dso.startswith(("_ctypes", "libffi")):
+        return "ctypes call machinery"
+    if dso.startswith(("libm.", "libm-", "libc.", "libc-")):
+        return "C library (libc, libm)"
+    if "kernel" in dso:
+        return "kernel"
+    if "multiarray" in dso or "numpy" in dso or "openblas" in dso:
+        return "numpy"
+    return f"other: {dso}"
+
+
+def perf_report(tree: Tree, scenario: str, duration: float, top: int, tmp: Path) -> None:
+    why = perf_why_not()
+    if why:
+        print(f"\n--- compiled: no perf profile: {why} ---")
+        return
+    data = tmp / "perf.data"
+    argv, cwd = tree.argv(scenario, str(duration), "perf", "-")
+    child = subprocess.Popen(argv, cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert child.stdin is not None and child.stdout is not None
+    if child.stdout.readline().strip() != "READY":
+        child.kill()
+        raise SystemExit("bench_run: the perf child did not start")
+    rec = subprocess.Popen(["perf", "record", "-q", "-F", "4000", "-o", str(data), "-p", str(child.pid)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    time.sleep(0.5)                            # perf attached before the flight starts
+    child.stdin.write("\n")
+    child.stdin.flush()
+    r = json.loads(child.stdout.read().strip().splitlines()[-1])
+    child.wait()
+    rec.send_signal(signal.SIGINT)
+    rec.wait()
+    rep = subprocess.run(["perf", "report", "-i", str(data), "--no-children", "--sort", "dso,sym", "--stdio",
+                          "-F", "overhead,dso,sym", "-q", "--percent-limit", "0"], capture_output=True, text=True)
+    rows = []
+    for line in rep.stdout.splitlines():
+        m = re.match(r"\s*([\d.]+)%\s+(\S+)\s+\[[^\]]+\]\s+(.*?)\s*$", line)
+        if m:
+            rows.append((float(m.group(1)), m.group(2), m.group(3)))
+    if not rows:
+        print(f"\n--- compiled: perf gave no samples ({rep.stderr.strip()[-300:]}) ---")
+        return
+    prefixes = module_prefixes()
+    groups: dict[str, float] = defaultdict(float)
+    funcs: dict[str, float] = defaultdict(float)
+    runtime: dict[str, float] = defaultdict(float)
+    for pct, dso, sym in rows:
+        mapped = python_name(sym, prefixes)
+        g = group_of(dso, sym, mapped)
+        groups[g] += pct
+        if mapped is not None:
+            funcs[mapped] += pct
+        elif g.startswith("CPython"):
+            runtime[f"{sym} ({g[len('CPython runtime: '):]})"] += pct
+        elif g.startswith("mypyc runtime"):
+            runtime[f"{sym} (mypyc lib-rt)"] += pct
+    total = sum(groups.values()) or 1.0
+    print(f"\n--- compiled: where the time goes, perf record -F 4000 of a {duration:g} s flight "
+          f"({r['emu']:.2f} s inside Emulation.run), own time ---")
+    for g, pct in sorted(groups.items(), key=lambda t: -t[1]):
+        print(f"  {100 * pct / total:5.1f} %  {g}")
+    cpy = sum(pct for g, pct in groups.items() if g.startswith("CPython"))
+    print(f"  {100 * cpy / total:5.1f} %  = CPython runtime in all")
+    print(f"  top {top} compiled functions (module.Class.method):")
+    for name, pct in sorted(funcs.items(), key=lambda t: -t[1])[:top]:
+        print(f"    {100 * pct / total:5.1f} %  {name}")
+    print(f"  top {top} runtime symbols (CPython and mypyc lib-rt: generic work the compiled code asks for):")
+    for name, pct in sorted(runtime.items(), key=lambda t: -t[1])[:top]:
+        print(f"    {100 * pct / total:5.1f} %  {name}")
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario", nargs="?", default="default")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved runs per tree (default 3)")
+    ap.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     ap.add_argument("--top", type=int, default=15)
-    ap.add_argument("--duration", type=float, default=None)
+    ap.add_argument("--compiled-tree", default=None, metavar="DIR",
+                    help="a tree built by tools/build_inplace.py already (default: installed, else build)")
+    ap.add_argument("--profile-duration", type=float, default=20.0, help="simulated seconds profiled (default 20)")
+    ap.add_argument("--no-profile", action="store_true")
+    ap.add_argument("--json", default=None, metavar="OUT", help="also write the runs and figures as JSON")
     args = ap.parse_args()
-    sc = load_scenario(args.scenario)
-    dur = args.duration or sc.duration_s
 
-    rtf = []
-    for k in range(args.repeat):
-        t0 = time.perf_counter()
-        f = fly(sc, duration_s=dur, seed=k)
-        wall = time.perf_counter() - t0
-        rtf.append(dur / wall)
-        print(f"run {k}: {dur:g} s simulated in {wall:.3f} s wall -> {dur / wall:.1f}x real time "
-              f"({len(f.columns['t_s'])} cycles, {f.wall_s:.3f} s inside Emulation.run)")
-    print(f"real-time factor: median {statistics.median(rtf):.1f}x, best {max(rtf):.1f}x "
-          f"(target >= 100x: {'met' if statistics.median(rtf) >= 100 else 'NOT met'})")
+    from quadhil.scenario import load_scenario
 
-    # the whole command as a user runs it: emulation + flight.csv, capture, trace, summary, plots
-    import contextlib
-    import io as _io
-    import json
-    import os
-    import tempfile
+    dur = args.duration or load_scenario(args.scenario).duration_s
+    with tempfile.TemporaryDirectory() as t:
+        tmp = Path(t)
+        pure = Tree("pure", f"pure (source tree {ROOT})", ROOT, False)
+        comp = compiled_tree(args, tmp)
+        runs: dict[str, list[dict[str, Any]]] = {"pure": [], "compiled": []}
+        for k in range(args.repeat):
+            for tree in (pure, comp):
+                r = run_child(tree, args.scenario, dur)
+                runs[tree.name].append(r)
+                print(f"  run {k}: {tree.name:>8}: {r['emu']:.3f} s inside Emulation.run ({dur / r['emu']:.1f}x), "
+                      f"fly() {r['wall']:.3f} s, cpu {r['cpu']:.3f} s, load {r['load']:.2f}, "
+                      f"compiled modules: {r['compiled']}", flush=True)
+        if runs["pure"][0]["compiled"] != "none":
+            print(f"WARNING: the pure tree ran {runs['pure'][0]['compiled']} modules compiled (a .so in the source tree?)")
+        if runs["compiled"][0]["compiled"] != "all":
+            print(f"WARNING: the compiled tree ran only {runs['compiled'][0]['compiled']} modules compiled")
 
-    from quadhil.cli import main as cli_main
+        loads = [r["load"] for rs in runs.values() for r in rs]
+        print(f"\n{args.scenario}, {dur:g} s simulated, {args.repeat} interleaved runs per tree, each in a fresh "
+              f"process; load average {min(loads):.2f}..{max(loads):.2f} (2 cores)")
+        fig: dict[str, Any] = {"scenario": args.scenario, "duration_s": dur, "repeat": args.repeat,
+                               "load": [min(loads), max(loads)], "trees": {}}
+        for tree in (pure, comp):
+            rs = runs[tree.name]
+            eb, em = stats([r["emu"] for r in rs])
+            wb, wm = stats([r["wall"] for r in rs])
+            cb, cm = stats([r["cpu"] for r in rs])
+            fig["trees"][tree.name] = {"label": tree.label, "emu_best": eb, "emu_median": em, "fly_best": wb,
+                                       "fly_median": wm, "cpu_best": cb, "cpu_median": cm, "runs": rs}
+            print(f"  {tree.label}")
+            print(f"    inside Emulation.run: best {eb:.3f} s ({dur / eb:.1f}x real time), median {em:.3f} s "
+                  f"({dur / em:.1f}x); fly(): best {wb:.3f} s, median {wm:.3f} s; cpu best {cb:.3f} s "
+                  f"({dur / cb:.1f}x per CPU second)")
+        p, c = fig["trees"]["pure"], fig["trees"]["compiled"]
+        print(f"  compiled/pure: {p['emu_median'] / c['emu_median']:.2f}x faster (medians), "
+              f"{p['emu_best'] / c['emu_best']:.2f}x (best), {p['cpu_best'] / c['cpu_best']:.2f}x in CPU time (best)")
+        target = dur / 100
+        met = c["emu_median"] < target
+        print(f"  target >= 100x real time ({dur:g} s in < {target:.2f} s inside Emulation.run): "
+              f"{'met' if met else 'NOT met'} by the compiled median ({c['emu_median']:.3f} s = "
+              f"{dur / c['emu_median']:.1f}x; best {dur / c['emu_best']:.1f}x)"
+              + ("" if met else f", {c['emu_median'] / target:.2f}x too slow"))
+        fig["target_met"] = met
+        if args.json:
+            Path(args.json).write_text(json.dumps(fig, indent=1) + "\n")
 
-    with tempfile.TemporaryDirectory() as d:
-        t0 = time.perf_counter()
-        with contextlib.redirect_stdout(_io.StringIO()):
-            cli_main(["run", args.scenario, "--duration", str(dur), "--out", f"{d}/run", "--quiet"])
-        whole = time.perf_counter() - t0
-        with open(f"{d}/run/summary.json") as fh:
-            emu_wall = json.load(fh)["run"]["wall_s"]
-    print(f"`quadhil run {args.scenario}` with every file and plot: {whole:.2f} s wall "
-          f"({dur / whole:.1f}x real time), of which the emulation {emu_wall:.2f} s")
-    if hasattr(os, "getloadavg"):
-        print(f"load average during the bench (2 cores shared): {os.getloadavg()[0]:.2f}")
-
-    prof = cProfile.Profile()
-    prof.enable()
-    fly(sc, duration_s=dur, seed=0)
-    prof.disable()
-    for key, title in (("tottime", "own time"), ("cumulative", "cumulative time")):
-        buf = io.StringIO()
-        st = pstats.Stats(prof, stream=buf).strip_dirs().sort_stats(key)
-        st.print_stats(args.top)
-        text = buf.getvalue()
-        start = text.find("   ncalls")
-        print(f"\n--- top {args.top} by {title} (under cProfile, which slows Python calls ~2x) ---")
-        print(text[start:].rstrip())
+        if not args.no_profile:
+            pdur = min(args.profile_duration, dur)
+            cprofile_report(pure, args.scenario, pdur, args.top, tmp)
+            perf_report(comp, args.scenario, pdur, args.top, tmp)
     return 0
 
 
