@@ -24,19 +24,28 @@ whose next byte was not known calls `board.poll_uart(name)` when bytes arrive.
 
 from __future__ import annotations
 
+from typing import Any, Callable
+
+from mypy_extensions import mypyc_attr
+
 from firmware import pins
-from quadhil.errors import InputError
 from firmware.controller import Controller
 from firmware.mcu.adc import Adc
 from firmware.mcu.eic import IRQ_CHANNELS, Eic
 from firmware.mcu.gpio import Gpio
 from firmware.mcu.i2c import I2c
 from firmware.mcu.tim import Tim
-from firmware.mcu.uart import Uart
+from firmware.mcu.uart import Uart, UartLog
 from firmware.scheduler import Scheduler
 from firmware.tasks import FlightFirmware, TaskConfig
 from firmware.trace import Trace
+from quadhil.errors import InputError
 from quadhil.timebase import DEFAULT_MCLK_HZ, TimeBase
+
+# Compiled classes and Emulation.snapshot (a deep copy of the machine): mypyc copies a class
+# without calling its __init__ only when it is serializable, and mypyc 2.4 then runs the __init__
+# of a call from Python only if the class also allows interpreted subclasses (its methods are
+# then called through the vtable): the classes with a required constructor argument say both.
 
 # EIC priorities (15 = highest): the IMU line must never overrun, the I2C sequencer holds the bus
 # while it waits, the ADC and the PC link can wait.
@@ -45,7 +54,7 @@ MOTOR_PWM_CC = 7            # TIM6..9 prescaler: 32 MHz / 8 = 4 MHz
 MOTOR_PWM_OCBR = 254        # period 255 ticks: duty = OCAR / 255 = code / 255 (thesis eq. 6.56)
 
 
-def _pclink():
+def _pclink() -> Any:
     try:
         from firmware import pclink
     except ImportError:          # a build without the PC link: no telemetry, the PC phase is empty
@@ -53,6 +62,7 @@ def _pclink():
     return pclink
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # see the note above
 class Board:
     def __init__(self, mclk_hz: int = DEFAULT_MCLK_HZ, controller: Controller | None = None,
                  config: TaskConfig | None = None, *, imu_baud: int = 115_200, pc_baud: int | None = None,
@@ -63,10 +73,10 @@ class Board:
             pc_baud = getattr(pclink, "PC_BAUD", 115_200) if pclink is not None else 115_200
         if not isinstance(mclk_hz, int) or mclk_hz <= 0:
             raise InputError(f"MCLK {mclk_hz!r}: expected a positive whole number of Hz")
-        self.tb = TimeBase(mclk_hz)
-        self.sched = Scheduler()
-        self.trace = Trace(mclk_hz, bytes=trace_bytes)
-        self.eic = Eic(eic_latency_cycles)
+        self.tb: TimeBase = TimeBase(mclk_hz)
+        self.sched: Scheduler = Scheduler()
+        self.trace: Trace = Trace(mclk_hz, bytes=trace_bytes)
+        self.eic: Eic = Eic(eic_latency_cycles)
         self.eic.enable_irq()
         prios = dict(PRIORITIES)
         for name, prio in (priorities or {}).items():
@@ -80,9 +90,9 @@ class Board:
             u = Uart(name, int(name[-1]), self.sched, self.eic, IRQ_CHANNELS[name], mclk_hz, self.trace)
             u.configure(baud)
             self.uart[name] = u
-        self.i2c = I2c(pins.SONAR_I2C, self.sched, self.eic, IRQ_CHANNELS["I2C0ITDDC"], mclk_hz, self.trace)
+        self.i2c: I2c = I2c(pins.SONAR_I2C, self.sched, self.eic, IRQ_CHANNELS["I2C0ITDDC"], mclk_hz, self.trace)
         self.i2c.configure(i2c_hz)
-        self.adc = Adc(self.sched, self.eic, IRQ_CHANNELS["ADC"], mclk_hz, self.trace)
+        self.adc: Adc = Adc(self.sched, self.eic, IRQ_CHANNELS["ADC"], mclk_hz, self.trace)
         self.tim: dict[str, Tim] = {f"TIM{n}": Tim(f"TIM{n}", self.sched) for n in range(10)}
         rc_cc = mclk_hz // 1_000_000 - 1
         if (rc_cc + 1) * 1_000_000 != mclk_hz or not 1 <= rc_cc + 1 <= 256:
@@ -92,7 +102,7 @@ class Board:
         for name in pins.MOTOR_TIMERS:
             self.tim[name].setup_pwm(MOTOR_PWM_CC, MOTOR_PWM_OCBR)
         self.gpio: dict[str, Gpio] = {f"GPIO{n}": Gpio(f"GPIO{n}", self.sched) for n in range(7)}
-        self.firmware = FlightFirmware(self, controller, config)
+        self.firmware: FlightFirmware = FlightFirmware(self, controller, config)
         if pclink is not None:
             self.firmware.pc_link = pclink.PcLink()
         self.i2c.cycle_of = self._cycle_of
@@ -107,53 +117,53 @@ class Board:
         return a.k if a is not None else self.firmware.k_next - 1
 
     # ---------------------------------------------------------------- attachment
-    def attach_uart(self, name: str, device) -> None:
+    def attach_uart(self, name: str, device: Any) -> None:
         self.uart[name].attach(device)
 
-    def attach_imu(self, device) -> None:
+    def attach_imu(self, device: Any) -> None:
         self.attach_uart(pins.IMU_UART, device)
 
-    def attach_pc(self, device) -> None:
+    def attach_pc(self, device: Any) -> None:
         self.attach_uart(pins.PC_UART, device)
 
     def poll_uart(self, name: str) -> None:
         self.uart[name].poll()
 
-    def attach_sonar(self, device) -> None:
+    def attach_sonar(self, device: Any) -> None:
         self.i2c.attach(device)
 
-    def attach_ir(self, device) -> None:
+    def attach_ir(self, device: Any) -> None:
         self.adc.attach(pins.IR_ADC_CHANNEL, device)
 
-    def attach_current_sense(self, motor: int, device) -> None:
+    def attach_current_sense(self, motor: int, device: Any) -> None:
         self.adc.attach(pins.ISENSE_ADC_CHANNELS[motor - 1], device)
 
-    def attach_rc(self, channel: int, pin) -> None:
+    def attach_rc(self, channel: int, pin: Any) -> None:
         self.tim[pins.RC_TIMERS[channel - 1]].setup_pwm_input(self._rc_cc, pin)
 
-    def attach_motor(self, motor: int, sink) -> None:
+    def attach_motor(self, motor: int, sink: Any) -> None:
         self.tim[pins.MOTOR_TIMERS[motor - 1]].sink = sink
 
-    def attach_oc_alarm(self, motor: int, source) -> None:
+    def attach_oc_alarm(self, motor: int, source: Any) -> None:
         """The TD310 alarm of board `motor` on its GPIO pin (pins.OC_PINS): a bus.PinSource
         (level(t)) or a callable t -> bool; None detaches it."""
         port, pin = pins.OC_PINS[motor - 1]
         self.gpio[port].attach(pin, source)
 
-    def on_uart_byte(self, callback) -> None:
+    def on_uart_byte(self, callback: Callable[[int, str, str, int], Any]) -> None:
         """callback(t, uart_name, direction "rx"|"tx", byte) for every byte of every UART.
         (Per-byte Python calls cost time: the UartLog holds the same bytes for free.)"""
         for u in self.uart.values():
             u.taps.append(callback)
 
-    def on_uart_chunk(self, callback) -> None:
+    def on_uart_chunk(self, callback: Callable[[list[int], str, str, bytes], Any]) -> None:
         """callback(times, uart_name, "rx"|"tx", data): every UART's bytes in chunks (one per RX
         batch, one per TX write) with each byte's completion time: the cheap tap for captures."""
         for u in self.uart.values():
             u.chunk_taps.append(callback)
 
     @property
-    def uart_log(self):
+    def uart_log(self) -> dict[str, UartLog]:
         return {name: u.log for name, u in self.uart.items()}
 
     # ---------------------------------------------------------------- running
@@ -170,8 +180,9 @@ class Board:
     def pwm_period_cycles(self, motor: int = 1) -> int:
         return self.tim[pins.MOTOR_TIMERS[motor - 1]].period_cycles
 
-    def counters(self) -> dict[str, int]:
-        c = dict(self.firmware.counters())
+    def counters(self) -> dict[str, Any]:
+        """The run's counters: ints, but cpu_load_pct (a float, 2 decimals)."""
+        c: dict[str, Any] = dict(self.firmware.counters())
         c["i2c_nacks"] = self.i2c.nacks
         c["i2c_timeouts"] = self.i2c.timeouts
         for name, u in self.uart.items():

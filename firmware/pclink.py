@@ -32,16 +32,19 @@ Two codecs, tested equal: `construct` declarations (FRAME, the reference) and pr
 """
 
 from __future__ import annotations
-from typing import Any
 
 import binascii
 import struct
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from construct import (Checksum, Const, FixedSized, GreedyBytes, Int8ul, Int16ul, Int32sl, Int32ul,
                        RawCopy, Struct, Switch, this)
 
 from firmware import tunables
+
+if TYPE_CHECKING:                       # firmware/tasks.py imports this module
+    from firmware.tasks import CycleRecord, FlightFirmware
 
 SYNC = b"\xA5\x5A"
 T_TELEMETRY, T_PARAM_SET, T_PARAM_GET, T_ACK, T_NACK = 0x01, 0x10, 0x11, 0x20, 0x21
@@ -66,7 +69,7 @@ def crc16(data: bytes) -> int:
 # (name, struct code, construct type, meaning). Sensor values are the controller's inputs of
 # the cycle; the rest are ControllerOutput fields (docs/controller.md) and the MCU's record.
 _I32, _U32, _U16, _U8 = ("i", Int32sl), ("I", Int32ul), ("H", Int16ul), ("B", Int8ul)
-TELEMETRY_FIELDS: tuple[tuple[str, str, object, str], ...] = (
+TELEMETRY_FIELDS: tuple[tuple[str, str, Any, str], ...] = (
     ("cycle", *_U32, "control cycles since reset"),
     ("mode", *_U8, "0 OFF, 1 FLY, 2 DESCENT, 3 RAMPDOWN"),
     ("z_src", *_U8, "height source: 0 held, 1 IR, 2 SONAR"),
@@ -119,7 +122,7 @@ _RANGE = {"i": (-(1 << 31), (1 << 31) - 1), "I": (0, (1 << 32) - 1), "H": (0, 0x
 _LIMITS = tuple(_RANGE[f[1]] for f in TELEMETRY_FIELDS)
 
 # ---------------------------------------------------------------- construct declarations
-TelemetryPayload = Struct(*(name / ctype for name, _, ctype, _ in TELEMETRY_FIELDS))  # type: ignore
+TelemetryPayload = Struct(*[name / ctype for name, _, ctype, _ in TELEMETRY_FIELDS])
 ParamSetPayload = Struct("seq" / Int8ul, "id" / Int8ul, "value" / Int32sl)
 ParamGetPayload = Struct("seq" / Int8ul, "id" / Int8ul)
 AckPayload = Struct("seq" / Int8ul, "id" / Int8ul, "value" / Int32sl, "cycle" / Int32ul)
@@ -429,13 +432,13 @@ class PcLink:
         self.pending.clear()
         return out, applied
 
-    def telemetry(self, rec, firmware=None) -> bytes:
+    def telemetry(self, rec: Any, firmware: Any = None) -> bytes:
         """The TELEMETRY frame of one cycle from the task pipeline's CycleRecord (and, for the
-        phase times and counters, the FlightFirmware).
+        phase times and counters, the FlightFirmware); any objects with those attributes will do.
 
         Speed: built as one flat list in the wire order (_TELEM_PLAN) and packed by the
         precompiled struct; telemetry_reference() is the same frame through the named record
-        (tests/firmware/test_pclink_codec.py holds the two equal). A value out of its field's
+        (tests/firmware/test_pclink_fast.py holds the two equal). A value out of its field's
         range makes struct refuse: that frame goes the reference way, which saturates."""
         tel = rec.telemetry
         rc = rec.rc_us
@@ -454,13 +457,36 @@ class PcLink:
                 rec.oc_alarm & 0xFF, t_acq, t_ctrl,
                 firmware._last_pc_cycles * 1_000_000 // mclk, sum(firmware.overruns),
                 firmware.missed_frames, self.cmd_ok, self.cmd_refused)
-        try:
-            payload = _TELEM.pack(*[src[i] for i in _TELEM_PLAN])
-        except struct.error:
-            return self.telemetry_reference(rec, firmware)
-        return _TELEM_HEAD + payload + crc16(_TELEM_BODY0 + payload).to_bytes(2, "little")
+        frame = _pack_telemetry(src)
+        return frame if frame is not None else self.telemetry_reference(rec, firmware)
 
-    def telemetry_reference(self, rec, firmware=None) -> bytes:
+    def telemetry_of(self, rec: CycleRecord, fw: FlightFirmware) -> bytes:
+        """telemetry(rec, fw) for the task pipeline's own CycleRecord and FlightFirmware: the
+        same bytes (tests/firmware/test_pclink_fast.py), read through their declared types."""
+        tel = rec.telemetry
+        rc = rec.rc_us
+        if len(tel) != _N_OUT or len(rc) != 5:
+            return self.telemetry_reference(rec, fw)
+        mclk = fw.mclk_hz
+        a = rec.t_frame_start
+        b = rec.t_acq_end
+        t_acq = (b - a) * 1_000_000 // mclk if a >= 0 and b >= a else 0
+        a = rec.t_ctrl_start
+        b = rec.t_ctrl_end
+        t_ctrl = (b - a) * 1_000_000 // mclk if a >= 0 and b >= a else 0
+        ov = fw.overruns
+        src = list(tel)
+        src.extend((rec.roll_q20, rec.pitch_q20, rec.yaw_q20, rec.sonar_cm, rec.ir_code,
+                    rc[1], rc[2], rc[0], rc[3], rc[4],
+                    (rec.imu_status & 3) | (rec.sonar_status & 3) << 2 | (rec.ir_status & 3) << 4
+                    | (rec.rc_status & 3) << 6,
+                    rec.oc_alarm & 0xFF, t_acq, t_ctrl,
+                    fw._last_pc_cycles * 1_000_000 // mclk, ov[0] + ov[1] + ov[2] + ov[3],
+                    fw.missed_frames, self.cmd_ok, self.cmd_refused))
+        frame = _pack_telemetry(src)
+        return frame if frame is not None else self.telemetry_reference(rec, fw)
+
+    def telemetry_reference(self, rec: Any, firmware: Any = None) -> bytes:
         """telemetry() through the named record (telemetry_record + encode_telemetry): the
         definition the fast path is checked against."""
         from firmware.controller import INPUT_FIELDS
@@ -499,7 +525,17 @@ _TELEM_BODY0 = bytes((T_TELEMETRY, TELEMETRY_LEN))
 _TELEM_HEAD = SYNC + _TELEM_BODY0
 
 
-def mcu_telemetry(rec, firmware) -> McuTelemetry:
+def _pack_telemetry(src: list[int]) -> bytes | None:
+    """The TELEMETRY frame of PcLink.telemetry's flat source list (ControllerOutput values, then
+    _TELEM_EXTRA), or None when a value does not fit its field (struct refuses it)."""
+    try:
+        payload = _TELEM.pack(*[src[i] for i in _TELEM_PLAN])
+    except struct.error:
+        return None
+    return _TELEM_HEAD + payload + crc16(_TELEM_BODY0 + payload).to_bytes(2, "little")
+
+
+def mcu_telemetry(rec: Any, firmware: Any) -> McuTelemetry:
     """Phase times (us) and counters from a CycleRecord and its FlightFirmware (times in MCLK
     cycles there); missing pieces read 0."""
     if firmware is None:

@@ -29,15 +29,32 @@ Parameter commands received on the PC UART are applied at the cycle boundary (co
 """
 
 from __future__ import annotations
-from typing import Any
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable
+
+from mypy_extensions import mypyc_attr
 
 from firmware import pins
 from firmware.controller import INPUT_FIELDS, ST_ERROR, ST_NEW, ST_NONE, Controller, ControllerInputs
 from firmware.fastpath import make_controller
-from firmware.mcu.adc import FULL_SCALE
-from firmware.mcu.tim import pwm_write_group
+from firmware.mcu.adc import FULL_SCALE, Adc
+from firmware.mcu.eic import Eic
+from firmware.mcu.gpio import Gpio
+from firmware.mcu.i2c import I2c
+from firmware.mcu.tim import Tim, pwm_write_group
+from firmware.mcu.uart import Uart
+from firmware.pclink import PcLink
+from firmware.scheduler import Scheduler
+from firmware.trace import Trace
+
+if TYPE_CHECKING:                 # firmware/board.py imports this module
+    from firmware.board import Board
+
+# Compiled classes and Emulation.snapshot (a deep copy of the machine): mypyc copies a class
+# without calling its __init__ only when it is serializable, and mypyc 2.4 then runs the __init__
+# of a call from Python only if the class also allows interpreted subclasses (its methods are
+# then called through the vtable): the classes with a required constructor argument say both.
 
 PREAMBLE, BID, MID_MTDATA = 0xFA, 0xFF, 0x32
 MAX_LEN = 32                     # the longest message this firmware accepts (MTData is 12, DeviceID 4)
@@ -78,6 +95,7 @@ IMU_SETUP: tuple[tuple[int, bytes], ...] = (
 MID_ERROR = 0x42
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # see the note above
 @dataclass(slots=True)
 class CycleRecord:
     """One 10 ms cycle as the firmware lived it. Times in MCLK cycles (-1 = did not happen)."""
@@ -101,13 +119,13 @@ class CycleRecord:
     ir_status: int = ST_NONE
     ir_code: int = 0
     t_ir_sample: int = -1         # ADC sampling instant of the IR channel
-    isense_codes: tuple = ()      # current-sense ADC codes, motors 1..4
+    isense_codes: tuple[int, ...] = ()      # current-sense ADC codes, motors 1..4
     rc_status: int = ST_NONE
-    rc_us: tuple = ()
+    rc_us: tuple[int, ...] = ()             # receiver order: throttle, roll, pitch, yaw, mode
     oc_alarm: int = 0
-    codes: tuple = (0, 0, 0, 0)   # codes the control law produced (applied at t_pwm_applied)
-    telemetry: list = field(default_factory=list)   # ControllerOutput.values
-    references: tuple | None = None                 # injected references (deg, deg, dps, m), if any
+    codes: tuple[int, ...] = (0, 0, 0, 0)   # codes the control law produced (applied at t_pwm_applied)
+    telemetry: list[int] = field(default_factory=list)   # ControllerOutput.values
+    references: tuple[Any, ...] | None = None            # injected references (deg, deg, dps, m), if any
     pc_bytes: int = 0
     late: bool = False            # control started after its acquisition ended (previous overran)
 
@@ -118,29 +136,61 @@ assert INPUT_FIELDS == ("imu_status", "roll_q20", "pitch_q20", "yaw_q20", "sonar
                         "vdd_mv"), "ControllerInputs changed: update FlightFirmware._inputs"
 
 
+def _stick(v: float, vmax: float) -> int:
+    """A stick reference as the pulse width (us) the controller's RC decode maps back onto it."""
+    return min(2000, max(1000, 1500 + round(500 * v / vmax))) if vmax > 0 else 1500
+
+
+def _s32(d: list[int], i: int) -> int:
+    """The big-endian int32 at d[i:i + 4] (int.from_bytes(..., "big", signed=True))."""
+    v = d[i] << 24 | d[i + 1] << 16 | d[i + 2] << 8 | d[i + 3]
+    return v - (1 << 32) if v >= 1 << 31 else v
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # see the note above
 class FlightFirmware:
     """The ch. 9.3 main cycle on a Board's blocks."""
 
-    def __init__(self, board, controller: Controller | None = None, config: TaskConfig | None = None) -> None:
-        self.b = board
-        self.cfg = config or TaskConfig()
-        self.ctrl = controller if controller is not None else make_controller()
+    def __init__(self, board: Board, controller: Any = None, config: TaskConfig | None = None) -> None:
+        self.b: Board = board
+        self.cfg: TaskConfig = config or TaskConfig()
+        # a Controller (step_list), or any object with step(ControllerInputs), params and mode
+        self.ctrl: Any = controller if controller is not None else make_controller()
         tb = board.tb
         c = self.cfg
-        self.period = tb.cycles_ms(c.period_ms)
-        self.ctrl_cost = c.ctrl_cost_cycles if c.ctrl_cost_cycles is not None else tb.cycles_ms(c.ctrl_cost_ms)
+        self.mclk_hz: int = tb.mclk_hz
+        self.period: int = tb.cycles_ms(c.period_ms)
+        self.ctrl_cost: int = c.ctrl_cost_cycles if c.ctrl_cost_cycles is not None else tb.cycles_ms(c.ctrl_cost_ms)
         if self.ctrl_cost <= 0:
             from quadhil.errors import InputError
 
             raise InputError(f"control-law cost must be > 0 cycles, got {self.ctrl_cost}")
-        self.pc_prep = tb.cycles_us(c.pc_prep_us)
-        self.budget = (tb.cycles_ms(c.acq_budget_ms), tb.cycles_ms(c.ctrl_budget_ms),
-                       tb.cycles_ms(c.pc_budget_ms))
-        self.wdg_window = tb.cycles_ms(c.imu_watchdog_ms)
-        self.trace = board.trace
-        self._motor_tims = [board.tim[name] for name in pins.MOTOR_TIMERS]
+        self.pc_prep: int = tb.cycles_us(c.pc_prep_us)
+        self.budget: tuple[int, int, int] = (tb.cycles_ms(c.acq_budget_ms), tb.cycles_ms(c.ctrl_budget_ms),
+                                             tb.cycles_ms(c.pc_budget_ms))
+        self.wdg_window: int = tb.cycles_ms(c.imu_watchdog_ms)
+        self.setup_timeout: int = tb.cycles_ms(c.imu_setup_timeout_ms)
+        # the blocks this firmware drives, typed (the hot path calls them directly)
+        self.sched: Scheduler = board.sched
+        self.trace: Trace = board.trace
+        self.eic: Eic = board.eic
+        self.imu_uart: Uart = board.uart[pins.IMU_UART]
+        self.pc_uart: Uart = board.uart[pins.PC_UART]
+        self.i2c: I2c = board.i2c
+        self.adc: Adc = board.adc
+        self._motor_tims: list[Tim] = [board.tim[name] for name in pins.MOTOR_TIMERS]
+        self._rc_tims: list[Tim] = [board.tim[name] for name in pins.RC_TIMERS]
+        # the TD310 alarms: each GPIO port read once per cycle, in pin-table order
+        ports: list[str] = []
+        for port, _ in pins.OC_PINS:
+            if port not in ports:
+                ports.append(port)
+        self._oc_ports: list[Gpio] = [board.gpio[port] for port in ports]
+        self._oc_where: list[tuple[int, int]] = [(ports.index(port), pin) for port, pin in pins.OC_PINS]
+        self._sonar_read_segs: list[tuple] = [("w", c.sonar_address, b"\x02"), ("r", c.sonar_address, 2)]
+        self._sonar_cmd_segs: list[tuple] = [("w", c.sonar_address, bytes([0x00, c.sonar_command]))]
         # counters (summary_counters)
-        self.overruns = [0, 0, 0, 0]
+        self.overruns: list[int] = [0, 0, 0, 0]
         self.missed_frames = 0
         self.imu_frames = 0
         self.imu_bad = 0
@@ -171,34 +221,33 @@ class FlightFirmware:
         self._sonar_ping_t = -1
         self._sonar_ping_pending = -1
         self._pc_replies = b""
-        self._ir_prev = (ST_NONE, 0)
-        self._rc_counts = [0] * 5
+        self._rc_counts: list[int] = [0] * 5
         self._last_pc_cycles = 0
-        # MTData parser
+        # MTData parser: the bytes of the message being parsed from its preamble (PREAMBLE BID
+        # MID LEN DATA[LEN] CS: the data are _raw[4:]) with their times, for a rescan
         self._ps = 0
         self._plen = 0
         self._pmid = 0
         self._psum = 0
-        self._pbuf = bytearray()
-        self._raw = bytearray()        # the bytes of the message being parsed, from its preamble
+        self._raw: list[int] = []
         self._raw_t: list[int] = []
         self.imu_junk_bytes = 0
         self._t_pre = 0
-        self.on_cycle: Any = None           # callback(rec) when a cycle's telemetry is complete
-        self.on_pwm: Any = None             # callback(t_apply, codes) when new codes take effect
+        self.on_cycle: Callable[[CycleRecord], None] | None = None   # when a cycle's telemetry is complete
+        self.on_pwm: Callable[[int, tuple[int, ...]], None] | None = None   # (t_apply, codes): new codes take effect
         self.references: Any = None         # callable t_s -> (roll_deg, pitch_deg, yawrate_dps, z_m)
         self.rc_pulses: Any = None          # callable t_s -> (5 pulse widths in us, receiver order
                                        # throttle, roll, pitch, yaw, mode; rc status): recorded RC
                                        # replayed exactly, in place of the timers (hil/replay.py)
-        self.pc_link: Any = None            # object with submit(bytes), apply_pending(ctrl)->bytes, telemetry(rec, ...)->bytes
+        self.pc_link: PcLink | None = None  # submit(bytes), apply_pending(ctrl) -> (bytes, n), telemetry
 
     # ------------------------------------------------------------------ start
     def start(self, t: int) -> None:
-        u = self.b.uart[pins.IMU_UART]
+        u = self.imu_uart
         u.rx_handler = self._imu_rx
         u.rx_quiet = self._imu_quiet
         u.rx_bulk = self._imu_bulk
-        self.b.uart[pins.PC_UART].rx_handler = self._pc_rx
+        self.pc_uart.rx_handler = self._pc_rx
         self._arm_wdg(t)
         if self.cfg.imu_setup:
             self._setup_step = 0
@@ -208,38 +257,42 @@ class FlightFirmware:
     def _setup_send(self, t: int) -> None:
         from peripherals.xsens_protocol import build_message
 
-        mid, data = IMU_SETUP[self._setup_step]  # type: ignore
+        step = self._setup_step
+        assert step is not None
+        mid, data = IMU_SETUP[step]
         self._setup_tries += 1
         self._setup_gen += 1
         self.trace.add(t, "imu_setup", -1, mid)
-        t_end = self.b.uart[pins.IMU_UART].write(t, build_message(mid, data))
-        self.b.sched.at(t_end + self.b.tb.cycles_ms(self.cfg.imu_setup_timeout_ms), self._setup_timeout,
-                        self._setup_gen)
+        t_end = self.imu_uart.write(t, build_message(mid, data))
+        self.sched.at(t_end + self.setup_timeout, self._setup_timeout, self._setup_gen)
 
     def _setup_reply(self, t: int, mid: int, data: bytes) -> bool:
-        want = IMU_SETUP[self._setup_step][0] + 1  # type: ignore
+        step = self._setup_step
+        assert step is not None
+        want = IMU_SETUP[step][0] + 1
         if mid == want:
-            self._setup_step += 1  # type: ignore
+            step += 1
+            self._setup_step = step
             self._setup_tries = 0
-            if self._setup_step == len(IMU_SETUP):
+            if step == len(IMU_SETUP):
                 self._setup_step = None
                 self.imu_setup_done = True
                 self._setup_gen += 1
                 self.trace.add(t, "imu_setup", -1, 0)
                 return True
-            self.b.sched.at(t, self._setup_next)
+            self.sched.at(t, self._setup_next)
             return True
         if mid == MID_ERROR:
             self.imu_setup_errors += 1
-            self.b.sched.at(t, self._setup_retry)
+            self.sched.at(t, self._setup_retry)
             return True
         return False
 
-    def _setup_next(self, t: int, _arg=None) -> None:
+    def _setup_next(self, t: int, _arg: Any = None) -> None:
         if self._setup_step is not None:
             self._setup_send(t)
 
-    def _setup_retry(self, t: int, _arg=None) -> None:
+    def _setup_retry(self, t: int, _arg: Any = None) -> None:
         if self._setup_step is None:
             return
         if self._setup_tries >= 3:
@@ -256,7 +309,7 @@ class FlightFirmware:
 
     def _arm_wdg(self, t_from: int) -> None:
         self._wdg_gen += 1
-        self.b.sched.at(t_from + self.wdg_window, self._wdg, self._wdg_gen)
+        self.sched.at(t_from + self.wdg_window, self._wdg, self._wdg_gen)
 
     # ------------------------------------------------------------------ IMU RX ISR
     def _imu_rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
@@ -265,18 +318,17 @@ class FlightFirmware:
         s = self._ps
         if s == 4:                       # data bytes: the common case first (12 of 17)
             self._psum += b
-            self._raw.append(b)
+            raw = self._raw
+            raw.append(b)
             self._raw_t.append(t)
-            buf = self._pbuf
-            buf.append(b)
-            if len(buf) >= self._plen:
+            if len(raw) - 4 >= self._plen:
                 self._ps = 5
             return False
         if s == 0:
             if b == PREAMBLE:
                 self._ps = 1
                 self._t_pre = t
-                self._raw = bytearray((b,))
+                self._raw = [b]
                 self._raw_t = [t]
                 return self._preamble(t, exit_)
             self.imu_junk_bytes += 1
@@ -288,7 +340,7 @@ class FlightFirmware:
                 self._ps = 2
                 self._psum = b
                 return False
-            return self._resync(exit_)
+            return self._resync(exit_, False)
         self._psum += b
         if s == 2:
             self._pmid = b
@@ -296,43 +348,40 @@ class FlightFirmware:
             return False
         if s == 3:
             if b > MAX_LEN:              # not a message this firmware takes (0xFF: extended length)
-                return self._resync(exit_)
+                return self._resync(exit_, False)
             self._plen = b
-            self._pbuf.clear()
             self._ps = 4 if b else 5
             return False
         # s == 5: checksum byte: the low byte of the sum of BID..checksum must be 0
         self._ps = 0
         ok = (self._psum & 0xFF) == 0
         if not ok:
-            return self._resync(exit_, bad_frame=True)
+            return self._resync(exit_, True)
         if self._pmid != MID_MTDATA or self._plen != 12:
             self.imu_other_msgs += 1
             if self._setup_step is not None:
-                return self._setup_reply(exit_, self._pmid, bytes(self._pbuf))
+                return self._setup_reply(exit_, self._pmid, bytes(self._raw[4:4 + self._plen]))
             return False
-        d = self._pbuf
-        roll = int.from_bytes(d[0:4], "big", signed=True)
-        pitch = int.from_bytes(d[4:8], "big", signed=True)
-        yaw = int.from_bytes(d[8:12], "big", signed=True)
-        self.b.sched.at(max(exit_, self.b.sched.now), self._frame_done, (ST_NEW, roll, pitch, yaw, self._t_pre))
+        d = self._raw
+        now = self.sched.now
+        self.sched.at(exit_ if exit_ > now else now, self._frame_done,
+                      (ST_NEW, _s32(d, 4), _s32(d, 8), _s32(d, 12), self._t_pre))
         return True
 
     def _imu_quiet(self) -> int:
         """Bytes the parser will only store: the rest of a message's data but its last byte (the
         last one moves the parser to the checksum state: it goes through _imu_rx)."""
         if self._ps == 4:
-            return self._plen - len(self._pbuf) - 1
+            return self._plen - (len(self._raw) - 4) - 1
         return 0
 
     def _imu_bulk(self, times: list[int], data: bytearray) -> None:
         """What _imu_rx does for each of these data bytes (state 4, not the last), at once."""
         self._psum += sum(data)
-        self._pbuf += data
-        self._raw += data
-        self._raw_t += times
+        self._raw.extend(data)
+        self._raw_t.extend(times)
 
-    def _resync(self, exit_: int, bad_frame: bool = False) -> bool:
+    def _resync(self, exit_: int, bad_frame: bool) -> bool:
         """A false preamble or a damaged frame: advance one byte past the preamble and rescan
         the bytes already received (facts.md: a robust reader never drops a whole frame's worth
         because of a stray 0xFA). A damaged MTData frame is an IMU error of its cycle."""
@@ -342,23 +391,29 @@ class FlightFirmware:
         if bad_frame:
             self.imu_bad += 1
             if self._pmid == MID_MTDATA:
-                self.b.sched.at(max(exit_, self.b.sched.now), self._frame_done, (ST_ERROR, 0, 0, 0, self._t_pre))
+                now = self.sched.now
+                self.sched.at(exit_ if exit_ > now else now, self._frame_done, (ST_ERROR, 0, 0, 0, self._t_pre))
                 posted = True
-        j = raw.find(PREAMBLE, 1)
+        j = -1
+        for i in range(1, len(raw)):
+            if raw[i] == PREAMBLE:
+                j = i
+                break
         self.imu_junk_bytes += j if j > 0 else len(raw)
         if j < 0:
             return posted
-        for tb, bb in zip(times[j:], list(raw[j:])):
-            posted = self._imu_rx(tb, exit_, exit_, bb) or posted
+        for i in range(j, len(raw)):
+            posted = self._imu_rx(times[i], exit_, exit_, raw[i]) or posted
         return posted
 
     def _preamble(self, t: int, exit_: int) -> bool:
         """A preamble on the IMU line: open the cycle's acquisition (SONAR, IR launched now)."""
         if self._acq is not None and not self._acq_imu_done:
             return False            # a frame started before the last one completed: keep its acquisition
-        t_start = t - self.b.uart[pins.IMU_UART].line_byte_cycles
-        if self._last_pre is not None:
-            gap = t_start - self._last_pre
+        t_start = t - self.imu_uart.line_byte_cycles
+        last = self._last_pre
+        if last is not None:
+            gap = t_start - last
             missed = (2 * gap + self.period) // (2 * self.period) - 1    # round(gap / period) - 1
             if missed > 0:
                 self.missed_frames += missed
@@ -381,7 +436,7 @@ class FlightFirmware:
             self._open_acq(t, t)
             self._imu_part_done(t, ST_NONE, 0, 0, 0)
         self._wdg_gen += 1
-        self.b.sched.at(t + self.period, self._wdg, self._wdg_gen)
+        self.sched.at(t + self.period, self._wdg, self._wdg_gen)
 
     # ------------------------------------------------------------------ acquisition
     def _open_acq(self, t_start: int, t: int) -> None:
@@ -395,24 +450,22 @@ class FlightFirmware:
         tr.add(t_start, "imu_frame_start", k, k)
         tr.add(t_start, "acq_start", k, 0)
         c = self.cfg
-        b = self.b
-        if c.sonar_every and k % c.sonar_every == 0 and b.i2c.devices and not b.i2c.busy:
+        i2c = self.i2c
+        if c.sonar_every and k % c.sonar_every == 0 and i2c.devices and not i2c.busy:
             self._acq_pending += 1
-            segs: list[tuple] = []
             if self._sonar_ping_t >= 0:      # read the ranging started sonar_every cycles ago
-                segs = [("w", c.sonar_address, b"\x02"), ("r", c.sonar_address, 2)]
-                b.i2c.transaction(t, segs, self._sonar_read_done)
+                i2c.transaction(t, self._sonar_read_segs, self._sonar_read_done)
             else:
                 self._sonar_command(t)
-        if c.ir_every and k % c.ir_every == 0 and not b.adc.busy:
+        adc = self.adc
+        if c.ir_every and k % c.ir_every == 0 and not adc.busy:
             self._acq_pending += 1
             rec.t_ir_sample = t
-            b.adc.scan(t, pins.IR_ADC_CHANNEL, 1 + len(pins.ISENSE_ADC_CHANNELS), self._adc_done)
+            adc.scan(t, pins.IR_ADC_CHANNEL, 1 + len(pins.ISENSE_ADC_CHANNELS), self._adc_done)
 
     def _sonar_command(self, t: int) -> None:
-        c = self.cfg
         self._sonar_ping_pending = t
-        self.b.i2c.transaction(t, [("w", c.sonar_address, bytes([0x00, c.sonar_command]))], self._sonar_cmd_done)
+        self.i2c.transaction(t, self._sonar_cmd_segs, self._sonar_cmd_done)
 
     def _sonar_read_done(self, t: int, ok: bool, reason: str, data: bytes) -> None:
         rec = self._acq
@@ -429,8 +482,9 @@ class FlightFirmware:
     def _sonar_cmd_done(self, t: int, ok: bool, reason: str, data: bytes) -> None:
         self._count_i2c(ok, reason)
         self._sonar_ping_t = self._sonar_ping_pending if ok else -1
-        if not ok and self._acq is not None and self._acq.sonar_status == ST_NONE:
-            self._acq.sonar_status = ST_ERROR
+        rec = self._acq
+        if not ok and rec is not None and rec.sonar_status == ST_NONE:
+            rec.sonar_status = ST_ERROR
         self._job_done(t)
 
     def _count_i2c(self, ok: bool, reason: str) -> None:
@@ -449,7 +503,7 @@ class FlightFirmware:
             rec.isense_codes = tuple(codes[1:])
         self._job_done(t)
 
-    def _frame_done(self, t: int, arg) -> None:
+    def _frame_done(self, t: int, arg: tuple[int, int, int, int, int]) -> None:
         st, roll, pitch, yaw, t_pre = arg
         acq = self._acq
         if acq is None or self._acq_imu_done:
@@ -460,20 +514,25 @@ class FlightFirmware:
             if acq is not None:
                 if acq.imu_status != ST_NEW:       # still acquiring: the valid attitude replaces the error
                     acq.imu_status = ST_NEW
-                    acq.roll_q20, acq.pitch_q20, acq.yaw_q20 = roll, pitch, yaw
+                    acq.roll_q20 = roll
+                    acq.pitch_q20 = pitch
+                    acq.yaw_q20 = yaw
                     self.imu_frames += 1
                 return
-            self._open_acq(t_pre - self.b.uart[pins.IMU_UART].line_byte_cycles, t)
+            self._open_acq(t_pre - self.imu_uart.line_byte_cycles, t)
         self._imu_part_done(t, st, roll, pitch, yaw)
 
     def _imu_part_done(self, t: int, st: int, roll: int, pitch: int, yaw: int) -> None:
         rec = self._acq
-        rec.imu_status = st  # type: ignore
-        rec.roll_q20, rec.pitch_q20, rec.yaw_q20 = roll, pitch, yaw  # type: ignore
-        rec.t_frame_end = t  # type: ignore
+        assert rec is not None
+        rec.imu_status = st
+        rec.roll_q20 = roll
+        rec.pitch_q20 = pitch
+        rec.yaw_q20 = yaw
+        rec.t_frame_end = t
         if st == ST_NEW:
             self.imu_frames += 1
-        self.trace.add(t, "imu_frame_end", rec.k, 1 if st == ST_NEW else 0)  # type: ignore
+        self.trace.add(t, "imu_frame_end", rec.k, 1 if st == ST_NEW else 0)
         self._acq_imu_done = True
         if self._acq_pending == 0:
             self._acq_end(t)
@@ -485,21 +544,23 @@ class FlightFirmware:
 
     def _acq_end(self, t: int) -> None:
         rec = self._acq
+        assert rec is not None
         self._acq = None
-        rec.t_acq_end = t  # type: ignore
-        dur = t - rec.t_frame_start  # type: ignore
-        self.trace.add(t, "acq_end", rec.k, dur)  # type: ignore
+        rec.t_acq_end = t
+        dur = t - rec.t_frame_start
+        self.trace.add(t, "acq_end", rec.k, dur)
         if dur > self.budget[PHASE_ACQ]:
-            self._overrun(t, rec.k, PHASE_ACQ)  # type: ignore
+            self._overrun(t, rec.k, PHASE_ACQ)
         if self._ctrl_busy:
-            self._overrun(t, rec.k, PHASE_CYCLE)  # type: ignore
-            if self._queued is not None:
+            self._overrun(t, rec.k, PHASE_CYCLE)
+            q = self._queued
+            if q is not None:
                 self.missed_frames += 1
-                self.trace.add(t, "imu_missed", self._queued.k, 1)
-            rec.late = True  # type: ignore
+                self.trace.add(t, "imu_missed", q.k, 1)
+            rec.late = True
             self._queued = rec
         else:
-            self._ctrl_start(t, rec)  # type: ignore
+            self._ctrl_start(t, rec)
 
     def _overrun(self, t: int, k: int, phase: int) -> None:
         self.overruns[phase] += 1
@@ -510,12 +571,13 @@ class FlightFirmware:
         self._ctrl_busy = True
         self._ctrl_rec = rec
         self._ctrl_t0 = t
-        self.b.eic.window_start(t)
+        self.eic.window_start(t)
         rec.t_ctrl_start = t
         self.trace.add(t, "ctrl_start", rec.k, 0)
         replies = b""
-        if self.pc_link is not None:
-            replies, n = self.pc_link.apply_pending(self.ctrl)
+        link = self.pc_link
+        if link is not None:
+            replies, n = link.apply_pending(self.ctrl)
             if n:
                 self.params_applied += n
                 self.trace.add(t, "param_applied", rec.k, n)
@@ -523,57 +585,55 @@ class FlightFirmware:
         x = self._inputs(t, rec)
         ctrl = self.ctrl
         if isinstance(ctrl, Controller):
-            values = ctrl.step_list(x)          # the list form: no ControllerInputs per cycle
-            rec.codes = tuple(values[3:7])
+            values: list[int] = ctrl.step_list(x)          # the list form: no ControllerInputs per cycle
+            rec.codes = (values[3], values[4], values[5], values[6])
             rec.telemetry = values
         else:                                   # any object with step(ControllerInputs)
             out = ctrl.step(ControllerInputs(*x))
             rec.codes = out.codes
             rec.telemetry = out.values
-        self.b.sched.at(t + self.ctrl_cost, self._ctrl_check, rec)
+        self.sched.at(t + self.ctrl_cost, self._ctrl_check, rec)
 
     def _inputs(self, t: int, rec: CycleRecord) -> list[int]:
-        b = self.b
         refs = self.references
+        rc: tuple[int, ...]
         if refs is not None:
-            ref = tuple(refs(t / b.tb.mclk_hz))
+            ref = tuple(refs(t / self.mclk_hz))
             rc = self._rc_from_refs(ref)
             rec.references = ref
             rc_status = ST_NEW
         elif self.rc_pulses is not None:
-            pulses, rc_status = self.rc_pulses(t / b.tb.mclk_hz)
+            pulses, rc_status = self.rc_pulses(t / self.mclk_hz)
             rc = tuple(pulses)
         else:
             # a new RC set = every channel has captured a new pulse since the last complete set
             # (the receiver staggers its five pulses over up to 10 ms of each 20 ms frame, so a
             # set often straddles two cycles)
-            rc_list = []
-            counts = []
+            rc_list: list[int] = []
+            counts: list[int] = []
             fresh = True
-            for i, name in enumerate(pins.RC_TIMERS):
-                tim = b.tim[name]
+            tick_hz = self.cfg.rc_tick_hz
+            for i, tim in enumerate(self._rc_tims):
                 if tim.pin is None:
                     fresh = False
                     rc_list.append(0)
                     counts.append(0)
                     continue
                 ticks = tim.regs.read("ICBR")
-                rc_list.append(ticks * 1_000_000 // self.cfg.rc_tick_hz)
+                rc_list.append(ticks * 1_000_000 // tick_hz)
                 counts.append(tim.captures)
                 if tim.captures <= self._rc_counts[i]:
                     fresh = False
             if fresh:
                 self._rc_counts = counts
-            rc = tuple(rc_list)  # type: ignore
+            rc = tuple(rc_list)
             rc_status = ST_NEW if fresh else ST_NONE
         rec.rc_us = rc
         rec.rc_status = rc_status
         oc = 0
-        pd = {}
-        for i, (port, pin) in enumerate(pins.OC_PINS):   # the TD310 alarms: GPIO3.0..3, active high
-            if port not in pd:
-                pd[port] = b.gpio[port].read_pd(t)
-            if pd[port] >> pin & 1:
+        pd = [port.read_pd(t) for port in self._oc_ports]   # the TD310 alarms: GPIO3.0..3, active high
+        for i, (j, pin) in enumerate(self._oc_where):
+            if pd[j] >> pin & 1:
                 oc |= 1 << i
         rec.oc_alarm = oc
         # thesis ch. 4 / controller: the channel order of ControllerInputs is roll, pitch,
@@ -582,7 +642,7 @@ class FlightFirmware:
         return [rec.imu_status, rec.roll_q20, rec.pitch_q20, rec.yaw_q20, rec.sonar_status, rec.sonar_cm,
                 rec.ir_status, rec.ir_code, rc_status, rc[1], rc[2], rc[0], rc[3], rc[4], oc, 0]
 
-    def _rc_from_refs(self, ref) -> tuple[int, int, int, int, int]:
+    def _rc_from_refs(self, ref: tuple[Any, ...]) -> tuple[int, int, int, int, int]:
         """References (roll deg, pitch deg, yaw rate dps, height m) as the pulse widths (us) the
         controller's RC decode maps back onto them (firmware/controller.py: ref = (pulse - 1500)
         x max / 500 for the sticks, (pulse - 1000) x zmax / 1000 for the height), so they enter
@@ -592,20 +652,16 @@ class FlightFirmware:
         max_att_deg = p[23] / (1 << 20)
         max_rate_dps = p[24] / (1 << 16)
         max_z_m = p[25] / (1 << 16)
-
-        def stick(v: float, vmax: float) -> int:
-            return min(2000, max(1000, 1500 + round(500 * v / vmax))) if vmax > 0 else 1500
-
         if self.ctrl.mode == 0:
             return (1000, 1500, 1500, 1500, 2000)   # arming: throttle low, switch on
         thr = min(2000, max(1000, 1000 + round(1000 * z / max_z_m))) if max_z_m > 0 else 1000
-        return (thr, stick(roll, max_att_deg), stick(pitch, max_att_deg), stick(yawrate, max_rate_dps), 2000)
+        return (thr, _stick(roll, max_att_deg), _stick(pitch, max_att_deg), _stick(yawrate, max_rate_dps), 2000)
 
     def _ctrl_check(self, t: int, rec: CycleRecord) -> None:
         t0 = self._ctrl_t0
-        end = t0 + self.ctrl_cost + self.b.eic.busy_between(t0, t)
+        end = t0 + self.ctrl_cost + self.eic.busy_between(t0, t)
         if end > t:
-            self.b.sched.at(end, self._ctrl_check, rec)    # the ISRs took CPU time meanwhile
+            self.sched.at(end, self._ctrl_check, rec)    # the ISRs took CPU time meanwhile
             return
         rec.t_ctrl_end = t
         dur = t - t0
@@ -620,18 +676,20 @@ class FlightFirmware:
         t_apply = pwm_write_group(self._motor_tims, codes, t)
         rec.t_pwm_applied = t_apply
         self.trace.add(t_apply, "pwm_applied", rec.k, packed)
-        if self.on_pwm is not None:
-            self.on_pwm(t_apply, codes)
+        on_pwm = self.on_pwm
+        if on_pwm is not None:
+            on_pwm(t_apply, codes)
         # PC communication
         t_pc = t + self.pc_prep
         data = b""
-        if self.pc_link is not None:
-            data = self.pc_link.telemetry(rec, self) + self._pc_replies
+        link = self.pc_link
+        if link is not None:
+            data = link.telemetry_of(rec, self) + self._pc_replies
         rec.t_pc_start = t_pc
         rec.pc_bytes = len(data)
         self.trace.add(t_pc, "pc_start", rec.k, len(data))
-        t_end = self.b.uart[pins.PC_UART].write(t_pc, data)
-        self.b.sched.at(max(t_end, t_pc), self._pc_end, rec)
+        t_end = self.pc_uart.write(t_pc, data)
+        self.sched.at(t_end if t_end > t_pc else t_pc, self._pc_end, rec)
         # the thread is free: a waiting cycle runs now
         self._ctrl_busy = False
         self.cycles_run += 1
@@ -646,13 +704,15 @@ class FlightFirmware:
         self._last_pc_cycles = t - rec.t_pc_start
         if t - rec.t_ctrl_end > self.budget[PHASE_PC]:
             self._overrun(t, rec.k, PHASE_PC)
-        if self.on_cycle is not None:
-            self.on_cycle(rec)
+        on_cycle = self.on_cycle
+        if on_cycle is not None:
+            on_cycle(rec)
 
     # ------------------------------------------------------------------ PC RX ISR
     def _pc_rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
-        if self.pc_link is not None:
-            self.pc_link.submit(bytes([b]))
+        link = self.pc_link
+        if link is not None:
+            link.submit(bytes([b]))
         return False
 
     def counters(self) -> dict[str, int]:
