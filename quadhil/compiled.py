@@ -29,6 +29,7 @@ MODULES: tuple[str, ...] = (
     "firmware/mcu/gpio.py",
     "firmware/tasks.py",
     "firmware/pclink.py",
+    "firmware/board.py",
     "peripherals/xsens_mtig.py",
     "peripherals/srf08.py",
     "peripherals/sharp_ir.py",
