@@ -34,6 +34,7 @@ MODULES: tuple[str, ...] = (
     "peripherals/srf08.py",
     "peripherals/sharp_ir.py",
     "peripherals/power_board.py",
+    "quadhil/scenario.py",
     "quadhil/emulation.py",
 )
 

@@ -30,62 +30,75 @@ from __future__ import annotations
 import math
 import operator
 from collections import deque
-from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from firmware.board import Board
 from firmware.control.height import ir_code_to_mm
-from firmware.controller import ST_NEW, Controller
+from firmware.controller import OUT_INDEX, ST_NEW, Controller
 from firmware.tasks import CycleRecord, TaskConfig
 from peripherals.bus import VehicleTruth
+from peripherals.power_board import PowerBoard
 from quadhil.errors import InputError
 
 DEG = 180.0 / math.pi
 DEFAULT_PLANT_DT_S = 0.010
 DEFAULT_IMU_PHASE_S = 0.001       # first MTData frame starts 1 ms after power-on
 
+# (am, (d_k / J_TP) x 4, bm, deadzone_v) of eq. 3.47, for the rotor-speed interpolation
+Motor = tuple[float, Sequence[float], float, float]
+Stepper = Callable[..., list[float]]        # plant.model.make_stepper's step, or its C copy
+Interpolator = Callable[..., list[float]]   # _interp_py's signature, or its C copy
+Push3 = Callable[[float], tuple[float, float, float]]   # wind force / disturbance torque at t_s
+_ZERO3 = (0.0, 0.0, 0.0)
+
 
 class LazyPlant:
     """The plant as a bus.TruthSource: advanced on demand, voltages piecewise constant."""
 
-    __slots__ = ("step", "s", "t_c", "dt", "hz", "v", "vdd", "changes", "ahead", "history",
-                 "wind", "disturbance", "steps", "_sched", "motor", "_last", "_recent", "interp")
-
-    def __init__(self, stepper, state, dt_cycles: int, mclk_hz: int, vdd: float, sched,
-                 wind=None, disturbance=None, motor=None, interp=None) -> None:
-        self.step = stepper
-        self.interp = interp if interp is not None else _interp_py   # or firmware.fastplant's C
-        self.s = [float(x) for x in state]
+    def __init__(self, stepper: Stepper, state: Sequence[float] | np.ndarray, dt_cycles: int, mclk_hz: int, vdd: float,
+                 sched: Any, wind: Push3 | None = None, disturbance: Push3 | None = None,
+                 motor: Motor | None = None, interp: Interpolator | None = None) -> None:
+        self.step: Stepper = stepper
+        self.interp: Interpolator = interp if interp is not None else _interp_py   # or firmware.fastplant's C
+        self.s: list[float] = [float(x) for x in state]
         self.t_c = 0
         self.dt = dt_cycles
         self.hz = mclk_hz
-        self.v = (0.0, 0.0, 0.0, 0.0)
+        self.v: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         self.vdd = vdd
-        self.changes: deque[tuple[int, tuple]] = deque()     # (t_apply, volts) not yet reached
-        self.ahead: tuple[int, list] | None = None           # (t_next, state): the step ahead
-        self.history: deque[tuple[int, list, tuple]] = deque(maxlen=64)   # (t, state, volts of the step ending there)
+        self.changes: deque[tuple[int, tuple[float, ...]]] = deque()     # (t_apply, volts) not yet reached
+        # the step ahead: the state at grid point ahead_t (-1: none computed)
+        self.ahead_t = -1
+        self.ahead_s: list[float] = self.s
+        # (t, state, volts of the step ending there)
+        self.history: deque[tuple[int, list[float], tuple[float, ...]]] = deque(maxlen=64)
         self.history.append((0, self.s, self.v))
         self.wind = wind
         self.disturbance = disturbance
         self.steps = 0
         self._sched = sched
-        self.motor = motor        # (am, (d_k / J_TP) x 4, bm, deadzone_v) of eq. 3.47, for interpolation
-        self._last: VehicleTruth | None = None   # several devices sample the same instant (4 boards at a PWM update)
-        self._recent: dict[int, VehicleTruth] = {}   # instants asked lately (the flight rows reuse the IMU's)
+        self.motor = motor        # for interpolation
+        # several devices sample the same instant (4 boards at a PWM update); the flight rows reuse the IMU's
+        self._last: VehicleTruth | None = None
+        self._last_t = -1
+        self._recent: dict[int, VehicleTruth] = {}
 
-    def set_volts(self, t: int, volts: tuple) -> None:
+    def set_volts(self, t: int, volts: tuple[float, ...]) -> None:
         """From t on (t >= now) the motors see `volts`."""
-        if self.ahead is not None and self.ahead[0] > t:
-            self.ahead = None                 # the step ahead would cross the change: redo it
+        if self.ahead_t > t:
+            self.ahead_t = -1                 # the step ahead would cross the change: redo it
         self.changes.append((t, volts))
 
-    def _step_to(self, t_next: int) -> list:
-        h = (t_next - self.t_c) / self.hz
-        t_s = self.t_c / self.hz
-        f = self.wind(t_s) if self.wind is not None else (0.0, 0.0, 0.0)
-        m = self.disturbance(t_s) if self.disturbance is not None else (0.0, 0.0, 0.0)
+    def _step_to(self, t_next: int) -> list[float]:
+        t_c = self.t_c
+        h = (t_next - t_c) / self.hz
+        t_s = t_c / self.hz
+        wind = self.wind
+        dist = self.disturbance
+        f = wind(t_s) if wind is not None else _ZERO3
+        m = dist(t_s) if dist is not None else _ZERO3
         v = self.v
         self.steps += 1
         return self.step(self.s, h, v[0], v[1], v[2], v[3], self.vdd, f[0], f[1], f[2], m[0], m[1], m[2])
@@ -93,40 +106,45 @@ class LazyPlant:
     def _target(self) -> int:
         """The next grid point: dt ahead, or the next voltage change if sooner."""
         t_next = self.t_c + self.dt
-        if self.changes and self.changes[0][0] < t_next:
-            t_next = self.changes[0][0]
+        changes = self.changes
+        if changes:
+            tc = changes[0][0]
+            if tc < t_next:
+                return tc
         return t_next
 
     def _commit(self) -> None:
         t_next = self._target()
-        ahead = self.ahead
-        s = ahead[1] if ahead is not None and ahead[0] == t_next else self._step_to(t_next)
-        self.ahead = None
+        s = self.ahead_s if self.ahead_t == t_next else self._step_to(t_next)
+        self.ahead_t = -1
         self.s = s
         self.t_c = t_next
         self.history.append((t_next, s, self.v))
-        while self.changes and self.changes[0][0] <= t_next:
-            self.v = self.changes.popleft()[1]
+        changes = self.changes
+        while changes and changes[0][0] <= t_next:
+            self.v = changes.popleft()[1]
 
-    def state_at(self, t: int) -> list:
+    def state_at(self, t: int) -> list[float]:
         if t < self.t_c:
             return self._past(t)
+        changes = self.changes
         while True:
-            while self.changes and self.changes[0][0] <= self.t_c:
-                self.v = self.changes.popleft()[1]
+            while changes and changes[0][0] <= self.t_c:
+                self.v = changes.popleft()[1]
             t_next = self._target()
             if t < t_next:
                 break
             self._commit()
-        if t == self.t_c:
+        t_c = self.t_c
+        if t == t_c:
             return self.s
-        ahead = self.ahead
-        if ahead is None or ahead[0] != t_next:
-            ahead = self.ahead = (t_next, self._step_to(t_next))
-        return self.interp(self.s, ahead[1], (t - self.t_c) / (t_next - self.t_c), (t_next - self.t_c) / self.hz,
+        if self.ahead_t != t_next:
+            self.ahead_s = self._step_to(t_next)
+            self.ahead_t = t_next
+        return self.interp(self.s, self.ahead_s, (t - t_c) / (t_next - t_c), (t_next - t_c) / self.hz,
                            self.v, self.motor)
 
-    def _past(self, t: int) -> list:
+    def _past(self, t: int) -> list[float]:
         hist = self.history
         prev = hist[0]
         if t <= prev[0]:
@@ -143,22 +161,24 @@ class LazyPlant:
 
     def at(self, t: int) -> VehicleTruth:
         last = self._last
-        if last is not None and last.t == t:
+        if last is not None and self._last_t == t:
             return last      # the state at an instant does not change once asked (changes apply at >= now)
-        v = self._recent.get(t)
+        rec = self._recent
+        v = rec.get(t)
         if v is not None:
             return v
         s = self.state_at(t)
-        v = self._last = VehicleTruth(t, s[0], s[1], s[2], s[6], s[7], s[8], s[9], s[10], s[11],
-                                      (s[12], s[13], s[14], s[15]))
-        rec = self._recent
+        v = VehicleTruth(t, s[0], s[1], s[2], s[6], s[7], s[8], s[9], s[10], s[11],
+                         (s[12], s[13], s[14], s[15]))
+        self._last = v
+        self._last_t = t
         if len(rec) > 64:
             rec.clear()
         rec[t] = v
         return v
 
 
-def _euler_rates(s: list) -> tuple[float, float, float]:
+def _euler_rates(s: Sequence[float]) -> tuple[float, float, float]:
     """phi', theta', psi' from the body rates (thesis eq. A.16, T_Theta)."""
     ph, th = s[6], s[7]
     p, q, r = s[9], s[10], s[11]
@@ -170,10 +190,10 @@ def _euler_rates(s: list) -> tuple[float, float, float]:
     return (p + sp * tt * q + cp * tt * r, cp * q - sp * r, (sp * q + cp * r) / ct)
 
 
-_RATES: dict[int, tuple[list, tuple]] = {}
+_RATES: dict[int, tuple[Sequence[float], tuple[float, float, float]]] = {}
 
 
-def _rates(s: list) -> tuple:
+def _rates(s: Sequence[float]) -> tuple[float, float, float]:
     """Euler rates of a grid state, memoised (each grid state is interpolated from ~3 times)."""
     hit = _RATES.get(id(s))
     if hit is not None and hit[0] is s:
@@ -185,7 +205,8 @@ def _rates(s: list) -> tuple:
     return r
 
 
-def _interp_py(s0: list, s1: list, a: float, h: float, v=None, motor=None) -> list:
+def _interp_py(s0: Sequence[float], s1: Sequence[float], a: float, h: float, v: Sequence[float] | None = None,
+               motor: Motor | None = None) -> list[float]:
     """The state at fraction a of a step of h seconds between grid states s0 and s1.
 
     Cubic Hermite with the derivatives at both ends for position (velocity), attitude (Euler
@@ -219,7 +240,6 @@ def _interp_py(s0: list, s1: list, a: float, h: float, v=None, motor=None) -> li
 _interp = _interp_py
 
 
-@dataclass(slots=True)
 class FlightRow:
     """One 10 ms cycle, in the flight-CSV convention (docs/flight-csv.md): every value stamped
     with the instant it describes. t_s is the IMU sampling instant of the cycle's frame (the
@@ -228,54 +248,90 @@ class FlightRow:
     codes are those in force over the larger part of [t_s, t_s + 10 ms) (the ones in force at
     its midpoint: the previous cycle's output, applied about 2 ms after t_s); the heights are
     samples taken in this row's interval (NaN when none: the SONAR's reading is placed at its
-    ping instant, the IR at its ADC sampling instant); the truth is the plant at t_s."""
+    ping instant, the IR at its ADC sampling instant); the truth is the plant at t_s.
 
-    t_s: float
-    k: int
-    roll_deg: float
-    pitch_deg: float
-    yaw_deg: float
-    imu_new: int
-    height_sonar_m: float
-    height_ir_m: float
-    code_1: int
-    code_2: int
-    code_3: int
-    code_4: int
-    vdd_v: float
-    ref_roll_deg: float
-    ref_pitch_deg: float
-    ref_yaw_rate_dps: float
-    ref_height_m: float
-    x_m: float
-    y_m: float
-    z_m: float
-    roll_true_deg: float
-    pitch_true_deg: float
-    yaw_true_deg: float
-    omega_1_rad_s: float
-    omega_2_rad_s: float
-    omega_3_rad_s: float
-    omega_4_rad_s: float
-    # firmware view of the cycle
-    mode: int
-    flags: int
-    z_est_m: float
-    out_code_1: int               # what this cycle's control law produced ...
-    out_code_2: int
-    out_code_3: int
-    out_code_4: int
-    t_pwm_applied_s: float        # ... and when it reached the motors
-    latency_pwm_ms: float         # frame start -> new codes in force
-    latency_pc_ms: float          # frame start -> last telemetry byte on the line
-    rc_valid: int
-    imu_status: int
-    sonar_status: int
-    ir_status: int
-    telemetry: list = field(default_factory=list, repr=False)   # ControllerOutput.values (OUTPUT_FIELDS order)
+    The firmware view of the cycle: mode, flags, z_est_m; out_code_1..4, what this cycle's
+    control law produced, and t_pwm_applied_s, when it reached the motors; latency_pwm_ms,
+    frame start -> new codes in force; latency_pc_ms, frame start -> last telemetry byte on the
+    line; telemetry: ControllerOutput.values (OUTPUT_FIELDS order).
+
+    A plain class with a positional constructor, not a dataclass: compiled, a dataclass's
+    generated __init__ stays interpreted (one per cycle, 43 fields)."""
+
+    def __init__(self, t_s: float, k: int, roll_deg: float, pitch_deg: float, yaw_deg: float, imu_new: int,
+                 height_sonar_m: float, height_ir_m: float, code_1: int, code_2: int, code_3: int, code_4: int,
+                 vdd_v: float, ref_roll_deg: float, ref_pitch_deg: float, ref_yaw_rate_dps: float,
+                 ref_height_m: float, x_m: float, y_m: float, z_m: float, roll_true_deg: float,
+                 pitch_true_deg: float, yaw_true_deg: float, omega_1_rad_s: float, omega_2_rad_s: float,
+                 omega_3_rad_s: float, omega_4_rad_s: float, mode: int, flags: int, z_est_m: float,
+                 out_code_1: int, out_code_2: int, out_code_3: int, out_code_4: int, t_pwm_applied_s: float,
+                 latency_pwm_ms: float, latency_pc_ms: float, rc_valid: int, imu_status: int, sonar_status: int,
+                 ir_status: int, telemetry: list | None = None) -> None:
+        self.t_s = t_s
+        self.k = k
+        self.roll_deg = roll_deg
+        self.pitch_deg = pitch_deg
+        self.yaw_deg = yaw_deg
+        self.imu_new = imu_new
+        self.height_sonar_m = height_sonar_m
+        self.height_ir_m = height_ir_m
+        self.code_1 = code_1
+        self.code_2 = code_2
+        self.code_3 = code_3
+        self.code_4 = code_4
+        self.vdd_v = vdd_v
+        self.ref_roll_deg = ref_roll_deg
+        self.ref_pitch_deg = ref_pitch_deg
+        self.ref_yaw_rate_dps = ref_yaw_rate_dps
+        self.ref_height_m = ref_height_m
+        self.x_m = x_m
+        self.y_m = y_m
+        self.z_m = z_m
+        self.roll_true_deg = roll_true_deg
+        self.pitch_true_deg = pitch_true_deg
+        self.yaw_true_deg = yaw_true_deg
+        self.omega_1_rad_s = omega_1_rad_s
+        self.omega_2_rad_s = omega_2_rad_s
+        self.omega_3_rad_s = omega_3_rad_s
+        self.omega_4_rad_s = omega_4_rad_s
+        self.mode = mode
+        self.flags = flags
+        self.z_est_m = z_est_m
+        self.out_code_1 = out_code_1
+        self.out_code_2 = out_code_2
+        self.out_code_3 = out_code_3
+        self.out_code_4 = out_code_4
+        self.t_pwm_applied_s = t_pwm_applied_s
+        self.latency_pwm_ms = latency_pwm_ms
+        self.latency_pc_ms = latency_pc_ms
+        self.rc_valid = rc_valid
+        self.imu_status = imu_status
+        self.sonar_status = sonar_status
+        self.ir_status = ir_status
+        self.telemetry: list = telemetry if telemetry is not None else []
+
+    def __repr__(self) -> str:
+        return "FlightRow(" + ", ".join(f"{name}={getattr(self, name)!r}" for name in ROW_FIELDS) + ")"
 
 
-ROW_FIELDS = tuple(f.name for f in fields(FlightRow) if f.name != "telemetry")
+# the columns of a row, in the constructor's order (the flight CSV's and columns()'s order)
+ROW_FIELDS: tuple[str, ...] = (
+    "t_s", "k", "roll_deg", "pitch_deg", "yaw_deg", "imu_new", "height_sonar_m", "height_ir_m",
+    "code_1", "code_2", "code_3", "code_4", "vdd_v", "ref_roll_deg", "ref_pitch_deg", "ref_yaw_rate_dps",
+    "ref_height_m", "x_m", "y_m", "z_m", "roll_true_deg", "pitch_true_deg", "yaw_true_deg",
+    "omega_1_rad_s", "omega_2_rad_s", "omega_3_rad_s", "omega_4_rad_s", "mode", "flags", "z_est_m",
+    "out_code_1", "out_code_2", "out_code_3", "out_code_4", "t_pwm_applied_s", "latency_pwm_ms",
+    "latency_pc_ms", "rc_valid", "imu_status", "sonar_status", "ir_status",
+)
+
+# telemetry positions (firmware.controller.OUTPUT_FIELDS) the rows read
+_T_REF_ROLL = OUT_INDEX["ref_roll_q20"]
+_T_REF_PITCH = OUT_INDEX["ref_pitch_q20"]
+_T_REF_RATE = OUT_INDEX["ref_yawrate_q16"]
+_T_REF_Z = OUT_INDEX["ref_z_q16"]
+_T_MODE = OUT_INDEX["mode"]
+_T_FLAGS = OUT_INDEX["flags"]
+_T_Z = OUT_INDEX["z_q16"]
 
 
 class Emulation:
@@ -319,9 +375,9 @@ class Emulation:
             from firmware import fastplant
 
             stepper, interp = fastplant.make_stepper(P, fx), fastplant.make_interpolator()
+        motor: Motor = (float(co.am), tuple(float(x) for x in co.djk), float(co.bm), float(co.dz))
         self.plant = LazyPlant(stepper or make_stepper(P, fx), state, dt_cycles, mclk_hz, float(P.VDD), b.sched,
-                               _callable(wind, "force_n"), _callable(disturbance, "torque_nm"),
-                               (co.am, co.djk, co.bm, co.dz), interp)
+                               _callable(wind, "force_n"), _callable(disturbance, "torque_nm"), motor, interp)
         seeds = np.random.SeedSequence(seed).spawn(8)
         rng = [np.random.default_rng(s) for s in seeds]
         # --- devices ---
@@ -329,12 +385,12 @@ class Emulation:
         from peripherals.srf08 import SRF08
         from peripherals.xsens_mtig import MTiG
 
-        self.imu = imu_device if imu_device is not None else MTiG(self.plant, rng[0], timebase=tb,
-                                                                   phase_s=imu_phase_s, effects=fx)
+        self.imu: Any = imu_device if imu_device is not None else MTiG(self.plant, rng[0], timebase=tb,
+                                                                        phase_s=imu_phase_s, effects=fx)
         b.attach_imu(self.imu)
-        self.sonar = SRF08(self.plant, rng[1], timebase=tb)
+        self.sonar: Any = SRF08(self.plant, rng[1], timebase=tb)
         b.attach_sonar(self.sonar)
-        self.ir = SharpGP2D12(self.plant, rng[2], timebase=tb)
+        self.ir: Any = SharpGP2D12(self.plant, rng[2], timebase=tb)
         b.attach_ir(self.ir)
         if pc_device is not None:
             b.attach_pc(pc_device)
@@ -345,48 +401,53 @@ class Emulation:
                 b.attach_rc(i + 1, self.rc.channel(i + 1) if hasattr(self.rc, "channel") else self.rc[i])
         if references is not None:
             b.firmware.references = _callable(references, "at")
-        self.power_boards = _attach_power_boards(b, P, self.plant, rng[4:8], tb)
-        b.firmware.on_pwm = self._on_pwm  # type: ignore
-        b.firmware.on_cycle = self._on_cycle  # type: ignore
-        self._pwm_hist: deque[tuple[int, tuple]] = deque([(0, (0, 0, 0, 0))], maxlen=16)
-        self._records: list[CycleRecord] = []
+        self.power_boards: list[PowerBoard] = _attach_power_boards(b, P, self.plant, rng[4:8], tb)
+        b.firmware.on_pwm = self._on_pwm
+        b.firmware.on_cycle = self._on_cycle
+        self._pwm_hist: deque[tuple[int, tuple[int, ...]]] = deque([(0, (0, 0, 0, 0))], maxlen=16)
         self._rows: list[FlightRow] = []
-        self._pending: deque[CycleRecord] = deque()
-        self._last_angles = (0.0, 0.0, 0.0)
+        # the MTi-G's angles of the last frame that arrived (held in the rows of cycles without one)
+        self._roll = 0.0
+        self._pitch = 0.0
+        self._yaw = 0.0
         self._sonar_samples: deque[tuple[int, float]] = deque()
         self.vdd_v = float(P.VDD)
-        self.sample_offset = b.uart["UART0"].line_byte_cycles
+        self.sample_offset: int = b.uart["UART0"].line_byte_cycles
+        self._hz: int = tb.mclk_hz
+        # the row's codes are those in force at its midpoint, t_row + half a period
+        self._half: int = b.firmware.period // 2
 
     # ------------------------------------------------------------------ hooks
-    def _on_pwm(self, t_apply: int, codes: tuple) -> None:
+    def _on_pwm(self, t_apply: int, codes: tuple[int, ...]) -> None:
         """New compare values take effect at t_apply: the plant sees v = VDD code / 255 (eq. 6.56),
         0 V on a motor whose TD310 has tripped (the latch is looked at here, at each PWM update:
         a trip between updates reaches the plant at the next one, <= 10 ms later)."""
         vdd = self.vdd_v
         pbs = self.power_boards
-        volts = tuple(0.0 if (pbs is not None and pbs[i].tripped) else vdd * codes[i] / 255.0 for i in range(4))
+        volts = (0.0 if pbs[0].tripped else vdd * codes[0] / 255.0,
+                 0.0 if pbs[1].tripped else vdd * codes[1] / 255.0,
+                 0.0 if pbs[2].tripped else vdd * codes[2] / 255.0,
+                 0.0 if pbs[3].tripped else vdd * codes[3] / 255.0)
         self.plant.set_volts(t_apply, volts)
         self._pwm_hist.append((t_apply, codes))
 
     def _on_cycle(self, rec: CycleRecord) -> None:
-        self._pending.append(rec)
         if rec.sonar_status == ST_NEW and rec.t_sonar_ping >= 0:
             self._sonar_samples.append((rec.t_sonar_ping, rec.sonar_cm / 100.0))
         # the row's codes are those in force at its midpoint, t_row + 5 ms: the previous
         # cycle's, applied ~2 ms after t_row, long known when this cycle's telemetry ends
-        half = self.board.firmware.period // 2
-        while self._pending:
-            r = self._pending.popleft()
-            self._rows.append(self._row(r, self._row_time(r), half))
+        rows = self._rows
+        rows.append(self._row(rec, self._row_time(rec), self._half))
         if self._sonar_samples:
-            self._place_sonar(self._rows)
+            self._place_sonar(rows)
 
     def _row_time(self, r: CycleRecord) -> int:
         return r.t_frame_start + self.sample_offset if r.imu_status == ST_NEW else r.t_frame_start
 
-    def _codes_at(self, t: int) -> tuple:
-        codes = self._pwm_hist[0][1]
-        for ta, c in self._pwm_hist:
+    def _codes_at(self, t: int) -> tuple[int, ...]:
+        hist = self._pwm_hist
+        codes = hist[0][1]
+        for ta, c in hist:
             if ta <= t:
                 codes = c
             else:
@@ -394,55 +455,58 @@ class Emulation:
         return codes
 
     def _row(self, r: CycleRecord, t_row: int, half: int) -> FlightRow:
-        hz = self.tb.mclk_hz
-        tel = r.telemetry
-        from firmware.controller import OUT_INDEX as O
-
-        if r.imu_status == ST_NEW:
-            self._last_angles = (r.roll_q20 / 1048576.0, r.pitch_q20 / 1048576.0, r.yaw_q20 / 1048576.0)
-        roll, pitch, yaw = self._last_angles
+        hz = self._hz
+        tel: list = r.telemetry
+        imu_new = r.imu_status == ST_NEW
+        if imu_new:
+            self._roll = r.roll_q20 / 1048576.0
+            self._pitch = r.pitch_q20 / 1048576.0
+            self._yaw = r.yaw_q20 / 1048576.0
         tr = self.plant.at(t_row)        # the instant the MTi-G sampled: usually already asked
         codes = self._codes_at(t_row + half)
         ir_m = math.nan
         if r.ir_status == ST_NEW:
             mm = ir_code_to_mm(r.ir_code)
             ir_m = mm / 1000.0 if mm > 0 else math.nan
-        ref_roll = tel[O["ref_roll_q20"]] / 1048576.0 if tel else 0.0
-        ref_pitch = tel[O["ref_pitch_q20"]] / 1048576.0 if tel else 0.0
-        ref_rate = tel[O["ref_yawrate_q16"]] / 65536.0 if tel else 0.0
-        ref_z = tel[O["ref_z_q16"]] / 65536.0 if tel else 0.0
+        if tel:
+            ref_roll = tel[_T_REF_ROLL] / 1048576.0
+            ref_pitch = tel[_T_REF_PITCH] / 1048576.0
+            ref_rate = tel[_T_REF_RATE] / 65536.0
+            ref_z = tel[_T_REF_Z] / 65536.0
+            mode = tel[_T_MODE]
+            flags = tel[_T_FLAGS]
+            z_est = tel[_T_Z] / 65536.0
+        else:
+            ref_roll = ref_pitch = ref_rate = ref_z = z_est = 0.0
+            mode = flags = 0
+        omega = tr.omega_rad_s
+        out = r.codes
+        t_fs = r.t_frame_start
+        t_pwm = r.t_pwm_applied
         return FlightRow(
-            t_s=t_row / hz, k=r.k, roll_deg=roll, pitch_deg=pitch, yaw_deg=yaw,
-            imu_new=1 if r.imu_status == ST_NEW else 0,
-            height_sonar_m=math.nan, height_ir_m=ir_m,
-            code_1=codes[0], code_2=codes[1], code_3=codes[2], code_4=codes[3], vdd_v=self.vdd_v,
-            ref_roll_deg=ref_roll, ref_pitch_deg=ref_pitch, ref_yaw_rate_dps=ref_rate, ref_height_m=ref_z,
-            x_m=tr.x_m, y_m=tr.y_m, z_m=tr.z_m, roll_true_deg=tr.roll_rad * DEG,
-            pitch_true_deg=tr.pitch_rad * DEG, yaw_true_deg=tr.yaw_rad * DEG,
-            omega_1_rad_s=tr.omega_rad_s[0], omega_2_rad_s=tr.omega_rad_s[1],
-            omega_3_rad_s=tr.omega_rad_s[2], omega_4_rad_s=tr.omega_rad_s[3],
-            mode=tel[O["mode"]] if tel else 0, flags=tel[O["flags"]] if tel else 0,
-            z_est_m=tel[O["z_q16"]] / 65536.0 if tel else 0.0,
-            out_code_1=r.codes[0], out_code_2=r.codes[1], out_code_3=r.codes[2], out_code_4=r.codes[3],
-            t_pwm_applied_s=r.t_pwm_applied / hz,
-            latency_pwm_ms=(r.t_pwm_applied - r.t_frame_start) * 1000.0 / hz,
-            latency_pc_ms=(r.t_pc_end - r.t_frame_start) * 1000.0 / hz,
-            rc_valid=1 if r.rc_status == ST_NEW else 0, imu_status=r.imu_status,
-            sonar_status=r.sonar_status, ir_status=r.ir_status, telemetry=tel)
+            t_row / hz, r.k, self._roll, self._pitch, self._yaw, 1 if imu_new else 0,
+            math.nan, ir_m, codes[0], codes[1], codes[2], codes[3], self.vdd_v,
+            ref_roll, ref_pitch, ref_rate, ref_z,
+            tr.x_m, tr.y_m, tr.z_m, tr.roll_rad * DEG, tr.pitch_rad * DEG, tr.yaw_rad * DEG,
+            omega[0], omega[1], omega[2], omega[3],
+            mode, flags, z_est, out[0], out[1], out[2], out[3],
+            t_pwm / hz, (t_pwm - t_fs) * 1000.0 / hz, (r.t_pc_end - t_fs) * 1000.0 / hz,
+            1 if r.rc_status == ST_NEW else 0, r.imu_status, r.sonar_status, r.ir_status, tel)
 
     def _place_sonar(self, rows: list[FlightRow]) -> None:
         """Put each SONAR reading in the row whose interval holds its ping instant (the reading
         arrives ~70 ms after the ping: search back from the newest row)."""
         if not rows:
             return
-        hz = self.tb.mclk_hz
+        hz = self._hz
         horizon = rows[-1].t_s + 0.0101
-        while self._sonar_samples:
-            t_ping, d = self._sonar_samples[0]
+        samples = self._sonar_samples
+        while samples:
+            t_ping, d = samples[0]
             ts = t_ping / hz
             if ts > horizon:
                 break
-            self._sonar_samples.popleft()
+            samples.popleft()
             i = len(rows) - 1
             while i > 0 and rows[i].t_s > ts:
                 i -= 1
@@ -525,7 +589,7 @@ class Emulation:
 
 
 # ---------------------------------------------------------------------- helpers
-def _callable(obj, method: str):
+def _callable(obj: Any, method: str) -> Any:
     if obj is None:
         return None
     if hasattr(obj, method):
@@ -541,11 +605,9 @@ def _make_rc(sticks, rng, tb, loss):
     return RcReceiver(sticks, rng, timebase=tb, loss=list(loss))
 
 
-def _attach_power_boards(board, P, plant, rngs, tb):
+def _attach_power_boards(board: Board, P: Any, plant: LazyPlant, rngs: Any, tb: Any) -> list[PowerBoard]:
     """The four motor power boards: PWM sinks on TIM6..9, current sense on ADC 1..4, the TD310
     alarms on the OC pins. (They take no randomness; rngs are reserved for them.)"""
-    from peripherals.power_board import PowerBoard
-
     boards = []
     for i in range(1, 5):
         pb = PowerBoard(plant, i, P, timebase=tb)

@@ -88,37 +88,18 @@ FIRST_COLUMNS = (
 )
 
 
-class YawTaskTap:
-    """Keeps the firmware's yaw task (telemetry ref_yaw_q20) of every cycle, by cycle number.
-
-    Chained in front of the firmware's on_cycle hook, which Emulation uses for its rows."""
-
-    def __init__(self, firmware: Any):
-        from firmware.controller import OUT_INDEX
-
-        self._i = OUT_INDEX["ref_yaw_q20"]
-        self.by_cycle: dict[int, float] = {}
-        self._next = firmware.on_cycle
-        firmware.on_cycle = self
-
-    def __call__(self, rec: Any) -> None:
-        tel = rec.telemetry
-        if tel:
-            self.by_cycle[rec.k] = tel[self._i] / 1048576.0  # deg Q20 -> deg
-        if self._next is not None:
-            self._next(rec)
-
-
-def flight_columns(emu: Any, rows: Sequence[Any], scenario: Scenario, yaw_task: YawTaskTap | None = None,
+def flight_columns(emu: Any, rows: Sequence[Any], scenario: Scenario,
                    duration_s: float | None = None) -> dict[str, np.ndarray]:
     """Emulation rows (quadhil.emulation.FlightRow) as flight-CSV columns (docs/run-output.md),
-    cut to the rows whose instant lies inside the flown duration."""
+    cut to the rows whose instant lies inside the flown duration. ref_yaw_deg is the firmware's
+    yaw task (telemetry ref_yaw_q20) of each row's cycle, NaN for a cycle without telemetry."""
+    from firmware.controller import OUT_INDEX
+
     cols = emu.columns(list(rows))
     if "z_est_m" in cols:
         cols["height_est_m"] = cols.pop("z_est_m")
-    k = cols["k"].astype(np.int64)
-    if yaw_task is not None:
-        cols["ref_yaw_deg"] = np.array([yaw_task.by_cycle.get(int(c), np.nan) for c in k])
+    i = OUT_INDEX["ref_yaw_q20"]
+    cols["ref_yaw_deg"] = np.array([r.telemetry[i] / 1048576.0 if r.telemetry else np.nan for r in rows])  # deg Q20 -> deg
     cols["segment"] = scenario.segment_of(cols["t_s"]).astype(np.float64)
     if duration_s is not None:
         keep = cols["t_s"] < duration_s
@@ -145,14 +126,13 @@ def fly(
     steps so the outside world sees it as it flies; without it, one call does the whole flight."""
     duration_s = scenario.duration_s if duration_s is None else float(duration_s)
     emu = make_emulation(scenario, params=params, effects=effects, seed=seed, **extra)
-    tap = YawTaskTap(emu.board.firmware)
     t0 = time.perf_counter()
     if live is None:
         rows = emu.run(duration_s, progress=progress)
     else:
         rows = live.run(emu, duration_s, progress)
     wall = time.perf_counter() - t0
-    cols = flight_columns(emu, rows, scenario, tap, duration_s)
+    cols = flight_columns(emu, rows, scenario, duration_s)
     counters = dict(emu.summary_counters())
     if live is not None:
         counters.update(live.counters())

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -91,8 +92,8 @@ class Push:
 class PushSchedule:
     """The sum of several Pushes: `force_n(t_s)` / `torque_nm(t_s)` / `at(t_s)` -> 3 floats."""
 
-    def __init__(self, pushes: list[Push]):
-        self.pushes = tuple(pushes)
+    def __init__(self, pushes: list[Push]) -> None:
+        self.pushes: tuple[Push, ...] = tuple(pushes)
 
     def __bool__(self) -> bool:
         return bool(self.pushes)
@@ -106,9 +107,44 @@ class PushSchedule:
             z += c
         return (x, y, z)
 
-    __call__ = at
-    force_n = at
-    torque_nm = at
+    # the same sum under the names the plant hooks look up (written out, not `force_n = at`:
+    # a method alias in the class body does not survive mypyc)
+    def __call__(self, t_s: float) -> tuple[float, float, float]:
+        return self.at(t_s)
+
+    def force_n(self, t_s: float) -> tuple[float, float, float]:
+        return self.at(t_s)
+
+    def torque_nm(self, t_s: float) -> tuple[float, float, float]:
+        return self.at(t_s)
+
+
+class _Ramps:
+    """One table (a segment's refs or sticks) as plain floats for the per-cycle look-ups:
+    segment_index by bisect on the start times (np.searchsorted side="right" on the same floats
+    gives the same index), each channel's (from, to) pair and the segment's t0, t1, duration."""
+
+    def __init__(self, segments: tuple[Segment, ...], table: str, names: tuple[str, ...]) -> None:
+        self.t0: list[float] = [float(s.t0_s) for s in segments]
+        self.t1: list[float] = [float(s.t1_s) for s in segments]
+        self.dur: list[float] = [float(s.duration_s) for s in segments]
+        self.ab: list[list[float]] = [[float(x) for name in names for x in getattr(s, table)[name]]
+                                      for s in segments]
+        self.last: int = len(segments) - 1
+
+    def index(self, t_s: float) -> int:
+        i = bisect_right(self.t0, t_s) - 1
+        return min(max(i, 0), self.last)
+
+    def value(self, i: int, j: int, t_s: float) -> float:
+        """Channel j of segment i at t_s: its ramp, held at the end values from t1 on."""
+        ab = self.ab[i]
+        a = ab[2 * j]
+        b = ab[2 * j + 1]
+        t1 = self.t1[i]
+        if a == b or t_s >= t1:
+            return b if t_s >= t1 else a
+        return a + (b - a) * (t_s - self.t0[i]) / self.dur[i]
 
 
 @dataclass(frozen=True)
@@ -123,10 +159,14 @@ class Scenario:
     wind: PushSchedule
     disturbance: PushSchedule
     effects: tuple[str, ...] = ()
-    _starts: np.ndarray = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
+    _starts: np.ndarray = field(default=None, repr=False, compare=False)  # type: ignore
+    _refs: _Ramps | None = field(default=None, init=False, repr=False, compare=False)
+    _sticks: _Ramps | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_starts", np.array([s.t0_s for s in self.segments]))
+        object.__setattr__(self, "_refs", _Ramps(self.segments, "refs", REF_AXES))
+        object.__setattr__(self, "_sticks", _Ramps(self.segments, "sticks", STICK_CHANNELS))
 
     @property
     def duration_s(self) -> float:
@@ -134,23 +174,24 @@ class Scenario:
 
     def segment_index(self, t_s: float) -> int:
         """Index of the segment holding t_s; past the end, the last (its end values hold)."""
-        i = int(np.searchsorted(self._starts, t_s, side="right")) - 1
-        return min(max(i, 0), len(self.segments) - 1)
-
-    def _value(self, table: str, name: str, t_s: float) -> float:
-        seg = self.segments[self.segment_index(t_s)]
-        a, b = getattr(seg, table)[name]
-        if a == b or t_s >= seg.t1_s:
-            return b if t_s >= seg.t1_s else a
-        return a + (b - a) * (t_s - seg.t0_s) / seg.duration_s
+        r = self._refs
+        assert r is not None
+        return r.index(t_s)
 
     def reference_at(self, t_s: float) -> tuple[float, float, float, float]:
         """(roll_deg, pitch_deg, yaw_rate_dps, height_m) the scenario asks for at t_s."""
-        return tuple(self._value("refs", a, t_s) for a in REF_AXES)  # type: ignore[return-value]
+        r = self._refs
+        assert r is not None
+        i = r.index(t_s)
+        return (r.value(i, 0, t_s), r.value(i, 1, t_s), r.value(i, 2, t_s), r.value(i, 3, t_s))
 
     def sticks_at(self, t_s: float) -> tuple[float, float, float, float, float]:
         """(throttle, roll, pitch, yaw, mode) stick positions in -1..1 at t_s."""
-        return tuple(self._value("sticks", c, t_s) for c in STICK_CHANNELS)  # type: ignore[return-value]
+        r = self._sticks
+        assert r is not None
+        i = r.index(t_s)
+        return (r.value(i, 0, t_s), r.value(i, 1, t_s), r.value(i, 2, t_s), r.value(i, 3, t_s),
+                r.value(i, 4, t_s))
 
     def references(self, t_s: np.ndarray) -> dict[str, np.ndarray]:
         """The references sampled at the instants t_s (vectorised: for the CSV and summary)."""
@@ -178,13 +219,14 @@ class ReferenceSchedule:
     `at(t_s)` (also callable) -> (roll_deg, pitch_deg, yaw_rate_dps, height_m).
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
 
     def at(self, t_s: float) -> tuple[float, float, float, float]:
         return self.scenario.reference_at(t_s)
 
-    __call__ = at
+    def __call__(self, t_s: float) -> tuple[float, float, float, float]:
+        return self.scenario.reference_at(t_s)
 
 
 class StickScript:
@@ -192,13 +234,14 @@ class StickScript:
 
     channels = STICK_CHANNELS
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
 
     def at(self, t_s: float) -> tuple[float, float, float, float, float]:
         return self.scenario.sticks_at(t_s)
 
-    __call__ = at
+    def __call__(self, t_s: float) -> tuple[float, float, float, float, float]:
+        return self.scenario.sticks_at(t_s)
 
 
 # ---------------------------------------------------------------- loading
