@@ -8,6 +8,7 @@ modules' code into one extension of ~36 C files, which setuptools alone compiles
 import ast
 import os
 from concurrent.futures import ThreadPoolExecutor
+from importlib.machinery import EXTENSION_SUFFIXES
 from pathlib import Path
 
 from setuptools import setup
@@ -39,6 +40,13 @@ class ParallelBuildExt(build_ext):
 
     def build_extensions(self) -> None:
         self.check_extensions_list(self.extensions)
+        if not self.inplace:
+            # `pip install .` builds in the checkout's build/: an extension left there by an older
+            # module list (a module taken off it, the old group library) would be installed too
+            keep = {os.path.abspath(self.get_ext_fullpath(e.name)) for e in self.extensions}
+            for p in Path(self.build_lib).rglob("*"):
+                if p.name.endswith(tuple(EXTENSION_SUFFIXES)) and os.path.abspath(p) not in keep:
+                    p.unlink()
         jobs = _jobs(self.parallel)
         if jobs < 2:
             self._build_extensions_serial()
