@@ -12,7 +12,7 @@ Hot path notes: events are plain tuples in a heapq, callbacks are bound methods 
 
 from __future__ import annotations
 
-import heapq
+from heapq import heappop, heappush
 from typing import Any, Callable
 
 Callback = Callable[[int, Any], None]
@@ -26,18 +26,19 @@ class Scheduler:
     def __init__(self, start: int = 0) -> None:
         self.now: int = start
         self._heap: list[tuple[int, int, Callback, Any]] = []
-        self._seq = 0
+        self._seq: int = 0
         self._cancelled: set[int] = set()
-        self.events_run = 0
+        self.events_run: int = 0
         self.limit: int = start       # end of the current run_until: no event past it may run
 
     def at(self, t: int, fn: Callback, arg: Any = None) -> int:
         """Run fn(t, arg) at cycle t (>= now). Returns a handle for cancel()."""
         if t < self.now:
             raise ValueError(f"event at t={t} is in the past (now={self.now})")
-        self._seq += 1
-        heapq.heappush(self._heap, (t, self._seq, fn, arg))
-        return self._seq
+        seq = self._seq + 1
+        self._seq = seq
+        heappush(self._heap, (t, seq, fn, arg))
+        return seq
 
     def after(self, delay: int, fn: Callback, arg: Any = None) -> int:
         return self.at(self.now + delay, fn, arg)
@@ -50,18 +51,17 @@ class Scheduler:
         heap = self._heap
         cancelled = self._cancelled
         while heap and heap[0][1] in cancelled:
-            cancelled.discard(heapq.heappop(heap)[1])
+            cancelled.discard(heappop(heap)[1])
         return heap[0][0] if heap else None
 
     def run_until(self, t_end: int) -> None:
         """Run every event with t <= t_end, in time order; leave now = t_end."""
         heap = self._heap
         cancelled = self._cancelled
-        pop = heapq.heappop
         self.limit = t_end
         n = 0
         while heap and heap[0][0] <= t_end:
-            t, seq, fn, arg = pop(heap)
+            t, seq, fn, arg = heappop(heap)
             if cancelled and seq in cancelled:
                 cancelled.discard(seq)
                 continue
@@ -76,8 +76,16 @@ class Scheduler:
         """The earliest instant something else may happen: the next event, or the run's end.
         A block may process its own stream of timed items (a UART's incoming bytes) in a batch
         up to, but not including, this instant: nothing can change in between."""
-        nt = self.next_time()
-        return self.limit + 1 if nt is None or nt > self.limit else nt
+        heap = self._heap
+        cancelled = self._cancelled
+        while heap and heap[0][1] in cancelled:
+            cancelled.discard(heappop(heap)[1])
+        limit = self.limit
+        if heap:
+            nt = heap[0][0]
+            if nt <= limit:
+                return nt
+        return limit + 1
 
     def pending(self) -> int:
         return len(self._heap) - len(self._cancelled)

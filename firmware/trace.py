@@ -14,10 +14,11 @@ Byte-level records (each UART byte) are not in the trace by default: they live i
 """
 
 from __future__ import annotations
-from typing import Any
 
 import csv
 from pathlib import Path
+from typing import Iterator
+
 
 # event name -> meaning of `value`
 EVENTS: dict[str, str] = {
@@ -54,8 +55,8 @@ class Trace:
 
     def __init__(self, mclk_hz: int, bytes: bool = False) -> None:
         self.records: list[tuple[int, str, int, int]] = []
-        self.bytes = bytes
-        self.mclk_hz = mclk_hz
+        self.bytes: bool = bytes
+        self.mclk_hz: int = mclk_hz
 
     def add(self, t: int, event: str, cycle: int = -1, value: int = 0) -> None:
         self.records.append((t, event, cycle, value))
@@ -63,7 +64,7 @@ class Trace:
     def __len__(self) -> int:
         return len(self.records)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[tuple[int, str, int, int]]:
         return iter(self.records)
 
     def times(self, event: str) -> list[int]:

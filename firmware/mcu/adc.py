@@ -15,11 +15,14 @@ for the board, documented in docs/mcu.md, the same constant the firmware's IR ta
 """
 
 from __future__ import annotations
-from typing import Any
 
 from typing import Callable
 
+from firmware.mcu.eic import Eic
 from firmware.mcu.registers import Register, RegisterFile
+from firmware.scheduler import Callback, Scheduler
+from firmware.trace import Trace
+from peripherals.bus import AnalogDevice
 
 VREF_V = 5.0
 FULL_SCALE = 1023
@@ -55,26 +58,46 @@ def volts_to_code(v: float) -> int:
     return 0 if c < 0 else (FULL_SCALE if c > FULL_SCALE else c)
 
 
+_D_NAMES = tuple(f"D{i}" for i in range(16))
+
+
+class AdcJob:
+    """One scan under way: channels first..first+n-1, the next one i, the codes so far."""
+
+    __slots__ = ("first", "n", "i", "codes", "done")
+
+    def __init__(self, first: int, n: int, done: Done) -> None:
+        self.first: int = first
+        self.n: int = n
+        self.i: int = 0
+        self.codes: list[int] = []
+        self.done: Done = done
+
+
 class Adc:
     __slots__ = ("sched", "eic", "irq_channel", "regs", "trace", "pins", "conv_cycles",
-                 "isr_cycles", "busy", "scans", "cycle_of")
+                 "isr_cycles", "busy", "scans", "cycle_of", "_convert_cb", "_eoc_cb", "_after_isr_cb")
 
-    def __init__(self, sched, eic, irq_channel: int, mclk_hz: int, trace=None,
+    def __init__(self, sched: Scheduler, eic: Eic, irq_channel: int, mclk_hz: int, trace: Trace | None = None,
                  conv_us: float = 3.0, isr_cycles: int = 200) -> None:
-        self.sched = sched
-        self.eic = eic
-        self.irq_channel = irq_channel
+        self.sched: Scheduler = sched
+        self.eic: Eic = eic
+        self.irq_channel: int = irq_channel
         self.regs = RegisterFile("ADC", ADC_BASE, REGISTERS)
-        self.trace = trace
-        self.pins: dict[int, object] = {}      # channel -> bus.AnalogDevice
-        self.conv_cycles = int(round(conv_us * mclk_hz / 1e6))
-        self.isr_cycles = isr_cycles
-        self.busy = False
-        self.scans = 0
+        self.trace: Trace | None = trace
+        self.pins: dict[int, AnalogDevice] = {}      # channel -> bus.AnalogDevice
+        self.conv_cycles: int = int(round(conv_us * mclk_hz / 1e6))
+        self.isr_cycles: int = isr_cycles
+        self.busy: bool = False
+        self.scans: int = 0
         self.cycle_of: Callable[[], int] = _no_cycle
+        # bound once (a deep copy rebinds them)
+        self._convert_cb: Callback = self._convert
+        self._eoc_cb: Callback = self._eoc
+        self._after_isr_cb: Callback = self._done_after_isr
         self.regs.write("IMR", PBR_EOC)
 
-    def attach(self, channel: int, device) -> None:
+    def attach(self, channel: int, device: AnalogDevice) -> None:
         if not 0 <= channel < 16:
             raise ValueError(f"ADC channel {channel} out of 0..15")
         self.pins[channel] = device
@@ -90,36 +113,37 @@ class Adc:
         self.busy = True
         self.scans += 1
         self.regs.values["CLR3"] = (first & 0xF) | ((n - 1) & 0xF) << 4
-        if self.trace is not None:
-            self.trace.add(t, "adc_start", self.cycle_of(), first)
-        job = (first, n, [], done)  # type: ignore
-        self._convert(t, (0, job))
+        tr = self.trace
+        if tr is not None:
+            tr.add(t, "adc_start", self.cycle_of(), first)
+        self._convert(t, AdcJob(first, n, done))
         return t + n * self.conv_cycles
 
-    def _convert(self, t: int, arg) -> None:
-        i, job = arg
-        first, n, codes, done = job
-        ch = first + i
+    def _convert(self, t: int, job: AdcJob) -> None:
+        i = job.i
+        ch = job.first + i
         dev = self.pins.get(ch)
-        code = volts_to_code(dev.voltage(t)) if dev is not None else 0  # type: ignore
-        self.regs.values[f"D{ch}"] = code
-        codes.append(code)
-        if i + 1 < n:
-            self.sched.at(t + self.conv_cycles, self._convert, (i + 1, job))
+        code = volts_to_code(dev.voltage(t)) if dev is not None else 0
+        self.regs.values[_D_NAMES[ch]] = code
+        job.codes.append(code)
+        job.i = i + 1
+        if i + 1 < job.n:
+            self.sched.at(t + self.conv_cycles, self._convert_cb, job)
         else:
-            self.sched.at(t + self.conv_cycles, self._eoc, (codes, done))
+            self.sched.at(t + self.conv_cycles, self._eoc_cb, job)
 
-    def _eoc(self, t: int, arg) -> None:
-        codes, cb = arg
+    def _eoc(self, t: int, job: AdcJob) -> None:
+        codes = job.codes
         self.busy = False
         self.regs.values["PBR"] |= PBR_EOC
-        if self.trace is not None:
-            self.trace.add(t, "adc_eoc", self.cycle_of(), len(codes))
+        tr = self.trace
+        if tr is not None:
+            tr.add(t, "adc_eoc", self.cycle_of(), len(codes))
         h = self.eic.irq_handle(t, self.irq_channel, self.isr_cycles) if self.regs.values["IMR"] & PBR_EOC else None
         if h is None:
-            cb(t, codes)
+            job.done(t, codes)
         else:
-            self.eic.at_exit(self.sched, h, self._done_after_isr, (cb, codes))
+            self.eic.at_exit(self.sched, h, self._after_isr_cb, job)
 
-    def _done_after_isr(self, t: int, a) -> None:
-        a[0](t, a[1])
+    def _done_after_isr(self, t: int, job: AdcJob) -> None:
+        job.done(t, job.codes)

@@ -18,11 +18,12 @@ Thread-level code (the control law) asks `busy_between(a, b)` for the ISR time s
 """
 
 from __future__ import annotations
-from typing import Any
 
 from functools import partial
+from typing import Any
 
 from firmware.mcu.registers import Field, Register, RegisterFile
+from firmware.scheduler import Callback, Scheduler
 
 # IRQ channel numbers of the STR73x (73x_eic.h). TIM0 exists only as an FIQ source.
 IRQ_CHANNELS: dict[str, int] = {
@@ -58,26 +59,44 @@ REGISTERS: tuple[Register, ...] = (
 EIC_BASE = 0xFFFFFC00  # STR73x EIC base address (73x_map.h)
 
 
+class Isr:
+    """One booked ISR: its priority, the instant it was requested or could start (start), its
+    first instruction (entry) and its return (exit_, moved later when a higher-priority ISR
+    preempts it); fn(t, arg) runs at the return if at_exit asked for it."""
+
+    __slots__ = ("prio", "start", "entry", "exit_", "fn", "arg")
+
+    def __init__(self, prio: int, start: int, entry: int, exit_: int) -> None:
+        self.prio: int = prio
+        self.start: int = start
+        self.entry: int = entry
+        self.exit_: int = exit_
+        self.fn: Callback | None = None
+        self.arg: Any = None
+
+
 class Eic:
     """Interrupt arbitration, nesting and latency; books ISR CPU time."""
 
     __slots__ = ("regs", "latency_cycles", "_active", "_busy", "requests", "preemptions",
-                 "max_nesting", "_prio", "free_at", "_en", "_isr_fixed", "_periodic", "_sched_of_exit")
+                 "max_nesting", "_prio", "free_at", "_en", "_isr_fixed", "_periodic", "_sched_of_exit",
+                 "_exit_cb")
 
     def __init__(self, latency_cycles: int = 40) -> None:
         self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
-        self.latency_cycles = latency_cycles
-        self._active: list[list[int]] = []      # [priority, start, entry, exit] of booked ISRs
+        self.latency_cycles: int = latency_cycles
+        self._active: list[Isr] = []            # booked ISRs (those returned may linger)
         self._busy: list[tuple[int, int]] = []   # (start, exit) CPU intervals in ISRs, see window_start
-        self._prio = [0] * 64
-        self._en = [False] * 64                 # enabled(channel), cached
-        self.free_at = 0                        # every booked ISR has returned by then
-        self._isr_fixed = 0                     # CPU cycles of booked ISRs already forgotten (see window_start)
+        self._prio: list[int] = [0] * 64
+        self._en: list[bool] = [False] * 64     # enabled(channel), cached
+        self.free_at: int = 0                   # every booked ISR has returned by then
+        self._isr_fixed: int = 0                # CPU cycles of booked ISRs already forgotten (see window_start)
         self._periodic: list[tuple[int, int, int, int]] = []   # (t_first, spacing, count, cycles) ISR trains
-        self._sched_of_exit: Any = None
-        self.requests = 0
-        self.preemptions = 0
-        self.max_nesting = 0
+        self._sched_of_exit: Scheduler | None = None
+        self._exit_cb: Callback = self._exit_check     # bound once (a deep copy rebinds it)
+        self.requests: int = 0
+        self.preemptions: int = 0
+        self.max_nesting: int = 0
         # partials of a bound method, not closures: a deep copy (Emulation.snapshot) rebinds them
         self.regs.on_write.update({f"SIR{n}": partial(self._write_sir, n) for n in range(64)})
 
@@ -117,61 +136,71 @@ class Eic:
         """A request on `channel` at t, its ISR taking `cost` cycles. Returns (entry, exit) or
         None if the channel is masked (the request stays pending in IPR, never serviced)."""
         h = self.irq_handle(t, channel, cost)
-        return None if h is None else (h[2], h[3])
+        return None if h is None else (h.entry, h.exit_)
 
-    def at_exit(self, sched, handle: list, fn, arg=None) -> None:
+    def at_exit(self, sched: Scheduler, handle: Isr, fn: Callback, arg: Any = None) -> None:
         """Run fn(t, arg) when the ISR booked as `handle` returns, even if a higher-priority
         request booked later stretches it (the event is re-posted to the new exit)."""
         self._sched_of_exit = sched
-        sched.at(handle[3], self._exit_check, (handle, fn, arg))
+        handle.fn = fn
+        handle.arg = arg
+        sched.at(handle.exit_, self._exit_cb, handle)
 
-    def _exit_check(self, t: int, a) -> None:
-        handle, fn, arg = a
-        if handle[3] > t:
-            self._sched_of_exit.at(handle[3], self._exit_check, a)  # type: ignore
+    def _exit_check(self, t: int, handle: Isr) -> None:
+        if handle.exit_ > t:
+            sched = self._sched_of_exit
+            assert sched is not None
+            sched.at(handle.exit_, self._exit_cb, handle)
             return
-        fn(t, arg)
+        fn = handle.fn
+        assert fn is not None
+        fn(t, handle.arg)
 
-    def irq_handle(self, t: int, channel: int, cost: int) -> list | None:
-        """As irq(), returning the booking [priority, start, entry, exit] (exit moves later if a
-        higher-priority ISR preempts this one), or None if masked."""
-        if t >= self.free_at and self._en[channel]:
+    def irq_handle(self, t: int, channel: int, cost: int) -> Isr | None:
+        """As irq(), returning the booking (its exit_ moves later if a higher-priority ISR
+        preempts this one), or None if masked."""
+        en = self._en[channel]
+        if en and t >= self.free_at:
             # fast path: the CPU is at thread level at t, nothing to nest with
             self.requests += 1
             entry = t + self.latency_cycles
             exit_ = entry + cost
-            h = [self._prio[channel], t, entry, exit_]
+            h = Isr(self._prio[channel], t, entry, exit_)
             self._active = [h]
             self._busy.append((t, exit_))
             self.free_at = exit_
             if self.max_nesting == 0:
                 self.max_nesting = 1
             return h
-        if not self._en[channel]:
+        if not en:
             reg = "IPR0" if channel < 32 else "IPR1"
             self.regs.values[reg] |= 1 << (channel & 31)
             return None
         self.requests += 1
         p = self._prio[channel]
-        active = [a for a in self._active if a[3] > t]
+        active = [a for a in self._active if a.exit_ > t]
         start = t
         for a in active:
-            if a[0] >= p and a[3] > start:     # same or higher priority runs to its end first
-                start = a[3]
+            if a.prio >= p and a.exit_ > start:     # same or higher priority runs to its end first
+                start = a.exit_
         lat = self.latency_cycles
         entry = start + lat
         exit_ = entry + cost
         preempted = 0
         for a in active:
-            if a[0] < p and a[3] > start:      # strictly lower priority: stretched by our time
-                a[3] += lat + cost
+            if a.prio < p and a.exit_ > start:      # strictly lower priority: stretched by our time
+                a.exit_ += lat + cost
                 preempted += 1
         if preempted:
             self.preemptions += 1
-        h = [p, start, entry, exit_]
+        h = Isr(p, start, entry, exit_)
         active.append(h)
         self._active = active
-        self.free_at = max(a[3] for a in active)
+        free = exit_
+        for a in active:
+            if a.exit_ > free:
+                free = a.exit_
+        self.free_at = free
         depth = 1 + preempted
         if depth > self.max_nesting:
             self.max_nesting = depth
@@ -192,23 +221,25 @@ class Eic:
     def window_start(self, t0: int) -> None:
         """A thread-level task starts at t0: forget the ISR intervals that ended before it
         (busy_between is only asked about windows starting at or after t0 from now on)."""
-        keep = []
+        busy = self._busy
+        keep: list[tuple[int, int]] = []
         gone = 0
-        for iv in self._busy:
+        for iv in busy:
             if iv[1] > t0:
                 keep.append(iv)
             else:
                 gone += iv[1] - iv[0]
         self._isr_fixed += gone
-        self._busy[:] = keep          # in place: the UART holds a reference
-        trains = []
-        for tr in self._periodic:
-            t1, sp, n, d = tr
-            if t1 + (n - 1) * sp + d <= t0:
-                self._isr_fixed += n * d
-            else:
-                trains.append(tr)
-        self._periodic = trains
+        busy[:] = keep          # in place: the UART holds a reference
+        if self._periodic:
+            trains: list[tuple[int, int, int, int]] = []
+            for tr in self._periodic:
+                t1, sp, n, d = tr
+                if t1 + (n - 1) * sp + d <= t0:
+                    self._isr_fixed += n * d
+                else:
+                    trains.append(tr)
+            self._periodic = trains
 
     @property
     def isr_cycles_total(self) -> int:
@@ -229,13 +260,13 @@ class Eic:
         for s, e in self._busy:
             if e <= a or s >= b:
                 continue
-            total += min(e, b) - max(s, a)
+            total += (e if e < b else b) - (s if s > a else a)
         return total
 
     def current(self, t: int) -> tuple[int, int]:
         """(channel-less) current priority at t: the highest active priority, 0 if thread level."""
         p = 0
         for a in self._active:
-            if a[2] <= t < a[3] and a[0] > p:
-                p = a[0]
-        return p, len([a for a in self._active if a[1] <= t < a[3]])
+            if a.entry <= t < a.exit_ and a.prio > p:
+                p = a.prio
+        return p, len([a for a in self._active if a.start <= t < a.exit_])

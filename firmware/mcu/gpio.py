@@ -13,9 +13,14 @@ start of the control law (firmware/pins.py).
 """
 
 from __future__ import annotations
-from typing import Any
+
+from typing import Callable, Union, cast
 
 from firmware.mcu.registers import Register, RegisterFile
+from firmware.scheduler import Scheduler
+from peripherals.bus import PinSource
+
+LevelSource = Union[PinSource, Callable[[int], object]]   # level(t) -> 0/1, or fn(t) -> truthy
 
 REGISTERS: tuple[Register, ...] = (
     Register("PC0", 0x00, 16, 0xFFFF, "rw", doc="port configuration bit 0 of each pin"),
@@ -28,22 +33,26 @@ GPIO_BASES = {f"GPIO{n}": 0xFFFFE400 + 0x40 * n for n in range(7)}   # documente
 
 
 class Gpio:
-    __slots__ = ("name", "sched", "regs", "sources")
+    __slots__ = ("name", "sched", "regs", "sources", "_levels")
 
-    def __init__(self, name: str, sched) -> None:
-        self.name = name
-        self.sched = sched
+    def __init__(self, name: str, sched: Scheduler) -> None:
+        self.name: str = name
+        self.sched: Scheduler = sched
         self.regs = RegisterFile(name, GPIO_BASES[name], REGISTERS)
         self.regs.on_read["PD"] = self._read_pd_hook
-        self.sources: dict[int, object] = {}       # pin number 0..15 -> level source
+        self.sources: dict[int, LevelSource] = {}       # pin number 0..15 -> level source
+        self._levels: dict[int, Callable[[int], object]] = {}   # the same, as t -> level
 
-    def attach(self, pin: int, source) -> None:
+    def attach(self, pin: int, source: LevelSource | None) -> None:
         if not 0 <= pin < 16:
             raise ValueError(f"{self.name}: pin {pin} out of 0..15")
         if source is None:
             self.sources.pop(pin, None)
+            self._levels.pop(pin, None)
         else:
             self.sources[pin] = source
+            level = getattr(source, "level", None)
+            self._levels[pin] = cast(Callable[[int], object], level if level is not None else source)
 
     def _read_pd_hook(self, latches: int) -> int:
         return self.read_pd(self.sched.now, latches)
@@ -51,7 +60,6 @@ class Gpio:
     def read_pd(self, t: int, latches: int | None = None) -> int:
         """PD as read at t: attached inputs give their level, other pins read their latch."""
         v = self.regs.values["PD"] if latches is None else latches
-        for pin, src in self.sources.items():
-            level = src.level(t) if hasattr(src, "level") else src(t)  # type: ignore
-            v = (v | (1 << pin)) if level else (v & ~(1 << pin))
+        for pin, level_at in self._levels.items():
+            v = (v | (1 << pin)) if level_at(t) else (v & ~(1 << pin))
         return v & 0xFFFF

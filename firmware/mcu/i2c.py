@@ -24,7 +24,11 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+from firmware.mcu.eic import Eic
 from firmware.mcu.registers import Field, Register, RegisterFile
+from firmware.scheduler import Callback, Scheduler
+from firmware.trace import Trace
+from peripherals.bus import I2cDevice
 
 REGISTERS: tuple[Register, ...] = (
     Register("CR", 0x00, 8, 0, "rw", (Field("ITE", 0), Field("STOP", 1), Field("ACK", 2),
@@ -44,35 +48,61 @@ I2C_BASES = {"I2C0": 0xFFFFC000, "I2C1": 0xFFFFC400}
 
 Done = Callable[[int, bool, str, bytes], None]   # (t_stop_done, ok, reason, bytes read)
 
+# the pieces of a transaction on the bus (I2cJob.kinds)
+P_START, P_ADDR, P_WRITE, P_READ, P_STOP = 0, 1, 2, 3, 4
+
 
 def _no_cycle() -> int:
     return -1
 
 
+class I2cJob:
+    """One transaction under way: its pieces (kinds[i], with vals[i] the address byte, the data
+    byte written, or 1 for the last byte read), the next piece, the slave, the bytes read."""
+
+    __slots__ = ("kinds", "vals", "i", "dev", "data", "done", "deadline", "t0", "fail")
+
+    def __init__(self, kinds: list[int], vals: list[int], dev: I2cDevice | None, done: Done,
+                 deadline: int, t0: int) -> None:
+        self.kinds: list[int] = kinds
+        self.vals: list[int] = vals
+        self.i: int = 0
+        self.dev: I2cDevice | None = dev
+        self.data: bytearray = bytearray()
+        self.done: Done = done
+        self.deadline: int = deadline
+        self.t0: int = t0
+        self.fail: str = ""
+
+
 class I2c:
     __slots__ = ("name", "sched", "eic", "irq_channel", "mclk_hz", "regs", "trace", "devices",
                  "isr_cycles", "timeout_cycles", "hold_until", "busy", "nacks", "timeouts",
-                 "transactions", "_job", "cycle_of")
+                 "transactions", "_job", "cycle_of", "_piece_cb", "_after_isr_cb", "_abort_cb")
 
-    def __init__(self, name: str, sched, eic, irq_channel: int, mclk_hz: int, trace=None,
-                 isr_cycles: int = 150, timeout_cycles: int | None = None) -> None:
-        self.name = name
-        self.sched = sched
-        self.eic = eic
-        self.irq_channel = irq_channel
-        self.mclk_hz = mclk_hz
+    def __init__(self, name: str, sched: Scheduler, eic: Eic, irq_channel: int, mclk_hz: int,
+                 trace: Trace | None = None, isr_cycles: int = 150, timeout_cycles: int | None = None) -> None:
+        self.name: str = name
+        self.sched: Scheduler = sched
+        self.eic: Eic = eic
+        self.irq_channel: int = irq_channel
+        self.mclk_hz: int = mclk_hz
         self.regs = RegisterFile(name, I2C_BASES[name], REGISTERS)
-        self.trace = trace
-        self.devices: dict[int, object] = {}      # 7-bit address -> bus.I2cDevice
-        self.isr_cycles = isr_cycles              # I2C event ISR (EV5/EV6/EV8/EV7 handling)
-        self.timeout_cycles = timeout_cycles if timeout_cycles is not None else mclk_hz // 500
-        self.hold_until = 0
-        self.busy = False
-        self.nacks = 0
-        self.timeouts = 0
-        self.transactions = 0
-        self._job: Any = None
+        self.trace: Trace | None = trace
+        self.devices: dict[int, I2cDevice] = {}   # 7-bit address -> bus.I2cDevice
+        self.isr_cycles: int = isr_cycles         # I2C event ISR (EV5/EV6/EV8/EV7 handling)
+        self.timeout_cycles: int = timeout_cycles if timeout_cycles is not None else mclk_hz // 500
+        self.hold_until: int = 0
+        self.busy: bool = False
+        self.nacks: int = 0
+        self.timeouts: int = 0
+        self.transactions: int = 0
+        self._job: I2cJob | None = None
         self.cycle_of: Callable[[], int] = _no_cycle
+        # bound once (a deep copy rebinds them)
+        self._piece_cb: Callback = self._piece_done
+        self._after_isr_cb: Callback = self._after_isr
+        self._abort_cb: Callback = self._abort
 
     def configure(self, scl_hz: int = 100_000) -> None:
         cc = max(0, round(self.mclk_hz / (2 * scl_hz)) - 7)
@@ -85,93 +115,111 @@ class I2c:
         cc = (self.regs.values["CCR"] & 0x7F) | ((self.regs.values["ECCR"] & 0x1F) << 7)
         return 2 * (cc + 7)
 
-    def attach(self, device) -> None:
+    def attach(self, device: I2cDevice) -> None:
         self.devices[(device.address >> 1) & 0x7F] = device
 
     # --- transactions ---
-    def transaction(self, t: int, segments: list[tuple], done: Done) -> None:
+    def transaction(self, t: int, segments: list[tuple[Any, ...]], done: Done) -> None:
         """segments: ("w", addr8, bytes) or ("r", addr8, n), joined by repeated STARTs, ended
         by STOP. `done(t, ok, reason, data)` runs when the STOP is complete."""
         if self.busy:
             raise RuntimeError(f"{self.name}: transaction started while the bus is busy")
         self.busy = True
         self.transactions += 1
-        pieces: list[tuple] = []
+        kinds: list[int] = []
+        vals: list[int] = []
         for seg in segments:
-            pieces.append(("start",))
+            kinds.append(P_START)
+            vals.append(0)
+            addr: int = seg[1]
             if seg[0] == "w":
-                pieces.append(("addr", seg[1] & 0xFE))
-                pieces.extend(("write", b) for b in seg[2])
+                kinds.append(P_ADDR)
+                vals.append(addr & 0xFE)
+                for b in seg[2]:
+                    kinds.append(P_WRITE)
+                    vals.append(b)
             else:
-                pieces.append(("addr", seg[1] | 1))
-                pieces.extend(("read", i == seg[2] - 1) for i in range(seg[2]))
-        pieces.append(("stop",))
-        addr0 = segments[0][1]
-        if self.trace is not None:
-            self.trace.add(t, "i2c_start", self.cycle_of(), addr0)
-        self._job = {"pieces": pieces, "i": 0, "dev": self.devices.get((addr0 >> 1) & 0x7F),  # type: ignore
-                     "data": bytearray(), "done": done, "deadline": t + self.timeout_cycles,
-                     "t0": t, "fail": ""}
+                kinds.append(P_ADDR)
+                vals.append(addr | 1)
+                nr: int = seg[2]
+                for i in range(nr):
+                    kinds.append(P_READ)
+                    vals.append(1 if i == nr - 1 else 0)
+        kinds.append(P_STOP)
+        vals.append(0)
+        addr0: int = segments[0][1]
+        tr = self.trace
+        if tr is not None:
+            tr.add(t, "i2c_start", self.cycle_of(), addr0)
+        self._job = I2cJob(kinds, vals, self.devices.get((addr0 >> 1) & 0x7F), done,
+                           t + self.timeout_cycles, t)
         self._next_piece(t)
 
     def _next_piece(self, t: int) -> None:
         job = self._job
-        piece = job["pieces"][job["i"]]  # type: ignore
+        assert job is not None
+        kind = job.kinds[job.i]
         T = self.scl_period
-        dur = T if piece[0] in ("start", "stop") else 9 * T
+        dur = T if kind == P_START or kind == P_STOP else 9 * T
         begin = t if t >= self.hold_until else self.hold_until
         tc = begin + dur
-        if tc > job["deadline"] and piece[0] != "stop":  # type: ignore
-            self.sched.at(job["deadline"], self._abort, "timeout")  # type: ignore
+        if tc > job.deadline and kind != P_STOP:
+            self.sched.at(job.deadline, self._abort_cb, "timeout")
             return
-        self.sched.at(tc, self._piece_done, piece)
+        self.sched.at(tc, self._piece_cb, job.i)
 
-    def _piece_done(self, t: int, piece: tuple) -> None:
+    def _piece_done(self, t: int, i: int) -> None:
         job = self._job
-        dev = job["dev"]  # type: ignore
-        kind = piece[0]
+        assert job is not None
+        dev = job.dev
+        kind = job.kinds[i]
         ok = True
-        if kind == "start":
+        if kind == P_START:
             if dev is not None:
                 dev.i2c_start(t)
-        elif kind == "addr":
-            ok = dev is not None and bool(dev.i2c_address(t, piece[1]))
-        elif kind == "write":
-            ok = bool(dev.i2c_write(t, piece[1]))
-        elif kind == "read":
-            last = piece[1]
-            job["data"].append(dev.i2c_read(t, not last) & 0xFF)  # type: ignore
+        elif kind == P_ADDR:
+            ok = dev is not None and bool(dev.i2c_address(t, job.vals[i]))
+        elif kind == P_WRITE:
+            assert dev is not None         # the address was ACKed
+            ok = bool(dev.i2c_write(t, job.vals[i]))
+        elif kind == P_READ:
+            assert dev is not None
+            last = job.vals[i] != 0
+            job.data.append(dev.i2c_read(t, not last) & 0xFF)
         else:  # stop
             if dev is not None:
                 dev.i2c_stop(t)
-            self._finish(t, not job["fail"], job["fail"] or "ok")  # type: ignore
+            self._finish(t, not job.fail, job.fail or "ok")
             return
         if not ok:
             self.nacks += 1
-            job["fail"] = "nack"  # type: ignore
-            job["i"] = len(job["pieces"]) - 1      # straight to STOP  # type: ignore
+            job.fail = "nack"
+            job.i = len(job.kinds) - 1      # straight to STOP
         else:
-            job["i"] += 1  # type: ignore
+            job.i += 1
         h = self.eic.irq_handle(t, self.irq_channel, self.isr_cycles)
         if h is None:
             self._next_piece(t)          # interrupt masked: a polling driver goes on at once
         else:
-            self.eic.at_exit(self.sched, h, self._after_isr)
+            self.eic.at_exit(self.sched, h, self._after_isr_cb)
 
-    def _after_isr(self, t: int, _arg=None) -> None:
+    def _after_isr(self, t: int, _arg: Any = None) -> None:
         self._next_piece(t)
 
     def _abort(self, t: int, reason: str) -> None:
         self.timeouts += 1
         job = self._job
-        if job["dev"] is not None:  # type: ignore
-            job["dev"].i2c_stop(t)  # type: ignore
+        assert job is not None
+        if job.dev is not None:
+            job.dev.i2c_stop(t)
         self._finish(t, False, reason)
 
     def _finish(self, t: int, ok: bool, reason: str) -> None:
         job = self._job
+        assert job is not None
         self._job = None
         self.busy = False
-        if self.trace is not None:
-            self.trace.add(t, "i2c_end", self.cycle_of(), 1 if ok else (2 if reason == "timeout" else 0))
-        job["done"](t, ok, reason, bytes(job["data"]))  # type: ignore
+        tr = self.trace
+        if tr is not None:
+            tr.add(t, "i2c_end", self.cycle_of(), 1 if ok else (2 if reason == "timeout" else 0))
+        job.done(t, ok, reason, bytes(job.data))

@@ -16,10 +16,9 @@ state in plain attributes and the register file reads it on demand.
 """
 
 from __future__ import annotations
-from typing import Any
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 
 class McuFault(Exception):
@@ -41,6 +40,9 @@ class Field:
     def mask(self) -> int:
         return ((1 << self.width) - 1) << self.lsb
 
+    def __deepcopy__(self, memo: dict[int, Any]) -> Field:
+        return self             # immutable: a copy of the machine shares the declarations
+
 
 @dataclass(frozen=True, slots=True)
 class Register:
@@ -59,6 +61,9 @@ class Register:
                 return f
         raise KeyError(f"{self.name} has no field {name}")
 
+    def __deepcopy__(self, memo: dict[int, Any]) -> Register:
+        return self             # immutable: a copy of the machine shares the declarations
+
 
 @dataclass
 class RegisterFile:
@@ -75,8 +80,8 @@ class RegisterFile:
     on_write: dict[str, Callable[[int], int]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self._by_name = {r.name: r for r in self.table}
-        self._by_offset = {r.offset: r for r in self.table}
+        self._by_name: dict[str, Register] = {r.name: r for r in self.table}
+        self._by_offset: dict[int, Register] = {r.offset: r for r in self.table}
         if len(self._by_name) != len(self.table) or len(self._by_offset) != len(self.table):
             raise ValueError(f"{self.block}: duplicate register name or offset")
         for r in self.table:

@@ -24,9 +24,12 @@ Two modes are modelled, the two the flight firmware uses:
 """
 
 from __future__ import annotations
-from typing import Any
+
+from typing import Sequence
 
 from firmware.mcu.registers import Field, Register, RegisterFile
+from firmware.scheduler import Callback, Scheduler
+from peripherals.bus import PinSource, PwmSink
 
 CR1_EN, CR1_PWMI, CR1_PWM = 0x8000, 0x4000, 0x0010
 SR_ICFA, SR_OCFA, SR_TOF, SR_ICFB, SR_OCFB = 0x8000, 0x4000, 0x2000, 0x1000, 0x0800
@@ -54,28 +57,29 @@ TIM_BASES = {f"TIM{n}": 0xFFFF8C00 + 0x400 * n for n in range(10)}   # documente
 class Tim:
     __slots__ = ("name", "sched", "regs", "t_start", "pin", "sink", "_edge_t", "_edge_level",
                  "_last_rise", "_period_ticks", "_pulse_ticks", "capture_t", "captures",
-                 "_pending_code", "applied_code")
+                 "_pending_code", "applied_code", "_apply_cb")
 
-    def __init__(self, name: str, sched) -> None:
-        self.name = name
-        self.sched = sched
+    def __init__(self, name: str, sched: Scheduler) -> None:
+        self.name: str = name
+        self.sched: Scheduler = sched
         self.regs = RegisterFile(name, TIM_BASES[name], REGISTERS)
         self.regs.on_read["ICAR"] = self._read_icar
         self.regs.on_read["ICBR"] = self._read_icbr
         self.regs.on_read["CNTR"] = self._read_cntr
         self.regs.on_read["SR"] = self._read_sr
         self.regs.on_write["CR1"] = self._write_cr1
-        self.t_start = 0
-        self.pin: Any = None           # bus.PinSource for PWM-input
-        self.sink: Any = None          # bus.PwmSink for PWM output
-        self._edge_t = -1         # time of the last edge consumed
-        self._edge_level = 0
+        self.t_start: int = 0
+        self.pin: PinSource | None = None     # PWM-input
+        self.sink: PwmSink | None = None      # PWM output
+        self._edge_t: int = -1         # time of the last edge consumed
+        self._edge_level: int = 0
         self._last_rise: int | None = None
-        self._period_ticks = 0
-        self._pulse_ticks = 0
-        self.capture_t = -1       # time of the last complete (period, pulse) capture
-        self.captures = 0
-        self.applied_code = 0
+        self._period_ticks: int = 0
+        self._pulse_ticks: int = 0
+        self.capture_t: int = -1       # time of the last complete (period, pulse) capture
+        self.captures: int = 0
+        self.applied_code: int = 0
+        self._apply_cb: Callback = self._apply     # bound once (a deep copy rebinds it)
 
     def _read_icar(self, _v: int) -> int:
         return self._capture()[0]
@@ -112,7 +116,7 @@ class Tim:
         return self.regs.values["SR"]
 
     # --- PWM output ---
-    def setup_pwm(self, prescaler_cc: int, ocbr: int, sink=None) -> None:
+    def setup_pwm(self, prescaler_cc: int, ocbr: int, sink: PwmSink | None = None) -> None:
         self.regs.write("CR2", prescaler_cc & 0xFF)
         self.regs.write("OCBR", ocbr)
         self.regs.write("OCAR", 0)
@@ -133,21 +137,22 @@ class Tim:
         k = -(-(t - self.t_start) // p)
         t_apply = self.t_start + k * p
         if self.sink is not None:
-            self.sched.at(t_apply, self._apply, ocar)
+            self.sched.at(t_apply, self._apply_cb, ocar)
         else:
             self.applied_code = ocar
         return t_apply
 
     def _apply(self, t: int, ocar: int) -> None:
         self.applied_code = ocar
-        self.sink.set_duty(t, ocar)  # type: ignore
-
+        sink = self.sink
+        if sink is not None:
+            sink.set_duty(t, ocar)
 
     def duty(self) -> float:
         return min(self.regs.values["OCAR"], self.regs.values["OCBR"] + 1) / (self.regs.values["OCBR"] + 1)
 
     # --- PWM input ---
-    def setup_pwm_input(self, prescaler_cc: int, pin) -> None:
+    def setup_pwm_input(self, prescaler_cc: int, pin: PinSource | None) -> None:
         self.regs.write("CR2", prescaler_cc & 0xFF)
         self.pin = pin
         self.regs.write("CR1", CR1_EN | CR1_PWMI | 0x0004)   # EN, PWMI, IEDGA rising on A
@@ -192,7 +197,7 @@ class Tim:
         self.regs.values["SR"] &= ~mask & 0xFFFF
 
 
-def pwm_write_group(timers: list[Tim], values, t: int) -> int:
+def pwm_write_group(timers: list[Tim], values: Sequence[int], t: int) -> int:
     """Write the OCAR of several PWM timers at t (the four motors): as Tim.pwm_write each, with
     one scheduler event for the group when they share their period grid (the same start and
     period: the motor timers are set up together). Returns the instant the values take effect."""
@@ -208,7 +213,7 @@ def pwm_write_group(timers: list[Tim], values, t: int) -> int:
             raise ValueError(f"{tm.name}.OCAR: {v} does not fit 16 bits")
         tm.regs.values["OCAR"] = v
     t_apply = t0 - (-(t - t0) // p) * p
-    with_sink = [(tm, v) for tm, v in zip(timers, values) if tm.sink is not None]
+    with_sink: list[tuple[Tim, int]] = [(tm, v) for tm, v in zip(timers, values) if tm.sink is not None]
     for tm, v in zip(timers, values):
         if tm.sink is None:
             tm.applied_code = v
@@ -217,7 +222,9 @@ def pwm_write_group(timers: list[Tim], values, t: int) -> int:
     return t_apply
 
 
-def _apply_group(t: int, items) -> None:
+def _apply_group(t: int, items: list[tuple[Tim, int]]) -> None:
     for tm, v in items:
         tm.applied_code = v
-        tm.sink.set_duty(t, v)
+        sink = tm.sink
+        if sink is not None:
+            sink.set_duty(t, v)

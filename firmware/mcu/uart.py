@@ -25,13 +25,18 @@ handler returns True when it has posted an event (e.g. a frame completed), which
 """
 
 from __future__ import annotations
-from typing import Any
 
 from array import array
 from collections import deque
-from typing import Callable
+from typing import Any, Callable
 
+import numpy as np
+
+from firmware.mcu.eic import Eic, Isr
 from firmware.mcu.registers import Field, Register, RegisterFile
+from firmware.scheduler import Callback, Scheduler
+from firmware.trace import Trace
+from peripherals.bus import UartDevice
 
 SR_RXNE, SR_TXE, SR_TXHE, SR_PE, SR_FE, SR_OE = 0x001, 0x002, 0x004, 0x008, 0x010, 0x020
 SR_TONE, SR_TOI, SR_RXHF, SR_TXF = 0x040, 0x080, 0x100, 0x200
@@ -61,14 +66,18 @@ class UartLog:
     __slots__ = ("name", "rx_t", "rx_bytes", "tx_t", "tx_bytes")
 
     def __init__(self, name: str) -> None:
-        self.name = name
-        self.rx_t = array("q")
-        self.rx_bytes = bytearray()
-        self.tx_t = array("q")
-        self.tx_bytes = bytearray()
+        self.name: str = name
+        self.rx_t: array[int] = array("q")
+        self.rx_bytes: bytearray = bytearray()
+        self.tx_t: array[int] = array("q")
+        self.tx_bytes: bytearray = bytearray()
 
 
 RxHandler = Callable[[int, int, int, int], bool]   # (t_byte, isr_entry, isr_exit, byte) -> posted?
+RxQuiet = Callable[[], int]                         # see Uart.rx_quiet
+RxBulk = Callable[[list[int], bytearray], None]     # see Uart.rx_bulk
+ByteTap = Callable[[int, str, str, int], Any]       # (t, uart name, "rx"|"tx", byte)
+ChunkTap = Callable[[list[int], str, str, bytes], Any]   # (times, uart name, "rx"|"tx", data)
 
 
 class Uart:
@@ -76,43 +85,44 @@ class Uart:
                  "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
                  "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
                  "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud", "chunk_taps",
-                 "rx_quiet", "rx_bulk")
+                 "rx_quiet", "rx_bulk", "_rx_cb")
 
-    def __init__(self, name: str, index: int, sched, eic, irq_channel: int, mclk_hz: int,
-                 trace=None, rx_isr_cycles: int = 60, tx_isr_cycles: int = 120) -> None:
-        self.name = name
-        self.index = index
-        self.sched = sched
-        self.eic = eic
-        self.irq_channel = irq_channel
-        self.mclk_hz = mclk_hz
+    def __init__(self, name: str, index: int, sched: Scheduler, eic: Eic, irq_channel: int, mclk_hz: int,
+                 trace: Trace | None = None, rx_isr_cycles: int = 60, tx_isr_cycles: int = 120) -> None:
+        self.name: str = name
+        self.index: int = index
+        self.sched: Scheduler = sched
+        self.eic: Eic = eic
+        self.irq_channel: int = irq_channel
+        self.mclk_hz: int = mclk_hz
         self.regs = RegisterFile(name, UART_BASES[name], REGISTERS)
         self.regs.on_read["SR"] = self._read_sr
         self.regs.on_read["RxBUFR"] = self._read_rxbufr
         self.regs.on_write["TxBUFR"] = self._write_txbufr
         self.regs.on_write["RxRSTR"] = self._rx_reset
-        self.log = UartLog(name)
-        self.device: Any = None
+        self.log: UartLog = UartLog(name)
+        self.device: UartDevice | None = None
         self.rx_handler: RxHandler | None = None
         # optional, with rx_handler: rx_quiet() -> how many next bytes the handler would take with
         # no effect but storing them (e.g. the data of a message); rx_bulk(times, data) takes them
-        self.rx_quiet: Any = None
-        self.rx_bulk: Any = None
-        self.rx_isr_cycles = rx_isr_cycles        # RX ISR body: read RxBUFR, feed the parser
-        self.tx_isr_cycles = tx_isr_cycles        # TX half-empty ISR: refill 8 bytes
-        self.taps: list = []
-        self.chunk_taps: list = []    # cb(times, uart_name, "rx"|"tx", data): once per RX batch / TX write
-        self.trace = trace
+        self.rx_quiet: RxQuiet | None = None
+        self.rx_bulk: RxBulk | None = None
+        self.rx_isr_cycles: int = rx_isr_cycles   # RX ISR body: read RxBUFR, feed the parser
+        self.tx_isr_cycles: int = tx_isr_cycles   # TX half-empty ISR: refill 8 bytes
+        self.taps: list[ByteTap] = []
+        self.chunk_taps: list[ChunkTap] = []     # once per RX batch / TX write
+        self.trace: Trace | None = trace
         self._rx_pending: deque[int] = deque()    # ISR entry instants of bytes still in the RX FIFO
-        self._armed_at: int | None = None
-        self.tx_busy_until = 0
-        self.overruns = 0
-        self.frame_errors = 0
-        self.rx_count = 0
-        self.tx_count = 0
-        self._mismatch = 0.0
-        self._last_rx = 0
-        self.nominal_baud = 115_200
+        self._armed_at: int = -1                  # time of the armed RX event, -1: none
+        self.tx_busy_until: int = 0
+        self.overruns: int = 0
+        self.frame_errors: int = 0
+        self.rx_count: int = 0
+        self.tx_count: int = 0
+        self._mismatch: float = 0.0
+        self._last_rx: int = 0
+        self.nominal_baud: int = 115_200
+        self._rx_cb: Callback = self._rx_event   # bound once (a deep copy rebinds it)
 
     # --- configuration (UART_Init) ---
     def configure(self, baud: int) -> None:
@@ -140,7 +150,7 @@ class Uart:
         the receiver dates a byte's start bit this long before its completion."""
         return round(10 * self.mclk_hz / self.nominal_baud)
 
-    def attach(self, device) -> None:
+    def attach(self, device: UartDevice | None) -> None:
         """Connect a bus.UartDevice (a model, a real link wrapped as one, a replayed capture)."""
         self.device = device
         self._check_mismatch()
@@ -162,16 +172,18 @@ class Uart:
             return
         if nt < self.sched.now:
             nt = self.sched.now        # a live source may report a time already past
-        if self._armed_at is not None and self._armed_at <= nt:
+        if self._armed_at >= 0 and self._armed_at <= nt:
             return
         self._armed_at = nt
-        self.sched.at(nt, self._rx_event)
+        self.sched.at(nt, self._rx_cb)
 
-    def _rx_event(self, t: int, _arg=None) -> None:
+    def _rx_event(self, t: int, _arg: Any = None) -> None:
         if self._armed_at != t:
             return                      # superseded by an earlier arm
-        self._armed_at = None
+        self._armed_at = -1
         dev = self.device
+        if dev is None:
+            return
         sched = self.sched
         horizon = sched.horizon()
         log = self.log
@@ -180,11 +192,12 @@ class Uart:
         ch = self.irq_channel
         cost = self.rx_isr_cycles
         handler = self.rx_handler
-        trace = self.trace if (self.trace is not None and self.trace.bytes) else None
+        tr = self.trace
+        trace = tr if (tr is not None and tr.bytes) else None
         bad = self._mismatch > RX_TOLERANCE
-        pop = dev.pop_tx  # type: ignore
-        nxt = dev.next_tx_time  # type: ignore
-        rx_t = log.rx_t.append
+        pop = dev.pop_tx
+        nxt = dev.next_tx_time
+        rx_t = log.rx_t.append          # bound once: a method call on an array is a lookup each time
         rx_b = log.rx_bytes.append
         taps = self.taps
         lat = eic.latency_cycles
@@ -193,7 +206,8 @@ class Uart:
         busy = eic._busy
         if eic.max_nesting == 0:
             eic.max_nesting = 1
-        quiet = self.rx_quiet if (self.rx_bulk is not None and not taps and trace is None) else None
+        bulk = self.rx_bulk
+        quiet = self.rx_quiet if (bulk is not None and not taps and trace is None) else None
         n0 = len(log.rx_bytes)
         n = 0
         while True:
@@ -214,14 +228,14 @@ class Uart:
                 # the ISR enters after the EIC latency, no nesting, no overrun possible
                 entry = t + lat
                 exit_ = entry + cost
-                eic._active = [[prio, t, entry, exit_]]
+                eic._active = [Isr(prio, t, entry, exit_)]
                 busy.append((t, exit_))
                 eic.free_at = exit_
                 eic.requests += 1
                 self._last_rx = b
                 if handler is not None:
                     posted = handler(t, entry, exit_, b)
-                    if quiet is not None and not posted:
+                    if quiet is not None and bulk is not None and not posted:
                         q = quiet()
                         if q:
                             # a run of bytes the handler only stores: same timing, same ISR
@@ -229,10 +243,10 @@ class Uart:
                             qt: list[int] = []
                             qb = bytearray()
                             while q:
-                                nt = nxt()
-                                if nt is None or nt >= horizon or nt < eic.free_at:
+                                nq = nxt()
+                                if nq is None or nq >= horizon or nq < eic.free_at:
                                     break
-                                t = nt
+                                t = nq
                                 b = pop(t)
                                 rx_t(t)
                                 rx_b(b)
@@ -245,9 +259,9 @@ class Uart:
                                 q -= 1
                             if qt:
                                 eic.requests += len(qt)
-                                eic._active = [[prio, t, exit_ - cost, exit_]]
+                                eic._active = [Isr(prio, t, exit_ - cost, exit_)]
                                 self._last_rx = b
-                                self.rx_bulk(qt, qb)
+                                bulk(qt, qb)
             else:
                 while pending and pending[0] <= t:
                     pending.popleft()
@@ -278,7 +292,7 @@ class Uart:
         if nt < sched.now:
             nt = sched.now
         self._armed_at = nt
-        sched.at(nt, self._rx_event)
+        sched.at(nt, self._rx_cb)
 
     def _read_rxbufr(self, _v: int) -> int:
         return self._last_rx
@@ -332,14 +346,17 @@ class Uart:
         log = self.log
         dev = self.device
         taps = self.taps
-        trace = self.trace if (self.trace is not None and self.trace.bytes) else None
+        tr = self.trace
+        trace = tr if (tr is not None and tr.bytes) else None
         n = len(data)
         tk = start + n * bc
-        log.tx_t.extend(range(start + bc, tk + 1, bc))
+        # the n completion times start + bc, ..., tk as int64 in one call (array.extend(range)
+        # converts item by item)
+        log.tx_t.frombytes(np.arange(start + bc, tk + 1, bc, dtype=np.int64).tobytes())
         if self.chunk_taps:
             times = list(range(start + bc, tk + 1, bc))
-            for tap in self.chunk_taps:
-                tap(times, self.name, "tx", bytes(data))
+            for ctap in self.chunk_taps:
+                ctap(times, self.name, "tx", bytes(data))
         # the TX half-empty ISR refills the FIFO every 8 bytes: CPU time taken from the thread
         if n > 8:
             # at the completion of bytes 8, 16, ... (not the last): one train entry
@@ -354,7 +371,7 @@ class Uart:
                 if trace is not None:
                     trace.add(tb, "uart_tx", -1, (self.index << 8) | b)
         log.tx_bytes.extend(data)
-        self.tx_count += len(data)
+        self.tx_count += n
         self.tx_busy_until = tk
         if dev is not None:
             self.poll()
