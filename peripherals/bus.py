@@ -11,28 +11,12 @@ Extending this file is fine; changing a signature breaks both sides, so don't.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+from peripherals.truth import VehicleTruth
 
-@dataclass(frozen=True, slots=True)
-class VehicleTruth:
-    """The plant's true state at one instant, as the devices sample it.
-
-    Earth frame x forward, y left, z up (thesis ch. 3); Z-Y-X Euler angles (eq. A.3-A.6).
-    """
-
-    t: int                      # MCLK cycles
-    x_m: float
-    y_m: float
-    z_m: float                  # height of the body origin above flat ground at z = 0
-    roll_rad: float             # phi
-    pitch_rad: float            # theta
-    yaw_rad: float              # psi, unwrapped (the IMU wraps it)
-    p_rad_s: float              # body rates
-    q_rad_s: float
-    r_rad_s: float
-    omega_rad_s: tuple[float, float, float, float]   # propeller speeds, motors 1..4
+__all__ = ["VehicleTruth", "TruthSource", "UartDevice", "I2cDevice", "AnalogDevice", "PinSource",
+           "PwmSink", "TimedDevice"]
 
 
 @runtime_checkable

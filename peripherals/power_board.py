@@ -29,23 +29,37 @@ Our modelling choices (docs/peripherals.md):
 """
 
 from __future__ import annotations
-from typing import Any
 
 import math
 import operator
+from typing import Any, Final
 
 from peripherals.bus import TruthSource
 from quadhil.timebase import DEFAULT_TIMEBASE, TimeBase
 
-SHUNT_OHM = 0.1             # thesis ch. 8
-AMP_GAIN = 10.0             # Sallen-Key gain, thesis ch. 8
-FILTER_FC_HZ = 100.0        # thesis ch. 8
-FILTER_ZETA = 1 / math.sqrt(2)   # Butterworth
-ZENER_V = 5.1               # thesis ch. 8
-ZENER_FORWARD_V = -0.6      # silicon forward drop when the signal goes negative
-TRIP_A = 12.0               # our choice (see the module docstring)
-TRIP_BLANK_S = 0.050        # our choice
-CODE_MAX = 255              # thesis eq. 6.56
+SHUNT_OHM: Final = 0.1             # thesis ch. 8
+AMP_GAIN: Final = 10.0             # Sallen-Key gain, thesis ch. 8
+FILTER_FC_HZ: Final = 100.0        # thesis ch. 8
+FILTER_ZETA: Final = 1 / math.sqrt(2)   # Butterworth
+ZENER_V: Final = 5.1               # thesis ch. 8
+ZENER_FORWARD_V: Final = -0.6      # silicon forward drop when the signal goes negative
+TRIP_A: Final = 12.0               # our choice (see the module docstring)
+TRIP_BLANK_S: Final = 0.050        # our choice
+CODE_MAX: Final = 255              # thesis eq. 6.56
+
+
+def pwm_code(code: object) -> int:
+    """A PWM compare value as set_duty takes it: an int 0..255 or a numpy integer (a register
+    value); a float, a bool or anything out of range is a ValueError."""
+    if type(code) is int and 0 <= code <= CODE_MAX:     # the common case: a plain int in range
+        return code
+    try:
+        c = operator.index(code)  # type: ignore[arg-type]   # int or numpy integer; not a float or bool
+    except TypeError:
+        raise ValueError(f"PWM code must be an int 0..255, got {code!r}") from None
+    if isinstance(code, bool) or not 0 <= c <= CODE_MAX:
+        raise ValueError(f"PWM code must be an int 0..255, got {code!r}")
+    return c
 
 
 class CurrentSenseFilter:
@@ -56,15 +70,18 @@ class CurrentSenseFilter:
     e^(A h) = e^(s h) [cos(wd h) I + sin(wd h) / wd (A - s I)], s = -zeta w0, wd = w0 sqrt(1-zeta^2)
     (Cayley-Hamilton for a 2x2 matrix with complex eigenvalues s +/- j wd)."""
 
-    def __init__(self, gain: float = AMP_GAIN, fc_hz: float = FILTER_FC_HZ, zeta: float = FILTER_ZETA):
-        self.k = gain
+    def __init__(self, gain: float = AMP_GAIN, fc_hz: float = FILTER_FC_HZ, zeta: float = FILTER_ZETA) -> None:
+        self.k = float(gain)
         self.w0 = 2 * math.pi * fc_hz
-        self.zeta = zeta
+        self.zeta = float(zeta)
         self.s = -zeta * self.w0
         self.wd = self.w0 * math.sqrt(1 - zeta * zeta)
         self.y = 0.0
         self.dy = 0.0
         self._coef: dict[float, tuple[float, float, float]] = {}   # h (s) -> (e^(s h), cos(wd h), sin(wd h) / wd)
+        # A - s I, whose terms depend on the filter only (the same expressions, evaluated once)
+        self._a10 = -self.w0 ** 2
+        self._a11 = -2 * self.zeta * self.w0 - self.s
 
     def advance(self, h_s: float, u: float) -> None:
         if h_s <= 0:
@@ -81,7 +98,7 @@ class CurrentSenseFilter:
                                       math.sin(self.wd * h_s) / self.wd)
         es, c, sn = coef
         a00, a01 = -self.s, 1.0                           # A - s I
-        a10, a11 = -self.w0 ** 2, -2 * self.zeta * self.w0 - self.s
+        a10, a11 = self._a10, self._a11
         self.y = yss + es * (c * e0 + sn * (a00 * e0 + a01 * e1))
         self.dy = es * (c * e1 + sn * (a10 * e0 + a11 * e1))
 
@@ -98,7 +115,7 @@ class PowerBoard:
         self,
         truth: TruthSource,
         motor: int,
-        params=None,
+        params: object = None,
         *,
         timebase: TimeBase = DEFAULT_TIMEBASE,
         vdd_v: float | None = None,
@@ -113,12 +130,14 @@ class PowerBoard:
             params = load_params()
         self.truth = truth
         self.motor = motor
+        self._mi = motor - 1                  # index into VehicleTruth.omega_rad_s
         self.tb = timebase
-        self._hz = timebase.mclk_hz
-        self.K_E, self.N, self.R = float(params.K_E), float(params.N), float(params.R)
-        self.vdd_v = float(params.VDD if vdd_v is None else vdd_v)
-        self.trip_a = trip_a
-        self.trip_blank = timebase.cycles(trip_blank_s)
+        self._hz: int = timebase.mclk_hz
+        P: Any = params
+        self.K_E, self.N, self.R = float(P.K_E), float(P.N), float(P.R)
+        self.vdd_v = float(P.VDD if vdd_v is None else vdd_v)
+        self.trip_a = float(trip_a)
+        self.trip_blank: int = timebase.cycles(trip_blank_s)
         self.code = 0
         self.tripped_at: int | None = None    # latch set time
         self.alarm_edges: list[tuple[int, int]] = []   # (time, level) history of the alarm pin
@@ -131,14 +150,8 @@ class PowerBoard:
         self.alarm = _AlarmPin(self)
 
     # --- bus.PwmSink ---
-    def set_duty(self, t: int, code: int) -> None:
-        if type(code) is not int or not 0 <= code <= CODE_MAX:     # the common case: a plain int in range
-            try:
-                code = operator.index(code)          # int or numpy integer; not a float or bool
-            except TypeError:
-                raise ValueError(f"PWM code must be an int 0..255, got {code!r}") from None
-            if isinstance(code, bool) or not 0 <= code <= CODE_MAX:
-                raise ValueError(f"PWM code must be an int 0..255, got {code!r}")
+    def set_duty(self, t: int, code: object) -> None:
+        code = pwm_code(code)
         self._advance(t)
         self.code = code
         if code == 0 and self.tripped_at is not None:
@@ -187,7 +200,7 @@ class PowerBoard:
         """Motor and shunt currents at t, held until the next call; the trip comparator."""
         v = 0.0 if self.tripped_at is not None else self.vdd_v * self.code / CODE_MAX
         if omega is None:
-            omega = self.truth.at(t).omega_rad_s[self.motor - 1]
+            omega = self.truth.at(t).omega(self._mi)
         i = max(0.0, (v - self.K_E * self.N * omega) / self.R)
         self._i = i
         duty = self.code / CODE_MAX if self.tripped_at is None else 0.0

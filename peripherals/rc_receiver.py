@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
 
@@ -52,7 +53,7 @@ def stick_to_us(stick: float) -> float:
 
 
 class StickSource(Protocol):
-    def sticks_at(self, t_s: float) -> tuple[float, float, float, float, float]: ...
+    def sticks_at(self, t_s: float) -> Sequence[float]: ...
 
 
 class LiveSticks:
@@ -145,18 +146,19 @@ class RcReceiver:
 
     def __init__(
         self,
-        sticks: StickSource,
+        sticks: StickSource | object,
         rng: np.random.Generator | None = None,
         *,
         timebase: TimeBase = DEFAULT_TIMEBASE,
         phase_s: float = 0.0,
-        loss: list[tuple[float, float]] = (),
+        loss: Sequence[tuple[float, float]] = (),
         jitter_us: float = JITTER_US,
     ) -> None:
         # any object with sticks_at(t_s) or at(t_s), or a plain callable of t_s
-        self._sticks_at = getattr(sticks, "sticks_at", None) or getattr(sticks, "at", None) or sticks
-        if not callable(self._sticks_at):
+        sticks_at = getattr(sticks, "sticks_at", None) or getattr(sticks, "at", None) or sticks
+        if not callable(sticks_at):
             raise TypeError("sticks must have sticks_at(t_s) or at(t_s), or be callable")
+        self._sticks_at: Callable[[float], Sequence[float]] = sticks_at
         self.sticks = sticks
         self.rng = rng
         self.jitter_us = jitter_us if rng is not None else 0.0
@@ -164,7 +166,8 @@ class RcReceiver:
         self.period = timebase.cycles(FRAME_PERIOD_S)
         self.phase = timebase.cycles(phase_s)
         self.span = timebase.cycles_us(len(CHANNELS) * (CENTRE_US + HALF_RANGE_US) + 10 * self.jitter_us)
-        self.loss = [(timebase.cycles(a), timebase.cycles(b) if math.isfinite(b) else None) for a, b in loss]
+        self.loss: list[tuple[int, int | None]] = [
+            (timebase.cycles(a), timebase.cycles(b) if math.isfinite(b) else None) for a, b in loss]
         for a, b in loss:
             if not b > a:
                 raise ValueError(f"signal loss window ({a}, {b}): the end must be after the start")
@@ -195,21 +198,19 @@ class RcReceiver:
         kept, so a live change still reaches it."""
         if f < 0:
             return None
-        got = self._frames.get(f, False)
-        if got is not False:
-            return got
-        if self.lost(f):
-            e = None
-        else:
+        if f in self._frames:
+            return self._frames[f]
+        e: tuple[int, ...] | None = None
+        if not self.lost(f):
             s = self.frame_start(f)
             us = [stick_to_us(v) for v in self._sticks_at(self.tb.seconds(s))]
             if self.jitter_us > 0:
                 us = list(self._jitter(f, us))
             widths = [self.tb.cycles_us(w) for w in us]
-            e = [s]
+            rises = [s]
             for w in widths:
-                e.append(e[-1] + w)
-            e = tuple(e)
+                rises.append(rises[-1] + w)
+            e = tuple(rises)
         if now < self.frame_start(f):
             return e
         self._frames[f] = e
@@ -217,7 +218,7 @@ class RcReceiver:
             del self._frames[min(self._frames)]
         return e
 
-    def _jitter(self, f: int, us: list[float]):
+    def _jitter(self, f: int, us: list[float]) -> list[float]:
         # one draw per frame, seeded by the frame index so a lookahead and the final
         # computation of a frame agree (no dependence on how often a frame is asked about)
         g = np.random.default_rng([int(self._seed), f])
@@ -226,6 +227,7 @@ class RcReceiver:
     @property
     def _seed(self) -> int:
         if not hasattr(self, "_seed_value"):
+            assert self.rng is not None          # jitter (the only user) needs a Generator
             self._seed_value = int(self.rng.integers(0, 2**62))
         return self._seed_value
 
@@ -237,9 +239,10 @@ class RcReceiver:
         while self.lost(f):
             s = self.frame_start(f)
             ends = [b for a, b in self.loss if s + self.span > a and (b is None or s < b)]
-            if any(b is None for b in ends):
+            finite = [b for b in ends if b is not None]
+            if len(finite) < len(ends):
                 return None
-            f = max(f + 1, self.frame_of(max(ends) - 1) + 1)
+            f = max(f + 1, self.frame_of(max(finite) - 1) + 1)
         return f
 
 
@@ -265,6 +268,8 @@ class RcChannelPin:
             if nf is None:
                 return None
             e = self.rx.edges(nf, after)
+            if e is None:                    # not lost (next_unlost_frame): never None
+                return None
             rise, fall = e[self.index], e[self.index + 1]
             if rise > after:
                 return rise, 1

@@ -30,10 +30,10 @@ Our modelling choices (docs/peripherals.md):
 """
 
 from __future__ import annotations
-from typing import Any
 
 import math
 import struct
+from typing import Final
 
 import numpy as np
 from construct import Array, Int8ub, Int16ub, Struct
@@ -49,7 +49,7 @@ SRF08ReadRegisters = Struct(
     "light_sensor" / Int8ub,        # read 1
     "echo" / Array(17, Int16ub),    # read 2..35: echoes 1..17, high byte first, 0 = none
 )
-READ_REGISTERS_LEN = 36
+READ_REGISTERS_LEN: Final = 36
 # the same layout as SRF08ReadRegisters, precompiled: built at every ranging (tests hold the two
 # equal: tests/peripherals/test_srf08_image.py)
 _READ_REGISTERS = struct.Struct(">BB17H")
@@ -64,25 +64,26 @@ def register_image(light: int, echo: int) -> bytearray:
 _NO_ECHOES = (0,) * 16
 WRITE_REGISTERS = {0: "command", 1: "max_gain", 2: "range"}
 
-DEFAULT_ADDRESS = 0xE0
+DEFAULT_ADDRESS: Final = 0xE0
 COMMAND_UNITS = {0x50: "inch", 0x51: "cm", 0x52: "us"}
 ADDRESS_SEQUENCE = (0xA0, 0xAA, 0xA5)
 VALID_ADDRESSES = tuple(range(0xE0, 0x100, 2))
-SOFTWARE_REVISION = 10
-DEFAULT_GAIN = 31
-DEFAULT_RANGE = 255
+SOFTWARE_REVISION: Final = 10
+DEFAULT_GAIN: Final = 31
+DEFAULT_RANGE: Final = 255
 
-RANGE_STEP_M = 0.043               # max range = (range + 1) * 43 mm
-SPEED_OF_SOUND_M_S = 343.0         # dry air, 20 C
-PROCESSING_S = 0.065 - 2 * 256 * RANGE_STEP_M / SPEED_OF_SOUND_M_S   # 0.81 ms: 65 ms at 255
-BEAM_WIDTH_DEG = 55.0              # thesis ch. 3
-MIN_RANGE_M = 0.03                 # datasheet: 3 cm
-MAX_HEARING_M = 11.0               # our choice: detection range at full gain
-ANALOG_GAIN_MIN, ANALOG_GAIN_MAX = 94, 1025   # datasheet gain table, registers 0 and 31
-NOISE_CM = 0.3                     # our choice: echo-timing jitter of ~17 us (3 mm); the 1 cm
+RANGE_STEP_M: Final = 0.043               # max range = (range + 1) * 43 mm
+SPEED_OF_SOUND_M_S: Final = 343.0         # dry air, 20 C
+PROCESSING_S: Final = 0.065 - 2 * 256 * RANGE_STEP_M / SPEED_OF_SOUND_M_S   # 0.81 ms: 65 ms at 255
+BEAM_WIDTH_DEG: Final = 55.0              # thesis ch. 3
+MIN_RANGE_M: Final = 0.03                 # datasheet: 3 cm
+MAX_HEARING_M: Final = 11.0               # our choice: detection range at full gain
+ANALOG_GAIN_MIN: Final = 94
+ANALOG_GAIN_MAX: Final = 1025   # datasheet gain table, registers 0 and 31
+NOISE_CM: Final = 0.3                     # our choice: echo-timing jitter of ~17 us (3 mm); the 1 cm
                                    # resolution dominates, as the thesis's fig. 10.9 height trace
                                    # (steps of 1 cm around the 10 cm task) shows
-LIGHT_LEVEL = 128                  # our choice: indoor light
+LIGHT_LEVEL: Final = 128                  # our choice: indoor light
 
 
 def ranging_time_s(range_register: int) -> float:

@@ -44,14 +44,15 @@ Configuration (MT0101P, a minimal but real subset; every request is answered):
 """
 
 from __future__ import annotations
-from typing import Any
 
 import math
 from collections import deque
+from typing import Final
 
 import numpy as np
 
 from peripherals.bus import TruthSource
+from peripherals.truth import VehicleTruth
 from peripherals.xsens_protocol import (
     BID_MASTER,
     ERROR_CODE,
@@ -67,22 +68,25 @@ from peripherals.xsens_protocol import (
 from quadhil.timebase import DEFAULT_TIMEBASE, TimeBase
 
 # --- datasheet values and our choices, as data (MTi-G leaflet / MT0101P; thesis ch. 7.3) ---
-BAUD = 115_200                 # bit/s, thesis ch. 7.3
-BITS_PER_BYTE = 10             # 8N1: start + 8 data + stop
-PERIOD_S = 0.010               # 100 Hz MTData, thesis ch. 5.2 / 7.3
-FRAME_SPAN_S = 0.008           # preamble start to checksum end, thesis ch. 7.3 "about 8 ms"
-REPLY_LATENCY_S = 0.001        # our choice: time from a request's last byte to the reply
+BAUD: Final = 115_200                 # bit/s, thesis ch. 7.3
+BITS_PER_BYTE: Final = 10             # 8N1: start + 8 data + stop
+PERIOD_S: Final = 0.010               # 100 Hz MTData, thesis ch. 5.2 / 7.3
+FRAME_SPAN_S: Final = 0.008           # preamble start to checksum end, thesis ch. 7.3 "about 8 ms"
+REPLY_LATENCY_S: Final = 0.001        # our choice: time from a request's last byte to the reply
 STATIC_ACCURACY_DEG = (0.5, 0.5, 1.0)      # MTi-G: roll/pitch < 0.5 deg, heading < 1 deg
 BIAS_SIGMA_DEG = tuple(a / 2 for a in STATIC_ACCURACY_DEG)   # 2 sigma = stated accuracy
 NOISE_SIGMA_DEG = (0.05, 0.05, 0.05)       # MTi-G angular resolution 0.05 deg
-PERIOD_TICKS_100HZ = 1152      # SetPeriod unit is 1/115200 s: 1152 ticks = 10 ms
-DEVICE_ID = 0x0140_0001        # our made-up serial number (DeviceID reply)
-WAKEUP_WINDOW_S = 0.5          # MT0101P: WakeUpAck must come within 500 ms of WakeUp
+PERIOD_TICKS_100HZ: Final = 1152      # SetPeriod unit is 1/115200 s: 1152 ticks = 10 ms
+DEVICE_ID: Final = 0x0140_0001        # our made-up serial number (DeviceID reply)
+WAKEUP_WINDOW_S: Final = 0.5          # MT0101P: WakeUpAck must come within 500 ms of WakeUp
 BAUD_CODE = {0x80: 921600, 0x00: 460800, 0x01: 230400, 0x02: 115200, 0x03: 76800, 0x04: 57600,
              0x05: 38400, 0x06: 28800, 0x07: 19200, 0x08: 14400, 0x09: 9600}   # MT0101P SetBaudrate
 
 
-NOISE_BLOCK = 256          # frames of noise drawn per numpy call (2.56 s at 100 Hz)
+NOISE_BLOCK: Final = 256          # frames of noise drawn per numpy call (2.56 s at 100 Hz)
+
+
+RAD_TO_DEG: Final = 180.0 / math.pi   # math.degrees(x) is x * (180 / pi), the same double (a test holds it)
 
 
 def wrap_deg(a: float) -> float:
@@ -100,7 +104,7 @@ class MTiG:
         *,
         timebase: TimeBase = DEFAULT_TIMEBASE,
         phase_s: float = 0.0,
-        effects=None,
+        effects: object = None,
         imu_delay_s: float | None = None,
         bias_deg: tuple[float, float, float] | None = None,
         noise_deg: tuple[float, float, float] = NOISE_SIGMA_DEG,
@@ -111,36 +115,43 @@ class MTiG:
         self.truth = truth
         self.rng = rng
         self.tb = timebase
-        self.t_byte = timebase.cycles(BITS_PER_BYTE / BAUD)
-        self.period = timebase.cycles(PERIOD_S)
-        self.span = timebase.cycles(FRAME_SPAN_S)
-        self.phase = timebase.cycles(phase_s)
+        self.t_byte: int = timebase.cycles(BITS_PER_BYTE / BAUD)
+        self.period: int = timebase.cycles(PERIOD_S)
+        self.span: int = timebase.cycles(FRAME_SPAN_S)
+        self.phase: int = timebase.cycles(phase_s)
         if self.phase < 0:
             raise ValueError("phase_s must be >= 0")
-        self.reply_latency = timebase.cycles(REPLY_LATENCY_S)
+        self.reply_latency: int = timebase.cycles(REPLY_LATENCY_S)
         # byte j of a frame completes at S_k + self.byte_offsets[j]
-        self.byte_offsets = [round(j * (self.span - self.t_byte) / 16) + self.t_byte for j in range(17)]
+        self.byte_offsets: list[int] = [round(j * (self.span - self.t_byte) / 16) + self.t_byte for j in range(17)]
         delay = imu_delay_s if imu_delay_s is not None else float(getattr(effects, "imu_delay_s", 0.0) or 0.0)
         d = delay / PERIOD_S
         if delay < 0 or abs(d - round(d)) > 1e-9:
             raise ValueError(f"imu_delay_s must be a non-negative multiple of 0.01 s, got {delay!r}")
-        self.delay_frames = int(round(d))
-        self._history: deque = deque(maxlen=self.delay_frames + 1)
-        self.bias_deg = tuple(
-            float(b) for b in (bias_deg if bias_deg is not None else rng.normal(0.0, BIAS_SIGMA_DEG))
-        )
-        self.noise_deg = tuple(float(s) for s in noise_deg)
-        self._noise_block: list[list[float]] = []
-        self._noise_i = 0
+        self.delay_frames: int = int(round(d))
+        self._history: deque[VehicleTruth] = deque(maxlen=self.delay_frames + 1)
+        b = bias_deg if bias_deg is not None else rng.normal(0.0, BIAS_SIGMA_DEG)
+        self.bias_deg: tuple[float, float, float] = (float(b[0]), float(b[1]), float(b[2]))
+        self.noise_deg: tuple[float, float, float] = (float(noise_deg[0]), float(noise_deg[1]), float(noise_deg[2]))
+        self._noise_block: list[float] = []   # NOISE_BLOCK frames x (roll, pitch, yaw), flat
+        self._noise_i = 0                     # next frame's roll in _noise_block
         self.mode = "config" if start_in_config else "measurement"
         self.output_mode = OUTPUT_MODE_ORIENTATION
         self.output_settings = OUTPUT_SETTINGS_EULER_1220
-        self.log: list[tuple] | None = [] if keep_log else None
+        self.log: list[tuple[int, int, int, float, float, float]] | None = [] if keep_log else None
         self._next_k = 0                 # next frame slot not yet scheduled
         self._mode_from = 0              # measurement resumes at slots starting at or after this
-        self._tx: deque = deque()        # scheduled (time, byte or None, frame k or None)
+        # the transmission on the line (a frame or a reply; the next is scheduled when it is
+        # all out): byte j completes at _tx_base + _tx_offs[j], _tx_pos bytes are out; a frame
+        # (_tx_k = its slot, else -1) gets its bytes when its preamble goes (the truth sample)
+        self._tx_base = 0
+        self._tx_offs: list[int] = []
+        self._tx_data = b""
+        self._tx_n = 0
+        self._tx_pos = 0
+        self._tx_k = -1
         self._line_free = 0              # completion time of the last scheduled byte
-        self._replies: deque = deque()   # (ready time, bytes)
+        self._replies: deque[tuple[int, bytes]] = deque()   # (ready time, bytes)
         self._rx = bytearray()
         self._wakeup_until: int | None = None
         if wakeup and not start_in_config:
@@ -164,23 +175,25 @@ class MTiG:
 
     # --- bus.UartDevice -------------------------------------------------------------------
     def next_tx_time(self) -> int | None:
-        if not self._tx:
+        pos = self._tx_pos
+        if pos >= self._tx_n:
             self._schedule()
-        return self._tx[0][0] if self._tx else None
+            pos = self._tx_pos
+            if pos >= self._tx_n:
+                return None
+        return self._tx_base + self._tx_offs[pos]
 
     def pop_tx(self, t: int) -> int:
-        if not self._tx:
+        pos = self._tx_pos
+        if pos >= self._tx_n:
             self._schedule()
-        if not self._tx or self._tx[0][0] != t:
+            pos = self._tx_pos
+        if pos >= self._tx_n or self._tx_base + self._tx_offs[pos] != t:
             raise ValueError(f"MTiG.pop_tx({t}): the next byte completes at {self.next_tx_time()}")
-        when, byte, k = self._tx.popleft()
-        if byte is None:                 # the preamble of frame k: sample now, fill the rest
-            frame = self._make_frame(k, when)
-            for i in range(16):
-                w, _, kk = self._tx[i]
-                self._tx[i] = (w, frame[i + 1], kk)
-            byte = frame[0]
-        return byte
+        if pos == 0 and self._tx_k >= 0:     # the preamble of frame k: sample now, fill the rest
+            self._tx_data = self._make_frame(self._tx_k, t)
+        self._tx_pos = pos + 1
+        return self._tx_data[pos]
 
     def rx(self, t: int, byte: int) -> None:
         self._rx.append(byte & 0xFF)
@@ -188,38 +201,55 @@ class MTiG:
             msg = self._take_message()
             if msg is None:
                 return
-            self._handle(t, *msg)
+            self._handle(t, msg[0], msg[1])
 
     # --- inside ---------------------------------------------------------------------------
     def _make_frame(self, k: int, t: int) -> bytes:
         tr = self.truth.at(t)
-        self._history.append((tr.t, tr.roll_rad, tr.pitch_rad, tr.yaw_rad))
-        _, r, p, y = self._history[0]     # maxlen = delay + 1: [0] is delay frames ago
-        noise = self._noise()
-        roll = wrap_deg(math.degrees(r) + self.bias_deg[0] + noise[0])
-        pitch = math.degrees(p) + self.bias_deg[1] + noise[1]
-        yaw = wrap_deg(math.degrees(y) + self.bias_deg[2] + noise[2])
-        codes = (encode_1220(roll), encode_1220(pitch), encode_1220(yaw))
+        if self.delay_frames:
+            hist = self._history
+            hist.append(tr)
+            old = hist[0]                # maxlen = delay + 1: [0] is delay frames ago
+        else:
+            old = tr
+        i = self._noise_i
+        block = self._noise_block
+        if i >= len(block):
+            block = self._noise_block = self._noise_draw()
+            i = 0
+        self._noise_i = i + 3
+        bias = self.bias_deg
+        roll = wrap_deg(old.roll_rad * RAD_TO_DEG + bias[0] + block[i])
+        pitch = old.pitch_rad * RAD_TO_DEG + bias[1] + block[i + 1]
+        yaw = wrap_deg(old.yaw_rad * RAD_TO_DEG + bias[2] + block[i + 2])
+        cr, cp, cy = encode_1220(roll), encode_1220(pitch), encode_1220(yaw)
         if self.log is not None:
-            self.log.append((k, t, tr.t, *(c / 2**20 for c in codes)))
-        return build_mtdata_codes(*codes)
+            self.log.append((k, t, tr.t, cr / 2**20, cp / 2**20, cy / 2**20))
+        return build_mtdata_codes(cr, cp, cy)
+
+    def _noise_draw(self) -> list[float]:
+        """NOISE_BLOCK frames of N(0, sigma) noise (deg), (roll, pitch, yaw) per frame, flat.
+        One numpy call instead of one per frame: the Generator fills a (n, 3) block with the
+        very numbers n calls of size 3 would give, so the stream is unchanged, as long as the
+        MTi-G owns its generator (the Emulation spawns one per device); .tolist() hands out
+        Python floats of the same values."""
+        block: list[float] = (self.rng.normal(0.0, 1.0, (NOISE_BLOCK, 3))
+                              * np.asarray(self.noise_deg)).ravel().tolist()
+        return block
 
     def _noise(self) -> list[float]:
-        """The next frame's three N(0, sigma) noise samples, deg. Drawn NOISE_BLOCK frames at a
-        time (one numpy call instead of one per frame): the Generator fills a (n, 3) block with
-        the very numbers n calls of size 3 would give, so the stream is unchanged, as long as
-        the MTi-G owns its generator (the Emulation spawns one per device)."""
-        block = self._noise_block
-        if self._noise_i >= len(block):
-            block = self._noise_block = (self.rng.normal(0.0, 1.0, (NOISE_BLOCK, 3))
-                                         * np.asarray(self.noise_deg)).tolist()
-            self._noise_i = 0
-        self._noise_i += 1
-        return block[self._noise_i - 1]
+        """The next frame's three N(0, sigma) noise samples, deg (the stream _make_frame uses)."""
+        i = self._noise_i
+        if i >= len(self._noise_block):
+            self._noise_block = self._noise_draw()
+            i = 0
+        self._noise_i = i + 3
+        return self._noise_block[i:i + 3]
 
     def _schedule(self) -> None:
-        """Put the next transmission (a frame or a reply) on the line."""
-        slot = None
+        """Put the next transmission (a frame or a reply) on the line (the line is idle: every
+        byte of the previous one is out)."""
+        slot = -1
         if self.mode == "measurement":
             earliest = max(self._line_free, self._mode_from)     # first slot starting at/after it
             slot = max(self._next_k, -((self.phase - earliest) // self.period))
@@ -227,16 +257,25 @@ class MTiG:
             ready, data = self._replies[0]
             start = max(ready, self._line_free)
             end = start + len(data) * self.t_byte
-            if slot is None or end <= self.frame_start_time(slot):
+            if slot < 0 or end <= self.frame_start_time(slot):
                 self._replies.popleft()
-                for i, b in enumerate(data):
-                    self._tx.append((start + (i + 1) * self.t_byte, b, None))
+                tb = self.t_byte
+                self._tx_base = start
+                self._tx_offs = [(i + 1) * tb for i in range(len(data))]
+                self._tx_data = data
+                self._tx_n = len(data)
+                self._tx_pos = 0
+                self._tx_k = -1
                 self._line_free = end
                 return
-        if slot is not None:
+        if slot >= 0:
             s = self.frame_start_time(slot)
-            for j, off in enumerate(self.byte_offsets):
-                self._tx.append((s + off, None if j == 0 else 0, slot))
+            self._tx_base = s
+            self._tx_offs = self.byte_offsets
+            self._tx_data = b""
+            self._tx_n = len(self.byte_offsets)
+            self._tx_pos = 0
+            self._tx_k = slot
             self._line_free = s + self.byte_offsets[-1]
             self._next_k = slot + 1
 

@@ -12,7 +12,7 @@ fig. 7.9: a 17-byte frame).
 
 The formats are declared ONCE here with construct (`XbusMessage`, `MTDataEuler`, the OutputMode /
 OutputSettings words); the hot paths (`build_mtdata`, `parse_mtdata`, the decoders in
-peripherals/mtdata_decoder.py) use precompiled struct/numpy beside it, and the tests prove the
+peripherals/mtdata_stream.py) use precompiled struct/numpy beside it, and the tests prove the
 two agree on random input.
 
 The 12.20 codec at the ends of its range: the representable values are k / 2^20 for every
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Final
 
 import numpy as np
 from construct import (
@@ -48,9 +49,9 @@ from construct import (
 )
 
 # --- message identifiers (MT0101P, "message reference"); acknowledgement = request MID + 1 ---
-PREAMBLE = 0xFA
-BID_MASTER = 0xFF          # bus identifier of the master device (a single MT on a UART)
-EXT_LEN = 0xFF             # LEN value that announces a 2-byte extended length
+PREAMBLE: Final = 0xFA
+BID_MASTER: Final = 0xFF          # bus identifier of the master device (a single MT on a UART)
+EXT_LEN: Final = 0xFF             # LEN value that announces a 2-byte extended length
 
 MID = {
     "ReqDID": 0x00,             # -> DeviceID 0x01 (4-byte device serial number)
@@ -79,8 +80,8 @@ MID = {
 }
 MID_NAME = {v: k for k, v in MID.items()}
 KNOWN_MIDS = frozenset(MID.values())
-MID_MTDATA = MID["MTData"]
-MID_ERROR = MID["Error"]
+MID_MTDATA: Final = MID["MTData"]
+MID_ERROR: Final = MID["Error"]
 
 # Error message data byte (MT0101P, "Error codes")
 ERROR_CODE = {
@@ -107,9 +108,9 @@ XbusMessage = Struct(
     "checksum" / Checksum(Int8ub, lambda raw: (-sum(raw)) & 0xFF, this.body.data),
 )
 
-SCALE_1220 = 1 << 20           # 20 fraction bits
-MIN_1220_DEG = -2048.0
-MAX_1220_DEG = 2048.0 - 1.0 / SCALE_1220
+SCALE_1220: Final = 1 << 20           # 20 fraction bits
+MIN_1220_DEG: Final = -2048.0
+MAX_1220_DEG: Final = 2048.0 - 1.0 / SCALE_1220
 
 # degrees <-> signed 12.20, the construct view (exact: an int32 over 2^20 is exact in float64)
 Fixed1220 = ExprAdapter(
@@ -119,8 +120,8 @@ Fixed1220 = ExprAdapter(
 )
 
 MTDataEuler = Struct("roll" / Fixed1220, "pitch" / Fixed1220, "yaw" / Fixed1220)
-MTDATA_LEN = 12
-MTDATA_FRAME_LEN = 4 + MTDATA_LEN + 1   # 17 bytes
+MTDATA_LEN: Final = 12
+MTDATA_FRAME_LEN: Final = 4 + MTDATA_LEN + 1   # 17 bytes
 
 # OutputMode (2 bytes, MT0101P "SetOutputMode"): which data MTData carries.
 # note: BitStruct lists bits from the MSB; Padding(1) first is bit 15.
@@ -150,8 +151,8 @@ OutputSettings = BitStruct(
 )
 # Bits the model does not declare are read as padding; the device refuses a word that sets them.
 
-OUTPUT_MODE_ORIENTATION = 0x0004
-OUTPUT_SETTINGS_EULER_1220 = 0x00000104   # Euler, fixed 12.20, no sample counter
+OUTPUT_MODE_ORIENTATION: Final = 0x0004
+OUTPUT_SETTINGS_EULER_1220: Final = 0x00000104   # Euler, fixed 12.20, no sample counter
 
 
 # --- the 12.20 codec ---------------------------------------------------------------------------
@@ -167,12 +168,23 @@ def encode_1220(deg: float, *, saturate: bool = False) -> int:
         if saturate:
             return 0x7FFFFFFF if x > 0 else -0x80000000
         raise ValueError(f"12.20: {x} degrees is outside -2048 .. 2048-2^-20")
-    k = round(x * SCALE_1220)        # exact scaling (power of two), Python round = ties to even
+    k = round_half_even(x * SCALE_1220)   # exact scaling (power of two)
     if k > 0x7FFFFFFF or k < -0x80000000:
         if saturate:
             return 0x7FFFFFFF if k > 0 else -0x80000000
         raise ValueError(f"12.20: {x!r} degrees is outside -2048 .. 2048-2^-20")
     return int(k)
+
+
+def round_half_even(x: float) -> int:
+    """round(x) for a finite float: the nearest int, ties to even (the same int; written out
+    because compiled, math.floor and the comparisons are C where round() is a Python call).
+    x - floor(x) is exact for every finite double, so the tie test is exact."""
+    f = math.floor(x)
+    d = x - f
+    if d > 0.5 or (d == 0.5 and f & 1):
+        return f + 1
+    return f
 
 
 def decode_1220(code: int) -> float:
@@ -219,13 +231,20 @@ def parse_message(raw: bytes) -> dict:
 
 
 _MTDATA = struct.Struct(">BBBBiiiB")
-_MTDATA_BODY = struct.Struct(">BBBiii")
+_MTDATA_HEADER_SUM: Final = BID_MASTER + MID_MTDATA + MTDATA_LEN
+
+
+def _byte_sum_32(code: int) -> int:
+    """Sum of the four bytes of `code` as a 32-bit two's complement word."""
+    u = code & 0xFFFFFFFF
+    return (u >> 24) + ((u >> 16) & 0xFF) + ((u >> 8) & 0xFF) + (u & 0xFF)
 
 
 def build_mtdata_codes(roll: int, pitch: int, yaw: int) -> bytes:
-    """17-byte MTData frame from three 12.20 codes (fast struct path)."""
-    body = _MTDATA_BODY.pack(BID_MASTER, MID_MTDATA, MTDATA_LEN, roll, pitch, yaw)
-    return bytes([PREAMBLE]) + body + bytes([(-sum(body)) & 0xFF])
+    """17-byte MTData frame from three 12.20 codes (fast struct path: one pack, the checksum
+    from the codes' bytes; a code outside int32 is refused by the pack, struct.error)."""
+    ck = (-(_MTDATA_HEADER_SUM + _byte_sum_32(roll) + _byte_sum_32(pitch) + _byte_sum_32(yaw))) & 0xFF
+    return _MTDATA.pack(PREAMBLE, BID_MASTER, MID_MTDATA, MTDATA_LEN, roll, pitch, yaw, ck)
 
 
 def build_mtdata(roll_deg: float, pitch_deg: float, yaw_deg: float) -> bytes:
@@ -263,13 +282,3 @@ def parse_mtdata_construct(frame: bytes) -> tuple[float, float, float] | None:
         return None
     e = MTDataEuler.parse(b.data)
     return e.roll, e.pitch, e.yaw
-
-
-# The decoders live in their own module (one job each: peripherals/mtdata_stream.py); they are
-# reachable from here too, resolved lazily because mtdata_stream imports this module.
-def __getattr__(name: str):
-    if name in ("Frame", "MTDataStreamDecoder", "decode_buffer", "DecodedBuffer"):
-        from peripherals import mtdata_stream
-
-        return getattr(mtdata_stream, name)
-    raise AttributeError(name)

@@ -30,6 +30,8 @@ MODULES: tuple[str, ...] = (
     "firmware/tasks.py",
     "firmware/pclink.py",
     "firmware/board.py",
+    "peripherals/truth.py",
+    "peripherals/xsens_protocol.py",
     "peripherals/xsens_mtig.py",
     "peripherals/srf08.py",
     "peripherals/sharp_ir.py",
