@@ -13,7 +13,8 @@ either way.
 Two ways in, the first that builds and checks out: (1) a CPython extension module (`_qcontrol`:
 controller.c plus the glue of c/qc_module.c, built with the Python headers; one call per cycle,
 ~1 us), (2) a plain shared library through ctypes (controller.c alone; no Python headers
-needed; ~10 us per cycle in buffer copies and argument conversion). `load().kind` says which.
+needed; ~3 us per cycle in buffer copies and argument conversion). `load().kind` says which;
+QUADHIL_FASTPATH=ctypes skips (1).
 
 Build: `cc -std=c99 -O2 -fPIC -shared` into a user cache dir ($QUADHIL_CACHE_DIR, else
 $XDG_CACHE_HOME/quadhil, else ~/.cache/quadhil), named by the sha256 of the sources, the
@@ -301,9 +302,12 @@ def _build_ctypes() -> CtypesQC:
 
 
 def _make():
-    """The extension module, else (no Python headers, a failed build or check) the ctypes
-    library; OSError naming both reasons when neither is there."""
+    """The extension module, else (no Python headers, a failed build or check, or
+    QUADHIL_FASTPATH=ctypes) the ctypes library; OSError naming both reasons when neither is
+    there."""
     try:
+        if os.environ.get("QUADHIL_FASTPATH") == "ctypes":
+            raise OSError("not tried: QUADHIL_FASTPATH=ctypes")
         return _build_extension()
     except (OSError, subprocess.SubprocessError) as first:
         try:

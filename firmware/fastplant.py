@@ -12,7 +12,7 @@ Two ways in, the first that builds and checks out: (1) a CPython extension modul
 plant_rk4.c plus the glue of c/qp_module.c, built with the Python headers: a call converts its
 list straight into doubles and returns a new list, ~1 us), (2) plant_rk4.c alone as a shared
 library through ctypes (no Python headers needed; buffer copies and argument conversion,
-~10-20 us a call). `load().kind` says which.
+3-5 us a call). `load().kind` says which; QUADHIL_FASTPATH=ctypes skips (1).
 
 Trust, not hope: before first use the library is run side by side with the Python on random
 states (flying, resting on the ground, touching down, a rotor stopping) under every plant
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import random
 import struct
 import subprocess
@@ -231,9 +232,12 @@ def _build_ctypes() -> _Native:
 
 
 def _make():
-    """The extension module, else (no Python headers, a failed build or check) the ctypes
-    library; OSError naming both reasons when neither is there."""
+    """The extension module, else (no Python headers, a failed build or check, or
+    QUADHIL_FASTPATH=ctypes) the ctypes library; OSError naming both reasons when neither is
+    there."""
     try:
+        if os.environ.get("QUADHIL_FASTPATH") == "ctypes":
+            raise OSError("not tried: QUADHIL_FASTPATH=ctypes")
         return _build_extension()
     except (OSError, subprocess.SubprocessError) as first:
         try:
