@@ -34,6 +34,7 @@ Two codecs, tested equal: `construct` declarations (FRAME, the reference) and pr
 from __future__ import annotations
 
 import binascii
+import operator
 import struct
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -407,9 +408,11 @@ class PcLink:
             self.replies += self._refuse(seq, id_, code, value)
         self._dec.rejects.clear()
 
-    def apply_pending(self, controller) -> tuple[bytes, int]:
+    def apply_pending(self, controller: Any) -> tuple[bytes, int]:
         """At the cycle boundary, before the control law: apply or refuse every pending command.
         Returns (ACK/NACK bytes to send after this cycle's telemetry, number applied)."""
+        if not self.pending and not self.replies:
+            return b"", 0                   # the common cycle: nothing to apply, nothing to answer
         out = bytes(self.replies)
         self.replies.clear()
         applied = 0
@@ -521,6 +524,7 @@ _TELEM_EXTRA = ("roll_q20", "pitch_q20", "yaw_q20", "sonar_cm", "ir_code", "rc1_
                 "rc4_us", "rc5_us", "status", "oc_alarm", "t_acq_us", "t_ctrl_us", "t_pc_us", "overruns",
                 "imu_missed", "cmd_ok", "cmd_refused")
 _TELEM_PLAN, _N_OUT = _telemetry_plan()
+_TELEM_PICK = operator.itemgetter(*_TELEM_PLAN)     # src -> the values in wire order, one C call
 _TELEM_BODY0 = bytes((T_TELEMETRY, TELEMETRY_LEN))
 _TELEM_HEAD = SYNC + _TELEM_BODY0
 
@@ -529,7 +533,7 @@ def _pack_telemetry(src: list[int]) -> bytes | None:
     """The TELEMETRY frame of PcLink.telemetry's flat source list (ControllerOutput values, then
     _TELEM_EXTRA), or None when a value does not fit its field (struct refuses it)."""
     try:
-        payload = _TELEM.pack(*[src[i] for i in _TELEM_PLAN])
+        payload = _TELEM.pack(*_TELEM_PICK(src))
     except struct.error:
         return None
     return _TELEM_HEAD + payload + crc16(_TELEM_BODY0 + payload).to_bytes(2, "little")

@@ -31,12 +31,13 @@ Parameter commands received on the PC UART are applied at the cycle boundary (co
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Final
 
 from mypy_extensions import mypyc_attr
 
 from firmware import pins
-from firmware.controller import INPUT_FIELDS, ST_ERROR, ST_NEW, ST_NONE, Controller, ControllerInputs
+from firmware import controller as _controller
+from firmware.controller import INPUT_FIELDS, Controller, ControllerInputs
 from firmware.fastpath import make_controller
 from firmware.mcu.adc import FULL_SCALE, Adc
 from firmware.mcu.eic import Eic
@@ -51,14 +52,26 @@ from firmware.trace import Trace
 if TYPE_CHECKING:                 # firmware/board.py imports this module
     from firmware.board import Board
 
-# Compiled classes and Emulation.snapshot (a deep copy of the machine): mypyc copies a class
-# without calling its __init__ only when it is serializable, and mypyc 2.4 then runs the __init__
-# of a call from Python only if the class also allows interpreted subclasses (its methods are
-# then called through the vtable): the classes with a required constructor argument say both.
+# Compiled classes and Emulation.snapshot (a deep copy of the machine): mypyc copies an instance
+# by calling its __init__ without arguments, then setting its attributes, unless the class is
+# serializable (no __init__ call); but mypyc 2.4 then runs the __init__ of a construction from
+# Python only if the class also allows interpreted subclasses (whose constructor then goes
+# through Python's tp_init: slow for a per-cycle object, so CycleRecord has defaults instead).
 
-PREAMBLE, BID, MID_MTDATA = 0xFA, 0xFF, 0x32
-MAX_LEN = 32                     # the longest message this firmware accepts (MTData is 12, DeviceID 4)
-PHASE_ACQ, PHASE_CTRL, PHASE_PC, PHASE_CYCLE = 0, 1, 2, 3
+# the controller's input status codes (firmware/controller.py) as compile-time constants
+ST_NONE: Final = 0
+ST_NEW: Final = 1
+ST_ERROR: Final = 2
+assert (ST_NONE, ST_NEW, ST_ERROR) == (_controller.ST_NONE, _controller.ST_NEW, _controller.ST_ERROR)
+
+PREAMBLE: Final = 0xFA
+BID: Final = 0xFF
+MID_MTDATA: Final = 0x32
+MAX_LEN: Final = 32              # the longest message this firmware accepts (MTData is 12, DeviceID 4)
+PHASE_ACQ: Final = 0
+PHASE_CTRL: Final = 1
+PHASE_PC: Final = 2
+PHASE_CYCLE: Final = 3
 
 
 @dataclass
@@ -95,12 +108,12 @@ IMU_SETUP: tuple[tuple[int, bytes], ...] = (
 MID_ERROR = 0x42
 
 
-@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # see the note above
 @dataclass(slots=True)
 class CycleRecord:
-    """One 10 ms cycle as the firmware lived it. Times in MCLK cycles (-1 = did not happen)."""
+    """One 10 ms cycle as the firmware lived it. Times in MCLK cycles (-1 = did not happen).
+    Every field has a default, so a compiled copy (Emulation.snapshot) can make a blank one."""
 
-    k: int
+    k: int = -1                   # cycle number
     t_frame_start: int = -1       # start bit of the IMU preamble (or the watchdog instant)
     t_frame_end: int = -1
     t_acq_end: int = -1
@@ -139,6 +152,11 @@ assert INPUT_FIELDS == ("imu_status", "roll_q20", "pitch_q20", "yaw_q20", "sonar
 def _stick(v: float, vmax: float) -> int:
     """A stick reference as the pulse width (us) the controller's RC decode maps back onto it."""
     return min(2000, max(1000, 1500 + round(500 * v / vmax))) if vmax > 0 else 1500
+
+
+def _height(z: float, zmax: float) -> int:
+    """A height reference as the throttle pulse width (us) the controller maps back onto it."""
+    return min(2000, max(1000, 1000 + round(1000 * z / zmax))) if zmax > 0 else 1000
 
 
 def _s32(d: list[int], i: int) -> int:
@@ -647,15 +665,16 @@ class FlightFirmware:
         controller's RC decode maps back onto them (firmware/controller.py: ref = (pulse - 1500)
         x max / 500 for the sticks, (pulse - 1000) x zmax / 1000 for the height), so they enter
         in place of the RC decode with 1 us resolution. Mode switch on (2000 us)."""
-        p = self.ctrl.params
+        ctrl = self.ctrl
+        p = ctrl.params
         roll, pitch, yawrate, z = ref
-        max_att_deg = p[23] / (1 << 20)
-        max_rate_dps = p[24] / (1 << 16)
-        max_z_m = p[25] / (1 << 16)
-        if self.ctrl.mode == 0:
+        max_att_deg: float = p[23] / (1 << 20)
+        max_rate_dps: float = p[24] / (1 << 16)
+        max_z_m: float = p[25] / (1 << 16)
+        if ctrl.mode == 0:
             return (1000, 1500, 1500, 1500, 2000)   # arming: throttle low, switch on
-        thr = min(2000, max(1000, 1000 + round(1000 * z / max_z_m))) if max_z_m > 0 else 1000
-        return (thr, _stick(roll, max_att_deg), _stick(pitch, max_att_deg), _stick(yawrate, max_rate_dps), 2000)
+        return (_height(z, max_z_m), _stick(roll, max_att_deg), _stick(pitch, max_att_deg),
+                _stick(yawrate, max_rate_dps), 2000)
 
     def _ctrl_check(self, t: int, rec: CycleRecord) -> None:
         t0 = self._ctrl_t0
