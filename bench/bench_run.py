@@ -291,6 +291,10 @@ def main() -> int:
     ap.add_argument("--top", type=int, default=15)
     ap.add_argument("--compiled-tree", default=None, metavar="DIR",
                     help="a tree built by tools/build_inplace.py already (default: installed, else build)")
+    ap.add_argument("--pure-tree", default=None, metavar="DIR",
+                    help="a source-only tree for the pure runs (e.g. a git archive export; default: this checkout)")
+    ap.add_argument("--tree", action="append", default=[], metavar="LABEL=DIR",
+                    help="also fly this tree (built or not: e.g. an older revision), interleaved with the others")
     ap.add_argument("--profile-duration", type=float, default=20.0, help="simulated seconds profiled (default 20)")
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--json", default=None, metavar="OUT", help="also write the runs and figures as JSON")
@@ -301,11 +305,17 @@ def main() -> int:
     dur = args.duration or load_scenario(args.scenario).duration_s
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
-        pure = Tree("pure", f"pure (source tree {ROOT})", ROOT, False)
+        pdir = Path(args.pure_tree).resolve() if args.pure_tree else ROOT
+        pure = Tree("pure", f"pure (source tree {pdir})", pdir, False)
         comp = compiled_tree(args, tmp)
-        runs: dict[str, list[dict[str, Any]]] = {"pure": [], "compiled": []}
+        extra = []
+        for spec in args.tree:
+            label, _, d = spec.partition("=")
+            extra.append(Tree(label, f"{label} ({Path(d).resolve()})", Path(d).resolve(), False))
+        trees = [pure, comp, *extra]
+        runs: dict[str, list[dict[str, Any]]] = {t.name: [] for t in trees}
         for k in range(args.repeat):
-            for tree in (pure, comp):
+            for tree in trees:
                 r = run_child(tree, args.scenario, dur)
                 runs[tree.name].append(r)
                 print(f"  run {k}: {tree.name:>8}: {r['emu']:.3f} s inside Emulation.run ({dur / r['emu']:.1f}x), "
@@ -321,7 +331,7 @@ def main() -> int:
               f"process; load average {min(loads):.2f}..{max(loads):.2f} (2 cores)")
         fig: dict[str, Any] = {"scenario": args.scenario, "duration_s": dur, "repeat": args.repeat,
                                "load": [min(loads), max(loads)], "trees": {}}
-        for tree in (pure, comp):
+        for tree in trees:
             rs = runs[tree.name]
             eb, em = stats([r["emu"] for r in rs])
             wb, wm = stats([r["wall"] for r in rs])
@@ -331,10 +341,16 @@ def main() -> int:
             print(f"  {tree.label}")
             print(f"    inside Emulation.run: best {eb:.3f} s ({dur / eb:.1f}x real time), median {em:.3f} s "
                   f"({dur / em:.1f}x); fly(): best {wb:.3f} s, median {wm:.3f} s; cpu best {cb:.3f} s "
-                  f"({dur / cb:.1f}x per CPU second)")
+                  f"({dur / cb:.1f}x per CPU second); compiled modules: {rs[0]['compiled']}")
         p, c = fig["trees"]["pure"], fig["trees"]["compiled"]
         print(f"  compiled/pure: {p['emu_median'] / c['emu_median']:.2f}x faster (medians), "
               f"{p['emu_best'] / c['emu_best']:.2f}x (best), {p['cpu_best'] / c['cpu_best']:.2f}x in CPU time (best)")
+        for tree in extra:
+            x = fig["trees"][tree.name]
+            print(f"  {tree.name} against pure: {p['emu_median'] / x['emu_median']:.2f}x faster (medians), "
+                  f"{p['cpu_best'] / x['cpu_best']:.2f}x in CPU time (best); compiled against {tree.name}: "
+                  f"{x['emu_median'] / c['emu_median']:.2f}x faster (medians), "
+                  f"{x['cpu_best'] / c['cpu_best']:.2f}x in CPU time (best)")
         target = dur / 100
         met = c["emu_median"] < target
         print(f"  target >= 100x real time ({dur:g} s in < {target:.2f} s inside Emulation.run): "
