@@ -4,6 +4,7 @@ the check refusing a C that differs in one bit."""
 
 from __future__ import annotations
 
+import ctypes
 import struct
 
 import pytest
@@ -113,7 +114,7 @@ def test_bad_arguments_raise_instead_of_reading_garbage():
         step(s[:15] + ["x"], 0.01, 0.0, 0.0, 0.0, 0.0, 11.1)
     with pytest.raises(ValueError):
         it(s, s + [0.0], 0.5, 0.01)
-    with pytest.raises(TypeError):
+    with pytest.raises((TypeError, ctypes.ArgumentError)):       # ctypes wraps the TypeError
         it(s, s, "half", 0.01)
 
 
