@@ -45,6 +45,15 @@ class FedSrf08(SRF08):
     def set_cm(self, cm: int) -> None:
         self.latest_cm = int(cm)
 
+    def __getstate__(self) -> dict:
+        """The SRF08's fields and this class's own (for copy.deepcopy: compiled, SRF08's state
+        is its native fields only, peripherals/truth.py COPYABLE; a Python subclass keeps its
+        own in __dict__)."""
+        base = super().__getstate__()
+        state = dict(base) if isinstance(base, dict) else {}
+        state.update(self.__dict__)
+        return state
+
     def set_echo(self, cm: int) -> None:
         """Put a first echo in the registers now (the state a previous ranging left)."""
         self._image = bytearray(SRF08ReadRegisters.build(dict(

@@ -34,6 +34,8 @@ import math
 import operator
 from typing import Any, Final
 
+from mypy_extensions import mypyc_attr
+
 from peripherals.bus import TruthSource
 from quadhil.timebase import DEFAULT_TIMEBASE, TimeBase
 
@@ -62,6 +64,7 @@ def pwm_code(code: object) -> int:
     return c
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class CurrentSenseFilter:
     """The x10 Sallen-Key 2nd-order Butterworth low pass, exact between calls.
 
@@ -108,6 +111,7 @@ class CurrentSenseFilter:
         return self.k * (1 - math.exp(self.s * t_s) * (math.cos(self.wd * t_s) + z / math.sqrt(1 - z * z) * math.sin(self.wd * t_s)))
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class PowerBoard:
     """One motor's power board: bus.PwmSink, with `current_sense` and `alarm` pins."""
 
@@ -217,6 +221,7 @@ class PowerBoard:
             self._over_since = None
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class _CurrentSensePin:
     """The ADC pin of the current sense (bus.AnalogDevice): filter output through the zener."""
 
@@ -230,6 +235,7 @@ class _CurrentSensePin:
         return min(max(b.filter.y, ZENER_FORWARD_V), ZENER_V)
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class _AlarmPin:
     """The TD310 alarm output (bus.PinSource): 1 while the over-current latch is set."""
 

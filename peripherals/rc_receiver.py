@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from quadhil.errors import InputError
 from quadhil.tables import read_table
@@ -56,6 +57,7 @@ class StickSource(Protocol):
     def sticks_at(self, t_s: float) -> Sequence[float]: ...
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class LiveSticks:
     """Sticks set by a live program: each set_sticks(t_s, ...) holds from t_s on."""
 
@@ -92,6 +94,7 @@ def _header(path: str | Path) -> list[str]:
     return [h.strip() for h in row]
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class StickScript:
     """Sticks over time from a CSV (see the module docstring for the columns)."""
 
@@ -141,6 +144,7 @@ class StickScript:
         return tuple(out)
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class RcReceiver:
     """Five channels of PWM; `pins[i]` (or `channel(name)`) is the bus.PinSource of channel i+1."""
 
@@ -172,6 +176,8 @@ class RcReceiver:
             if not b > a:
                 raise ValueError(f"signal loss window ({a}, {b}): the end must be after the start")
         self._frames: dict[int, tuple[int, ...] | None] = {}
+        self._jitter_draws: dict[int, list[float]] = {}
+        self._seed_value: int | None = None
         self.pins = tuple(RcChannelPin(self, i) for i in range(len(CHANNELS)))
 
     def channel(self, which: str | int) -> "RcChannelPin":
@@ -221,12 +227,25 @@ class RcReceiver:
     def _jitter(self, f: int, us: list[float]) -> list[float]:
         # one draw per frame, seeded by the frame index so a lookahead and the final
         # computation of a frame agree (no dependence on how often a frame is asked about)
-        g = np.random.default_rng([int(self._seed), f])
-        return [w + g.normal(0.0, self.jitter_us) for w in us]
+        return [w + d for w, d in zip(us, self._draws(f, len(us)))]
+
+    def _draws(self, f: int, n: int) -> list[float]:
+        """Frame f's n jitter draws (us): a Generator seeded by (seed, f), one normal per
+        channel in order. They depend on f alone, so they are kept for the frames around now:
+        a frame is asked about ~12 times (the timers' lookahead), and a seeded Generator costs
+        ~50 us to make."""
+        got = self._jitter_draws.get(f)
+        if got is None or len(got) != n:
+            g = np.random.default_rng([int(self._seed), f])
+            got = self._jitter_draws[f] = [g.normal(0.0, self.jitter_us) for _ in range(n)]
+            if len(self._jitter_draws) > 16:
+                del self._jitter_draws[min(self._jitter_draws)]
+        return got
 
     @property
     def _seed(self) -> int:
-        if not hasattr(self, "_seed_value"):
+        """The receiver's jitter seed, drawn from its Generator at the first jitter."""
+        if self._seed_value is None:
             assert self.rng is not None          # jitter (the only user) needs a Generator
             self._seed_value = int(self.rng.integers(0, 2**62))
         return self._seed_value
@@ -246,6 +265,7 @@ class RcReceiver:
         return f
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class RcChannelPin:
     """One channel's pin (bus.PinSource)."""
 

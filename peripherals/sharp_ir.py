@@ -20,9 +20,11 @@ Our modelling choices (docs/peripherals.md):
 """
 
 from __future__ import annotations
-from typing import Any
+
+from typing import Final
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from peripherals.bus import TruthSource
 from peripherals.ground import axis_range_m
@@ -37,13 +39,13 @@ CURVE_MV_CM: tuple[tuple[int, int], ...] = (
 # (cm, mV) below the minimum range: the fold-back (our reading of the datasheet figure)
 FOLDBACK_CM_MV: tuple[tuple[float, float], ...] = ((0.0, 400.0), (2.0, 1000.0), (4.0, 1600.0),
                                                    (6.0, 2000.0), (8.0, 2300.0), (10.0, 2450.0))
-MIN_RANGE_CM = 10.0
-MAX_RANGE_CM = 80.0
-NO_TARGET_MV = 250.0
-PERIOD_MEAN_S = 0.0383
-PERIOD_SPREAD_S = 0.0096
-NOISE_MV = 10.0                     # our choice: 10 mV standard deviation per measurement
-NOISE_BLOCK = 256                   # noise samples drawn per numpy call
+MIN_RANGE_CM: Final = 10.0
+MAX_RANGE_CM: Final = 80.0
+NO_TARGET_MV: Final = 250.0
+PERIOD_MEAN_S: Final = 0.0383
+PERIOD_SPREAD_S: Final = 0.0096
+NOISE_MV: Final = 10.0                     # our choice: 10 mV standard deviation per measurement
+NOISE_BLOCK: Final = 256                   # noise samples drawn per numpy call
 
 _CM = np.array([c for _, c in CURVE_MV_CM], dtype=np.float64)       # increasing
 _MV = np.array([m for m, _ in CURVE_MV_CM], dtype=np.float64)       # decreasing
@@ -54,18 +56,42 @@ def curve_mv_cm() -> tuple[tuple[int, int], ...]:
     return CURVE_MV_CM
 
 
+# the same tables as Python floats, for interp()
+_CURVE_CM: tuple[float, ...] = tuple(float(c) for _, c in CURVE_MV_CM)
+_CURVE_MV: tuple[float, ...] = tuple(float(m) for m, _ in CURVE_MV_CM)
+_FOLD_CM: tuple[float, ...] = tuple(c for c, _ in FOLDBACK_CM_MV)
+_FOLD_MV: tuple[float, ...] = tuple(m for _, m in FOLDBACK_CM_MV)
+
+
+def interp(x: float, xp: tuple[float, ...], fp: tuple[float, ...]) -> float:
+    """np.interp(x, xp, fp) for one non-NaN x and strictly increasing xp: numpy's own steps
+    (numpy/_core/src/multiarray/compiled_base.c, arr_interp) in the same order, so the same
+    double (tests/peripherals/test_sharp_ir_device.py holds the two equal); a scalar np.interp
+    call costs ~20 us of argument conversion, this ~1 us (less compiled)."""
+    n = len(xp)
+    if x < xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    j = 0
+    while xp[j + 1] <= x:             # xp[j] <= x < xp[j + 1]
+        j += 1
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return slope * (x - xp[j]) + fp[j]
+
+
 def voltage_for_distance_mv(d_cm: float) -> float:
     """Noise-free output (mV) for a target d_cm away along the beam (the whole characteristic,
     fold-back included)."""
     if d_cm != d_cm or d_cm == float("inf"):
         return NO_TARGET_MV
     if d_cm < MIN_RANGE_CM:
-        cm = [c for c, _ in FOLDBACK_CM_MV]
-        mv = [m for _, m in FOLDBACK_CM_MV]
-        return float(np.interp(max(d_cm, 0.0), cm, mv))
+        return interp(max(d_cm, 0.0), _FOLD_CM, _FOLD_MV)
     if d_cm <= MAX_RANGE_CM:
-        return float(np.interp(d_cm, _CM, _MV))
-    return max(_MV[-1] * MAX_RANGE_CM / d_cm, NO_TARGET_MV)
+        return interp(d_cm, _CURVE_CM, _CURVE_MV)
+    return max(_CURVE_MV[-1] * MAX_RANGE_CM / d_cm, NO_TARGET_MV)
 
 
 def distance_for_voltage_cm(mv: float) -> float:
@@ -74,6 +100,7 @@ def distance_for_voltage_cm(mv: float) -> float:
     return float(np.interp(mv, _MV[::-1], _CM[::-1]))
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class SharpGP2D12:
     """The IR sensor's output pin: bus.AnalogDevice plus bus.TimedDevice update events."""
 

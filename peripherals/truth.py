@@ -17,6 +17,13 @@ from __future__ import annotations
 
 from typing import Final
 
+# COPYABLE: the compiled device classes are `@mypyc_attr(serializable=True,
+# allow_interpreted_subclasses=True)` so that Emulation.snapshot can deep-copy them (a native
+# class is otherwise not copyable: copy calls it without arguments). The second flag is needed
+# with mypy 2.4.1: a class that is only serializable never runs its __init__ when called from
+# Python (tp_new skips it, tp_init is empty); with both, tp_init runs it. It costs nothing on
+# the hot path (attributes are read in place, methods through the vtable as before).
+
 FIELDS: tuple[str, ...] = ("t", "x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad",
                            "p_rad_s", "q_rad_s", "r_rad_s", "omega_rad_s")
 

@@ -50,6 +50,7 @@ from collections import deque
 from typing import Final
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from peripherals.bus import TruthSource
 from peripherals.truth import VehicleTruth
@@ -94,6 +95,7 @@ def wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class MTiG:
     """The MTi-G on a UART (bus.UartDevice): MTData every 10 ms plus config-message answers."""
 

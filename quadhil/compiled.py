@@ -32,6 +32,8 @@ MODULES: tuple[str, ...] = (
     "firmware/board.py",
     "peripherals/truth.py",
     "peripherals/xsens_protocol.py",
+    "peripherals/ground.py",
+    "peripherals/rc_receiver.py",
     "peripherals/xsens_mtig.py",
     "peripherals/srf08.py",
     "peripherals/sharp_ir.py",

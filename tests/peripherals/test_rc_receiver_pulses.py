@@ -145,3 +145,22 @@ def test_edges_alternate_agree_with_level_and_stay_in_range(changes, losses):
             assert TB.cycles_us(1000) <= w <= TB.cycles_us(2000)
             for a, d in losses:
                 assert not TB.cycles(a) <= rise < TB.cycles(a + d)
+
+
+def test_jitter_is_the_frames_own_seeded_draws_whatever_the_asking_order():
+    """A frame's jitter comes from a Generator seeded by (seed, frame) drawn once per channel:
+    the kept draws give what a fresh Generator per question gives, asked in any order, often."""
+    import numpy as np
+
+    sticks = LiveSticks(throttle=0.2, roll=-0.5, pitch=0.7, yaw_rate=0.1, mode=1.0)
+    rx = RcReceiver(sticks, np.random.default_rng(11))
+    order = list(np.random.default_rng(5).integers(0, 40, 300))
+    got = {f: rx.edges(f, -1) for f in map(int, order)}          # lookahead: never kept as frames
+    seed = rx._seed
+    for f, e in got.items():
+        g = np.random.default_rng([seed, f])
+        us = [1500.0 + 500.0 * v + g.normal(0.0, 1.0) for v in (0.2, -0.5, 0.7, 0.1, 1.0)]
+        want = [rx.frame_start(f)]
+        for w in us:
+            want.append(want[-1] + TB.cycles_us(w))
+        assert e == tuple(want), f"frame {f}"

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, strategies as st
 
 from peripherals.sharp_ir import (
     CURVE_MV_CM,
@@ -70,3 +71,19 @@ def test_noise_is_seeded_and_about_10mv():
     vb = [b.voltage(TB.cycles(0.0383 * k)) for k in range(1, 400)]
     assert va == vb
     assert np.std(va) * 1000 == pytest.approx(10.0, rel=0.2)
+
+
+@given(st.floats(-5.0, 200.0) | st.sampled_from([0.0, -0.0, 2.0, 9.999999999999998, 10.0, 80.0, 80.00000000000001]))
+def test_the_characteristic_is_np_interp_on_the_curve_bit_for_bit(d_cm):
+    """voltage_for_distance_mv's own interpolation gives np.interp's double (the definition)."""
+    import struct
+
+    from peripherals.sharp_ir import _CM, _MV, FOLDBACK_CM_MV, MAX_RANGE_CM, NO_TARGET_MV
+
+    if d_cm < 10.0:
+        want = float(np.interp(max(d_cm, 0.0), [c for c, _ in FOLDBACK_CM_MV], [m for _, m in FOLDBACK_CM_MV]))
+    elif d_cm <= MAX_RANGE_CM:
+        want = float(np.interp(d_cm, _CM, _MV))
+    else:
+        want = max(float(_MV[-1]) * MAX_RANGE_CM / d_cm, NO_TARGET_MV)
+    assert struct.pack("<d", voltage_for_distance_mv(d_cm)) == struct.pack("<d", want)
