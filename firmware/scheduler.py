@@ -12,12 +12,18 @@ Hot path notes: events are plain tuples in a heapq, callbacks are bound methods 
 
 from __future__ import annotations
 
+import copy
+import types
 from heapq import heappop, heappush
-from typing import Any, Callable
+from typing import Any, Callable, TypeVar
+
+from mypy_extensions import mypyc_attr
 
 Callback = Callable[[int, Any], None]
+T = TypeVar("T")
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Scheduler:
     """A heap of (t, seq, callback, arg). `now` only moves forward."""
 
@@ -89,3 +95,31 @@ class Scheduler:
 
     def pending(self) -> int:
         return len(self._heap) - len(self._cancelled)
+
+
+def _deepcopy_bound_builtin(x: Any, memo: dict[int, Any]) -> Any:
+    owner = getattr(x, "__self__", None)
+    if owner is None or isinstance(owner, (types.ModuleType, type)):
+        return x                      # a function (len, heappush) or a class's method: shared
+    return getattr(copy.deepcopy(owner, memo), x.__name__)
+
+
+def deepcopy_machine(obj: T, memo: dict[int, Any] | None = None) -> T:
+    """copy.deepcopy, with the bound methods of compiled classes bound to the copies.
+
+    A method of a mypyc-compiled object is a builtin method to Python's copy module, which
+    copies it as an atom: a copied scheduler's events, a copied UART's device calls or a
+    copied register file's hooks would still call the original objects. Here such a method is
+    bound to the copy of its object, as copy does for a Python method (pure Python: the same
+    result as copy.deepcopy)."""
+    dispatch: dict[Any, Any] = copy._deepcopy_dispatch     # type: ignore[attr-defined]
+    key = types.BuiltinMethodType
+    saved = dispatch.get(key)
+    dispatch[key] = _deepcopy_bound_builtin
+    try:
+        return copy.deepcopy(obj, memo)
+    finally:
+        if saved is None:
+            del dispatch[key]
+        else:
+            dispatch[key] = saved

@@ -19,6 +19,8 @@ import csv
 from pathlib import Path
 from typing import Iterator
 
+from mypy_extensions import mypyc_attr
+
 
 # event name -> meaning of `value`
 EVENTS: dict[str, str] = {
@@ -48,6 +50,7 @@ EVENTS: dict[str, str] = {
 PHASES = ("acq", "ctrl", "pc", "cycle")
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Trace:
     """Append-only list of (t, event, cycle, value)."""
 

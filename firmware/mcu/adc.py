@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from typing import Callable
 
+from mypy_extensions import mypyc_attr
+
 from firmware.mcu.eic import Eic
 from firmware.mcu.registers import Register, RegisterFile
 from firmware.scheduler import Callback, Scheduler
@@ -61,6 +63,7 @@ def volts_to_code(v: float) -> int:
 _D_NAMES = tuple(f"D{i}" for i in range(16))
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class AdcJob:
     """One scan under way: channels first..first+n-1, the next one i, the codes so far."""
 
@@ -74,6 +77,7 @@ class AdcJob:
         self.done: Done = done
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Adc:
     __slots__ = ("sched", "eic", "irq_channel", "regs", "trace", "pins", "conv_cycles",
                  "isr_cycles", "busy", "scans", "cycle_of", "_convert_cb", "_eoc_cb", "_after_isr_cb")

@@ -22,6 +22,8 @@ from __future__ import annotations
 from functools import partial
 from typing import Any
 
+from mypy_extensions import mypyc_attr
+
 from firmware.mcu.registers import Field, Register, RegisterFile
 from firmware.scheduler import Callback, Scheduler
 
@@ -59,6 +61,7 @@ REGISTERS: tuple[Register, ...] = (
 EIC_BASE = 0xFFFFFC00  # STR73x EIC base address (73x_map.h)
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Isr:
     """One booked ISR: its priority, the instant it was requested or could start (start), its
     first instruction (entry) and its return (exit_, moved later when a higher-priority ISR
@@ -75,6 +78,7 @@ class Isr:
         self.arg: Any = None
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Eic:
     """Interrupt arbitration, nesting and latency; books ISR CPU time."""
 

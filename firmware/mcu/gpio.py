@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from typing import Callable, Union, cast
 
+from mypy_extensions import mypyc_attr
+
 from firmware.mcu.registers import Register, RegisterFile
 from firmware.scheduler import Scheduler
 from peripherals.bus import PinSource
@@ -32,6 +34,7 @@ REGISTERS: tuple[Register, ...] = (
 GPIO_BASES = {f"GPIO{n}": 0xFFFFE400 + 0x40 * n for n in range(7)}   # documented choice, docs/mcu.md
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Gpio:
     __slots__ = ("name", "sched", "regs", "sources", "_levels")
 

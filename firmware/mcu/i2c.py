@@ -24,6 +24,8 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+from mypy_extensions import mypyc_attr
+
 from firmware.mcu.eic import Eic
 from firmware.mcu.registers import Field, Register, RegisterFile
 from firmware.scheduler import Callback, Scheduler
@@ -56,6 +58,7 @@ def _no_cycle() -> int:
     return -1
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class I2cJob:
     """One transaction under way: its pieces (kinds[i], with vals[i] the address byte, the data
     byte written, or 1 for the last byte read), the next piece, the slave, the bytes read."""
@@ -75,6 +78,7 @@ class I2cJob:
         self.fail: str = ""
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class I2c:
     __slots__ = ("name", "sched", "eic", "irq_channel", "mclk_hz", "regs", "trace", "devices",
                  "isr_cycles", "timeout_cycles", "hold_until", "busy", "nacks", "timeouts",

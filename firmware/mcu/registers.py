@@ -20,6 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from mypy_extensions import mypyc_attr
+
 
 class McuFault(Exception):
     """The firmware did something the hardware would not allow (a model bug or a firmware bug)."""
@@ -65,6 +67,7 @@ class Register:
         return self             # immutable: a copy of the machine shares the declarations
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 @dataclass
 class RegisterFile:
     """Values of one block instance's registers, with read/write hooks.

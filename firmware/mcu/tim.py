@@ -27,6 +27,8 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from mypy_extensions import mypyc_attr
+
 from firmware.mcu.registers import Field, Register, RegisterFile
 from firmware.scheduler import Callback, Scheduler
 from peripherals.bus import PinSource, PwmSink
@@ -54,6 +56,7 @@ REGISTERS: tuple[Register, ...] = (
 TIM_BASES = {f"TIM{n}": 0xFFFF8C00 + 0x400 * n for n in range(10)}   # documented choice, see docs/mcu.md
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Tim:
     __slots__ = ("name", "sched", "regs", "t_start", "pin", "sink", "_edge_t", "_edge_level",
                  "_last_rise", "_period_ticks", "_pulse_ticks", "capture_t", "captures",

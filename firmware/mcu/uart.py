@@ -30,6 +30,8 @@ from array import array
 from collections import deque
 from typing import Any, Callable
 
+from mypy_extensions import mypyc_attr
+
 import numpy as np
 
 from firmware.mcu.eic import Eic, Isr
@@ -60,6 +62,7 @@ RX_TOLERANCE = 0.045        # relative baud mismatch an 8N1 receiver survives (s
 FIFO_DEPTH = 16
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class UartLog:
     """Every byte of one UART with its completion time: rx (into the MCU) and tx (out of it)."""
 
@@ -80,12 +83,13 @@ ByteTap = Callable[[int, str, str, int], Any]       # (t, uart name, "rx"|"tx", 
 ChunkTap = Callable[[list[int], str, str, bytes], Any]   # (times, uart name, "rx"|"tx", data)
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Uart:
     __slots__ = ("name", "index", "sched", "eic", "irq_channel", "mclk_hz", "regs", "log",
                  "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
                  "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
                  "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud", "chunk_taps",
-                 "rx_quiet", "rx_bulk", "_rx_cb")
+                 "rx_quiet", "rx_bulk", "_rx_cb", "_dev_pop", "_dev_next")
 
     def __init__(self, name: str, index: int, sched: Scheduler, eic: Eic, irq_channel: int, mclk_hz: int,
                  trace: Trace | None = None, rx_isr_cycles: int = 60, tx_isr_cycles: int = 120) -> None:
@@ -102,6 +106,8 @@ class Uart:
         self.regs.on_write["RxRSTR"] = self._rx_reset
         self.log: UartLog = UartLog(name)
         self.device: UartDevice | None = None
+        self._dev_pop: Callable[[int], int] | None = None          # device.pop_tx, bound at attach
+        self._dev_next: Callable[[], int | None] | None = None     # device.next_tx_time
         self.rx_handler: RxHandler | None = None
         # optional, with rx_handler: rx_quiet() -> how many next bytes the handler would take with
         # no effect but storing them (e.g. the data of a message); rx_bulk(times, data) takes them
@@ -153,6 +159,8 @@ class Uart:
     def attach(self, device: UartDevice | None) -> None:
         """Connect a bus.UartDevice (a model, a real link wrapped as one, a replayed capture)."""
         self.device = device
+        self._dev_pop = device.pop_tx if device is not None else None
+        self._dev_next = device.next_tx_time if device is not None else None
         self._check_mismatch()
         self.poll()
 
@@ -164,10 +172,10 @@ class Uart:
     def poll(self) -> None:
         """(Re)arm the RX event at the device's next byte. Call after an external source got
         new bytes (a live link)."""
-        dev = self.device
-        if dev is None:
+        nxt = self._dev_next
+        if nxt is None:
             return
-        nt = dev.next_tx_time()
+        nt = nxt()
         if nt is None:
             return
         if nt < self.sched.now:
@@ -181,8 +189,9 @@ class Uart:
         if self._armed_at != t:
             return                      # superseded by an earlier arm
         self._armed_at = -1
-        dev = self.device
-        if dev is None:
+        pop = self._dev_pop
+        nxt = self._dev_next
+        if pop is None or nxt is None:
             return
         sched = self.sched
         horizon = sched.horizon()
@@ -195,10 +204,10 @@ class Uart:
         tr = self.trace
         trace = tr if (tr is not None and tr.bytes) else None
         bad = self._mismatch > RX_TOLERANCE
-        pop = dev.pop_tx
-        nxt = dev.next_tx_time
-        rx_t = log.rx_t.append          # bound once: a method call on an array is a lookup each time
-        rx_b = log.rx_bytes.append
+        # the batch's bytes and times, into the log when the batch ends (one extend each: an
+        # array append per byte is a method call); nothing reads the log during a batch
+        ts: list[int] = []
+        bs: list[int] = []
         taps = self.taps
         lat = eic.latency_cycles
         prio = eic.priority(ch)
@@ -212,8 +221,8 @@ class Uart:
         n = 0
         while True:
             b = pop(t)
-            rx_t(t)
-            rx_b(b)
+            ts.append(t)
+            bs.append(b)
             n += 1
             if taps:
                 for tap in taps:
@@ -248,8 +257,8 @@ class Uart:
                                     break
                                 t = nq
                                 b = pop(t)
-                                rx_t(t)
-                                rx_b(b)
+                                ts.append(t)
+                                bs.append(b)
                                 n += 1
                                 exit_ = t + lat + cost
                                 busy.append((t, exit_))
@@ -280,6 +289,8 @@ class Uart:
             nt = nxt()
             if nt is None:
                 self.rx_count += n
+                log.rx_t.extend(ts)
+                log.rx_bytes.extend(bs)
                 self._chunk_rx(n0)
                 return
             if posted:
@@ -288,6 +299,8 @@ class Uart:
                 break
             t = nt
         self.rx_count += n
+        log.rx_t.extend(ts)
+        log.rx_bytes.extend(bs)
         self._chunk_rx(n0)
         if nt < sched.now:
             nt = sched.now

@@ -1,8 +1,11 @@
 """The scheduler: integer time, events in time order, ties in posting order, nothing polled."""
 
+import operator
+
 import pytest
 
-from firmware.scheduler import Scheduler
+from firmware.scheduler import Scheduler, deepcopy_machine
+from firmware.trace import Trace
 
 
 def test_events_run_in_time_order_and_ties_in_posting_order():
@@ -60,3 +63,17 @@ def test_horizon_is_the_run_end_plus_one_when_nothing_is_pending():
     s = Scheduler()
     s.run_until(50)
     assert s.horizon() == 51
+
+
+def test_a_deep_copy_of_a_machine_calls_its_own_objects():
+    """A copied scheduler's events run on the copied objects, also when their classes are
+    compiled (a compiled bound method is an atom to copy.deepcopy)."""
+    s = Scheduler()
+    tr = Trace(1000)
+    s.at(5, tr.add, "ev")
+    s.at(7, operator.add, 1)                       # a plain builtin function stays itself
+    s2, tr2 = deepcopy_machine((s, tr))
+    s2.run_until(10)
+    assert tr2.records == [(5, "ev", -1, 0)] and tr.records == []
+    s.run_until(10)
+    assert tr.records == [(5, "ev", -1, 0)] and len(tr2.records) == 1
