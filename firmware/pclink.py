@@ -34,7 +34,6 @@ Two codecs, tested equal: `construct` declarations (FRAME, the reference) and pr
 from __future__ import annotations
 
 import binascii
-import operator
 import struct
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -524,7 +523,22 @@ _TELEM_EXTRA = ("roll_q20", "pitch_q20", "yaw_q20", "sonar_cm", "ir_code", "rc1_
                 "rc4_us", "rc5_us", "status", "oc_alarm", "t_acq_us", "t_ctrl_us", "t_pc_us", "overruns",
                 "imu_missed", "cmd_ok", "cmd_refused")
 _TELEM_PLAN, _N_OUT = _telemetry_plan()
-_TELEM_PICK = operator.itemgetter(*_TELEM_PLAN)     # src -> the values in wire order, one C call
+
+
+def _runs(plan: tuple[int, ...]) -> tuple[tuple[int, int], ...]:
+    """The plan as runs of consecutive source indexes: src[a:b] for each (a, b), joined, is
+    [src[i] for i in plan] (8 slices instead of 53 items)."""
+    runs: list[tuple[int, int]] = []
+    for i in plan:
+        if runs and runs[-1][1] == i:
+            runs[-1] = (runs[-1][0], i + 1)
+        else:
+            runs.append((i, i + 1))
+    return tuple(runs)
+
+
+_TELEM_RUNS = _runs(_TELEM_PLAN)
+assert [i for a, b in _TELEM_RUNS for i in range(a, b)] == list(_TELEM_PLAN)
 _TELEM_BODY0 = bytes((T_TELEMETRY, TELEMETRY_LEN))
 _TELEM_HEAD = SYNC + _TELEM_BODY0
 
@@ -532,8 +546,11 @@ _TELEM_HEAD = SYNC + _TELEM_BODY0
 def _pack_telemetry(src: list[int]) -> bytes | None:
     """The TELEMETRY frame of PcLink.telemetry's flat source list (ControllerOutput values, then
     _TELEM_EXTRA), or None when a value does not fit its field (struct refuses it)."""
+    vals: list[int] = []
+    for a, b in _TELEM_RUNS:
+        vals += src[a:b]
     try:
-        payload = _TELEM.pack(*_TELEM_PICK(src))
+        payload = _TELEM.pack(*vals)
     except struct.error:
         return None
     return _TELEM_HEAD + payload + crc16(_TELEM_BODY0 + payload).to_bytes(2, "little")

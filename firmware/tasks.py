@@ -30,7 +30,7 @@ Parameter commands received on the PC UART are applied at the cycle boundary (co
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Final
 
 from mypy_extensions import mypyc_attr
@@ -108,39 +108,70 @@ IMU_SETUP: tuple[tuple[int, bytes], ...] = (
 MID_ERROR = 0x42
 
 
-@dataclass(slots=True)
+_RECORD_FIELDS: Final = ("k", "t_frame_start", "t_frame_end", "t_acq_end", "t_ctrl_start", "t_ctrl_end",
+                          "t_pwm_applied", "t_pc_start", "t_pc_end", "imu_status", "roll_q20", "pitch_q20", "yaw_q20",
+                          "sonar_status", "sonar_cm", "t_sonar_ping", "ir_status", "ir_code", "t_ir_sample",
+                          "isense_codes", "rc_status", "rc_us", "oc_alarm", "codes", "telemetry", "references",
+                          "pc_bytes", "late")
+
+
 class CycleRecord:
     """One 10 ms cycle as the firmware lived it. Times in MCLK cycles (-1 = did not happen).
-    Every field has a default, so a compiled copy (Emulation.snapshot) can make a blank one."""
 
-    k: int = -1                   # cycle number
-    t_frame_start: int = -1       # start bit of the IMU preamble (or the watchdog instant)
-    t_frame_end: int = -1
-    t_acq_end: int = -1
-    t_ctrl_start: int = -1
-    t_ctrl_end: int = -1
-    t_pwm_applied: int = -1       # the new codes reach the motors (next PWM period start)
-    t_pc_start: int = -1
-    t_pc_end: int = -1
-    imu_status: int = ST_NONE
-    roll_q20: int = 0
-    pitch_q20: int = 0
-    yaw_q20: int = 0
-    sonar_status: int = ST_NONE
-    sonar_cm: int = 0
-    t_sonar_ping: int = -1        # when the SRF08 was told to range (its echo describes then)
-    ir_status: int = ST_NONE
-    ir_code: int = 0
-    t_ir_sample: int = -1         # ADC sampling instant of the IR channel
-    isense_codes: tuple[int, ...] = ()      # current-sense ADC codes, motors 1..4
-    rc_status: int = ST_NONE
-    rc_us: tuple[int, ...] = ()             # receiver order: throttle, roll, pitch, yaw, mode
-    oc_alarm: int = 0
-    codes: tuple[int, ...] = (0, 0, 0, 0)   # codes the control law produced (applied at t_pwm_applied)
-    telemetry: list[int] = field(default_factory=list)   # ControllerOutput.values
-    references: tuple[Any, ...] | None = None            # injected references (deg, deg, dps, m), if any
-    pc_bytes: int = 0
-    late: bool = False            # control started after its acquisition ended (previous overran)
+    A plain class with keyword defaults, not a dataclass: compiled, a dataclass's generated
+    __init__ stays interpreted (~10k instructions, once a cycle); and with every argument
+    defaulted a compiled copy (Emulation.snapshot) can make a blank one to fill."""
+
+    __slots__ = _RECORD_FIELDS
+
+    def __init__(self, k: int = -1, t_frame_start: int = -1, t_frame_end: int = -1, t_acq_end: int = -1,
+                 t_ctrl_start: int = -1, t_ctrl_end: int = -1, t_pwm_applied: int = -1, t_pc_start: int = -1,
+                 t_pc_end: int = -1, imu_status: int = ST_NONE, roll_q20: int = 0, pitch_q20: int = 0,
+                 yaw_q20: int = 0, sonar_status: int = ST_NONE, sonar_cm: int = 0, t_sonar_ping: int = -1,
+                 ir_status: int = ST_NONE, ir_code: int = 0, t_ir_sample: int = -1,
+                 isense_codes: tuple[int, ...] = (), rc_status: int = ST_NONE, rc_us: tuple[int, ...] = (),
+                 oc_alarm: int = 0, codes: tuple[int, ...] = (0, 0, 0, 0), telemetry: list[int] | None = None,
+                 references: tuple[Any, ...] | None = None, pc_bytes: int = 0, late: bool = False) -> None:
+        self.k: int = k                           # cycle number
+        self.t_frame_start: int = t_frame_start   # start bit of the IMU preamble (or the watchdog instant)
+        self.t_frame_end: int = t_frame_end
+        self.t_acq_end: int = t_acq_end
+        self.t_ctrl_start: int = t_ctrl_start
+        self.t_ctrl_end: int = t_ctrl_end
+        self.t_pwm_applied: int = t_pwm_applied   # the new codes reach the motors (next PWM period start)
+        self.t_pc_start: int = t_pc_start
+        self.t_pc_end: int = t_pc_end
+        self.imu_status: int = imu_status
+        self.roll_q20: int = roll_q20
+        self.pitch_q20: int = pitch_q20
+        self.yaw_q20: int = yaw_q20
+        self.sonar_status: int = sonar_status
+        self.sonar_cm: int = sonar_cm
+        self.t_sonar_ping: int = t_sonar_ping     # when the SRF08 was told to range (its echo describes then)
+        self.ir_status: int = ir_status
+        self.ir_code: int = ir_code
+        self.t_ir_sample: int = t_ir_sample       # ADC sampling instant of the IR channel
+        self.isense_codes: tuple[int, ...] = isense_codes   # current-sense ADC codes, motors 1..4
+        self.rc_status: int = rc_status
+        self.rc_us: tuple[int, ...] = rc_us       # receiver order: throttle, roll, pitch, yaw, mode
+        self.oc_alarm: int = oc_alarm
+        self.codes: tuple[int, ...] = codes       # codes the control law produced (applied at t_pwm_applied)
+        self.telemetry: list[int] = telemetry if telemetry is not None else []
+        self.references: tuple[Any, ...] | None = references   # injected references (deg, deg, dps, m), if any
+        self.pc_bytes: int = pc_bytes
+        self.late: bool = late                    # control started after its acquisition ended (previous overran)
+
+    def _fields(self) -> tuple[Any, ...]:
+        return tuple([getattr(self, name) for name in _RECORD_FIELDS])
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CycleRecord):
+            return NotImplemented
+        return self._fields() == other._fields()
+
+    def __repr__(self) -> str:
+        return "CycleRecord(" + ", ".join([f"{n}={v!r}" for n, v in zip(_RECORD_FIELDS, self._fields())]) + ")"
+
 
 
 # FlightFirmware._inputs builds the controller's input list by position: this order
@@ -258,6 +289,12 @@ class FlightFirmware:
                                        # throttle, roll, pitch, yaw, mode; rc status): recorded RC
                                        # replayed exactly, in place of the timers (hil/replay.py)
         self.pc_link: PcLink | None = None  # submit(bytes), apply_pending(ctrl) -> (bytes, n), telemetry
+        # the per-cycle scheduler callbacks, bound once (as Python, a deep copy rebinds them; a
+        # compiled bound method is copied as itself: see Emulation.snapshot)
+        self._wdg_cb: Callable[[int, int], None] = self._wdg
+        self._frame_done_cb: Callable[[int, tuple[int, int, int, int, int]], None] = self._frame_done
+        self._ctrl_check_cb: Callable[[int, CycleRecord], None] = self._ctrl_check
+        self._pc_end_cb: Callable[[int, CycleRecord], None] = self._pc_end
 
     # ------------------------------------------------------------------ start
     def start(self, t: int) -> None:
@@ -327,7 +364,7 @@ class FlightFirmware:
 
     def _arm_wdg(self, t_from: int) -> None:
         self._wdg_gen += 1
-        self.sched.at(t_from + self.wdg_window, self._wdg, self._wdg_gen)
+        self.sched.at(t_from + self.wdg_window, self._wdg_cb, self._wdg_gen)
 
     # ------------------------------------------------------------------ IMU RX ISR
     def _imu_rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
@@ -382,7 +419,7 @@ class FlightFirmware:
             return False
         d = self._raw
         now = self.sched.now
-        self.sched.at(exit_ if exit_ > now else now, self._frame_done,
+        self.sched.at(exit_ if exit_ > now else now, self._frame_done_cb,
                       (ST_NEW, _s32(d, 4), _s32(d, 8), _s32(d, 12), self._t_pre))
         return True
 
@@ -410,7 +447,7 @@ class FlightFirmware:
             self.imu_bad += 1
             if self._pmid == MID_MTDATA:
                 now = self.sched.now
-                self.sched.at(exit_ if exit_ > now else now, self._frame_done, (ST_ERROR, 0, 0, 0, self._t_pre))
+                self.sched.at(exit_ if exit_ > now else now, self._frame_done_cb, (ST_ERROR, 0, 0, 0, self._t_pre))
                 posted = True
         j = -1
         for i in range(1, len(raw)):
@@ -454,7 +491,7 @@ class FlightFirmware:
             self._open_acq(t, t)
             self._imu_part_done(t, ST_NONE, 0, 0, 0)
         self._wdg_gen += 1
-        self.sched.at(t + self.period, self._wdg, self._wdg_gen)
+        self.sched.at(t + self.period, self._wdg_cb, self._wdg_gen)
 
     # ------------------------------------------------------------------ acquisition
     def _open_acq(self, t_start: int, t: int) -> None:
@@ -610,7 +647,7 @@ class FlightFirmware:
             out = ctrl.step(ControllerInputs(*x))
             rec.codes = out.codes
             rec.telemetry = out.values
-        self.sched.at(t + self.ctrl_cost, self._ctrl_check, rec)
+        self.sched.at(t + self.ctrl_cost, self._ctrl_check_cb, rec)
 
     def _inputs(self, t: int, rec: CycleRecord) -> list[int]:
         refs = self.references
@@ -680,7 +717,7 @@ class FlightFirmware:
         t0 = self._ctrl_t0
         end = t0 + self.ctrl_cost + self.eic.busy_between(t0, t)
         if end > t:
-            self.sched.at(end, self._ctrl_check, rec)    # the ISRs took CPU time meanwhile
+            self.sched.at(end, self._ctrl_check_cb, rec)    # the ISRs took CPU time meanwhile
             return
         rec.t_ctrl_end = t
         dur = t - t0
@@ -708,7 +745,7 @@ class FlightFirmware:
         rec.pc_bytes = len(data)
         self.trace.add(t_pc, "pc_start", rec.k, len(data))
         t_end = self.pc_uart.write(t_pc, data)
-        self.sched.at(t_end if t_end > t_pc else t_pc, self._pc_end, rec)
+        self.sched.at(t_end if t_end > t_pc else t_pc, self._pc_end_cb, rec)
         # the thread is free: a waiting cycle runs now
         self._ctrl_busy = False
         self.cycles_run += 1
