@@ -27,10 +27,11 @@ pitch_deg, yaw_rate_dps, height_m)); see firmware/tasks.py `_rc_from_refs`.
 
 from __future__ import annotations
 
+import gc
 import math
 import operator
 from collections import deque
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Final, Sequence
 
 import numpy as np
 
@@ -42,7 +43,7 @@ from peripherals.bus import VehicleTruth
 from peripherals.power_board import PowerBoard
 from quadhil.errors import InputError
 
-DEG = 180.0 / math.pi
+DEG: Final = 180.0 / math.pi
 DEFAULT_PLANT_DT_S = 0.010
 DEFAULT_IMU_PHASE_S = 0.001       # first MTData frame starts 1 ms after power-on
 
@@ -50,8 +51,14 @@ DEFAULT_IMU_PHASE_S = 0.001       # first MTData frame starts 1 ms after power-o
 Motor = tuple[float, Sequence[float], float, float]
 Stepper = Callable[..., list[float]]        # plant.model.make_stepper's step, or its C copy
 Interpolator = Callable[..., list[float]]   # _interp_py's signature, or its C copy
-Push3 = Callable[[float], tuple[float, float, float]]   # wind force / disturbance torque at t_s
-_ZERO3 = (0.0, 0.0, 0.0)
+Push3 = Callable[[float], Sequence[float]]   # wind force / disturbance torque at t_s: 3 floats
+_NAN: Final = math.nan
+# young-generation GC threshold during Emulation.run (CPython's default 700): a cycle leaves few
+# objects alive (rows, trace records) but allocates many short-lived containers. Measured compiled
+# (60 s default flight, 3 runs each): the collector's own CPU time inside run 0.050 -> 0.020 s;
+# 1.6 % fewer instructions on a 10 s flight (callgrind). gc.freeze() after set-up: 0.2 %, not kept.
+RUN_GC_GEN0: Final = 50_000
+_NEW: Final[int] = ST_NEW            # (Final: compiled, a constant, not a module-dict look-up)
 
 
 class LazyPlant:
@@ -97,11 +104,20 @@ class LazyPlant:
         t_s = t_c / self.hz
         wind = self.wind
         dist = self.disturbance
-        f = wind(t_s) if wind is not None else _ZERO3
-        m = dist(t_s) if dist is not None else _ZERO3
+        # (a Final tuple constant for the zeros hit a mypyc bug: "final name was not set")
+        if wind is not None:
+            f = wind(t_s)
+            fx, fy, fz = f[0], f[1], f[2]
+        else:
+            fx = fy = fz = 0.0
+        if dist is not None:
+            m = dist(t_s)
+            mx, my, mz = m[0], m[1], m[2]
+        else:
+            mx = my = mz = 0.0
         v = self.v
         self.steps += 1
-        return self.step(self.s, h, v[0], v[1], v[2], v[3], self.vdd, f[0], f[1], f[2], m[0], m[1], m[2])
+        return self.step(self.s, h, v[0], v[1], v[2], v[3], self.vdd, fx, fy, fz, mx, my, mz)
 
     def _target(self) -> int:
         """The next grid point: dt ahead, or the next voltage change if sooner."""
@@ -325,13 +341,13 @@ ROW_FIELDS: tuple[str, ...] = (
 )
 
 # telemetry positions (firmware.controller.OUTPUT_FIELDS) the rows read
-_T_REF_ROLL = OUT_INDEX["ref_roll_q20"]
-_T_REF_PITCH = OUT_INDEX["ref_pitch_q20"]
-_T_REF_RATE = OUT_INDEX["ref_yawrate_q16"]
-_T_REF_Z = OUT_INDEX["ref_z_q16"]
-_T_MODE = OUT_INDEX["mode"]
-_T_FLAGS = OUT_INDEX["flags"]
-_T_Z = OUT_INDEX["z_q16"]
+_T_REF_ROLL: Final[int] = OUT_INDEX["ref_roll_q20"]
+_T_REF_PITCH: Final[int] = OUT_INDEX["ref_pitch_q20"]
+_T_REF_RATE: Final[int] = OUT_INDEX["ref_yawrate_q16"]
+_T_REF_Z: Final[int] = OUT_INDEX["ref_z_q16"]
+_T_MODE: Final[int] = OUT_INDEX["mode"]
+_T_FLAGS: Final[int] = OUT_INDEX["flags"]
+_T_Z: Final[int] = OUT_INDEX["z_q16"]
 
 
 class Emulation:
@@ -432,7 +448,7 @@ class Emulation:
         self._pwm_hist.append((t_apply, codes))
 
     def _on_cycle(self, rec: CycleRecord) -> None:
-        if rec.sonar_status == ST_NEW and rec.t_sonar_ping >= 0:
+        if rec.sonar_status == _NEW and rec.t_sonar_ping >= 0:
             self._sonar_samples.append((rec.t_sonar_ping, rec.sonar_cm / 100.0))
         # the row's codes are those in force at its midpoint, t_row + 5 ms: the previous
         # cycle's, applied ~2 ms after t_row, long known when this cycle's telemetry ends
@@ -442,7 +458,7 @@ class Emulation:
             self._place_sonar(rows)
 
     def _row_time(self, r: CycleRecord) -> int:
-        return r.t_frame_start + self.sample_offset if r.imu_status == ST_NEW else r.t_frame_start
+        return r.t_frame_start + self.sample_offset if r.imu_status == _NEW else r.t_frame_start
 
     def _codes_at(self, t: int) -> tuple[int, ...]:
         hist = self._pwm_hist
@@ -457,17 +473,17 @@ class Emulation:
     def _row(self, r: CycleRecord, t_row: int, half: int) -> FlightRow:
         hz = self._hz
         tel: list = r.telemetry
-        imu_new = r.imu_status == ST_NEW
+        imu_new = r.imu_status == _NEW
         if imu_new:
             self._roll = r.roll_q20 / 1048576.0
             self._pitch = r.pitch_q20 / 1048576.0
             self._yaw = r.yaw_q20 / 1048576.0
         tr = self.plant.at(t_row)        # the instant the MTi-G sampled: usually already asked
         codes = self._codes_at(t_row + half)
-        ir_m = math.nan
-        if r.ir_status == ST_NEW:
+        ir_m = _NAN
+        if r.ir_status == _NEW:
             mm = ir_code_to_mm(r.ir_code)
-            ir_m = mm / 1000.0 if mm > 0 else math.nan
+            ir_m = mm / 1000.0 if mm > 0 else _NAN
         if tel:
             ref_roll = tel[_T_REF_ROLL] / 1048576.0
             ref_pitch = tel[_T_REF_PITCH] / 1048576.0
@@ -485,13 +501,13 @@ class Emulation:
         t_pwm = r.t_pwm_applied
         return FlightRow(
             t_row / hz, r.k, self._roll, self._pitch, self._yaw, 1 if imu_new else 0,
-            math.nan, ir_m, codes[0], codes[1], codes[2], codes[3], self.vdd_v,
+            _NAN, ir_m, codes[0], codes[1], codes[2], codes[3], self.vdd_v,
             ref_roll, ref_pitch, ref_rate, ref_z,
             tr.x_m, tr.y_m, tr.z_m, tr.roll_rad * DEG, tr.pitch_rad * DEG, tr.yaw_rad * DEG,
             omega[0], omega[1], omega[2], omega[3],
             mode, flags, z_est, out[0], out[1], out[2], out[3],
             t_pwm / hz, (t_pwm - t_fs) * 1000.0 / hz, (r.t_pc_end - t_fs) * 1000.0 / hz,
-            1 if r.rc_status == ST_NEW else 0, r.imu_status, r.sonar_status, r.ir_status, tel)
+            1 if r.rc_status == _NEW else 0, r.imu_status, r.sonar_status, r.ir_status, tel)
 
     def _place_sonar(self, rows: list[FlightRow]) -> None:
         """Put each SONAR reading in the row whose interval holds its ping instant (the reading
@@ -511,7 +527,7 @@ class Emulation:
             while i > 0 and rows[i].t_s > ts:
                 i -= 1
             if rows[i].t_s <= ts:
-                rows[i].height_sonar_m = d if d > 0 else math.nan
+                rows[i].height_sonar_m = d if d > 0 else _NAN
 
     # ------------------------------------------------------------------ running
     def run(self, duration_s: float, progress=None) -> list[FlightRow]:
@@ -521,13 +537,23 @@ class Emulation:
             raise InputError(f"duration must be a non-negative number of seconds, got {duration_s!r}")
         b = self.board
         t_end = b.now + self.tb.cycles(duration_s)
-        chunk = self.tb.mclk_hz
+        hz = self._hz
+        chunk = hz
         t = b.now
-        while t < t_end:
-            t = min(t + chunk, t_end)
-            b.run_until(t)
-            if progress is not None:
-                progress((t / self.tb.mclk_hz), t_end / self.tb.mclk_hz)
+        old = gc.get_threshold()
+        raised = old[0] < RUN_GC_GEN0
+        if raised:
+            gc.set_threshold(RUN_GC_GEN0, old[1], old[2])
+        try:
+            while t < t_end:
+                t = min(t + chunk, t_end)
+                b.run_until(t)
+                if progress is not None:
+                    progress((t / hz), t_end / hz)
+        finally:
+            # put back what was there, unless someone else changed it meanwhile (another run)
+            if raised and gc.get_threshold()[0] == RUN_GC_GEN0:
+                gc.set_threshold(*old)
         return self._rows
 
     @property

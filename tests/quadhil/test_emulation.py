@@ -196,3 +196,24 @@ def test_live_sticks_set_between_runs_reach_the_firmware_references():
     after = [r.ref_roll_deg for r in rows if r.t_s > 1.1]
     assert all(abs(v) < 0.2 for v in before)            # the receiver's 1 us jitter: 0.04 deg a us
     assert after and all(v > 1.0 for v in after)        # half the roll stick: a positive roll reference
+
+
+def test_a_row_keeps_each_value_under_its_column_name():
+    """FlightRow's positional constructor and ROW_FIELDS (the CSV's column order) agree."""
+    from quadhil.emulation import ROW_FIELDS, FlightRow
+
+    row = FlightRow(*range(len(ROW_FIELDS)), telemetry=[7])
+    assert [getattr(row, name) for name in ROW_FIELDS] == list(range(len(ROW_FIELDS)))
+    assert row.telemetry == [7] and FlightRow(*range(len(ROW_FIELDS))).telemetry == []
+
+
+def test_run_raises_the_young_gc_threshold_and_puts_it_back():
+    import gc
+
+    from quadhil.emulation import RUN_GC_GEN0
+
+    before = gc.get_threshold()
+    seen = []
+    emu = Emulation(references=hover_refs, seed=2)
+    emu.run(1.0, progress=lambda done, total: seen.append(gc.get_threshold()[0]))
+    assert seen == [max(before[0], RUN_GC_GEN0)] and gc.get_threshold() == before

@@ -121,6 +121,20 @@ def test_wind_and_gust_values_follow_the_one_minus_cosine_shape():
     assert sc.disturbance.at(13.0) == (0.0, 0.0, 0.0)
 
 
+def test_a_push_schedule_answers_under_every_name_the_plant_hooks_use():
+    """force_n, torque_nm, __call__ and at are one sum (compiled, method aliases in a class body
+    broke: an empty schedule could not even be built)."""
+    from quadhil.scenario import PushSchedule
+
+    empty = PushSchedule([])
+    assert not empty and empty(1.0) == empty.force_n(1.0) == (0.0, 0.0, 0.0)
+    sc = load_scenario("gusty")
+    for sched in (sc.wind, sc.disturbance):
+        for t in (0.0, 3.3, 4.0, 7.25, 12.5, 100.0):
+            assert sched.force_n(t) == sched.torque_nm(t) == sched(t) == sched.at(t)
+    assert sc.wind.force_n(4.0) != (0.0, 0.0, 0.0)
+
+
 def test_cli_reports_a_bad_scenario_in_one_line_with_exit_2(tmp_path, capsys):
     p = tmp_path / "s.toml"
     p.write_text(GOOD.replace("duration_s = 4.0", 'duration_s = "four"'))

@@ -63,3 +63,14 @@ def test_named_references_are_taken_and_unnamed_ones_continue(sc_spec):
             last[axis] = want[1]
             mid = sc.reference_at((seg.t0_s + seg.t1_s) / 2)[REF_AXES.index(axis)]
             assert min(want) - 1e-9 <= mid <= max(want) + 1e-9       # a ramp stays between its ends
+
+
+@settings(max_examples=150, deadline=None)
+@given(scenarios(), st.lists(st.floats(-5, 70), min_size=1, max_size=20), st.data())
+def test_the_scalar_segment_index_is_the_vectorised_one_at_the_boundaries_too(sc_spec, times, data):
+    """segment_index (bisect on the start times, once a cycle) = segment_of (np.searchsorted)."""
+    sc, _ = sc_spec
+    edges = [s.t0_s for s in sc.segments] + [s.t1_s for s in sc.segments]
+    ts = times + edges + [data.draw(st.sampled_from(edges))]
+    want = sc.segment_of(np.array(ts))
+    assert [sc.segment_index(t) for t in ts] == want.tolist()
