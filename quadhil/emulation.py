@@ -34,6 +34,7 @@ from collections import deque
 from typing import Any, Callable, Final, Sequence
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from firmware.board import Board
 from firmware.control.height import ir_code_to_mm
@@ -61,6 +62,7 @@ RUN_GC_GEN0: Final = 50_000
 _NEW: Final[int] = ST_NEW            # (Final: compiled, a constant, not a module-dict look-up)
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class LazyPlant:
     """The plant as a bus.TruthSource: advanced on demand, voltages piecewise constant."""
 
@@ -256,6 +258,7 @@ def _interp_py(s0: Sequence[float], s1: Sequence[float], a: float, h: float, v: 
 _interp = _interp_py
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class FlightRow:
     """One 10 ms cycle, in the flight-CSV convention (docs/flight-csv.md): every value stamped
     with the instant it describes. t_s is the IMU sampling instant of the cycle's frame (the
@@ -350,6 +353,7 @@ _T_FLAGS: Final[int] = OUT_INDEX["flags"]
 _T_Z: Final[int] = OUT_INDEX["z_q16"]
 
 
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Emulation:
     def __init__(self, params=None, effects=None, seed: int = 0, mclk_hz: int = 32_000_000,
                  initial: str = "ground", initial_height_m: float = 0.0, sticks=None, references=None,
@@ -585,11 +589,15 @@ class Emulation:
         their random generators, plant, rows, trace, logs): running the copy gives exactly what
         running this one would. For what-if runs and replays from a point. The parameter set and
         the effects are immutable and shared. A live link (a real serial port) cannot be copied."""
-        import copy
+        from firmware.scheduler import deepcopy_machine
 
-        memo = {id(self.params): self.params, id(self.effects): self.effects}
+        memo: dict[int, Any] = {id(self.params): self.params, id(self.effects): self.effects}
+        # the C plant's functions (fastplant: builtins bound to a capsule of constants and a memo
+        # keyed by content) hold no state of this machine: shared, as a Python closure would be
+        for fn in (self.plant.step, self.plant.interp):
+            memo[id(fn)] = fn
         try:
-            return copy.deepcopy(self, memo)
+            return deepcopy_machine(self, memo)
         except TypeError as exc:
             raise RuntimeError(f"snapshot: part of this machine cannot be copied ({exc}); "
                                "a live link or an open file attached?") from exc
