@@ -27,7 +27,7 @@ T = TypeVar("T")
 class Scheduler:
     """A heap of (t, seq, callback, arg). `now` only moves forward."""
 
-    __slots__ = ("now", "_heap", "_seq", "_cancelled", "events_run", "limit")
+    __slots__ = ("now", "_heap", "_seq", "_cancelled", "events_run", "limit", "_push", "_pop")
 
     def __init__(self, start: int = 0) -> None:
         self.now: int = start
@@ -36,6 +36,10 @@ class Scheduler:
         self._cancelled: set[int] = set()
         self.events_run: int = 0
         self.limit: int = start       # end of the current run_until: no event past it may run
+        # heapq's functions as attributes: compiled, an attribute read is cheaper than the
+        # module-global lookup of each call
+        self._push: Callable[[list[tuple[int, int, Callback, Any]], tuple[int, int, Callback, Any]], None] = heappush
+        self._pop: Callable[[list[tuple[int, int, Callback, Any]]], tuple[int, int, Callback, Any]] = heappop
 
     def at(self, t: int, fn: Callback, arg: Any = None) -> int:
         """Run fn(t, arg) at cycle t (>= now). Returns a handle for cancel()."""
@@ -43,7 +47,7 @@ class Scheduler:
             raise ValueError(f"event at t={t} is in the past (now={self.now})")
         seq = self._seq + 1
         self._seq = seq
-        heappush(self._heap, (t, seq, fn, arg))
+        self._push(self._heap, (t, seq, fn, arg))
         return seq
 
     def after(self, delay: int, fn: Callback, arg: Any = None) -> int:
@@ -64,10 +68,11 @@ class Scheduler:
         """Run every event with t <= t_end, in time order; leave now = t_end."""
         heap = self._heap
         cancelled = self._cancelled
+        pop = self._pop
         self.limit = t_end
         n = 0
         while heap and heap[0][0] <= t_end:
-            t, seq, fn, arg = heappop(heap)
+            t, seq, fn, arg = pop(heap)
             if cancelled and seq in cancelled:
                 cancelled.discard(seq)
                 continue

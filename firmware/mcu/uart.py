@@ -22,6 +22,7 @@ Timing:
 Speed: incoming bytes are processed in a batch up to the scheduler's horizon (the next other
 event), each with its exact timestamp, so no heap event is spent per byte; the firmware's RX
 handler returns True when it has posted an event (e.g. a frame completed), which ends the batch.
+The batch's bytes and times go into the UartLog when the batch ends (one extend each).
 """
 
 from __future__ import annotations
@@ -289,7 +290,7 @@ class Uart:
             nt = nxt()
             if nt is None:
                 self.rx_count += n
-                log.rx_t.extend(ts)
+                log.rx_t.fromlist(ts)
                 log.rx_bytes.extend(bs)
                 self._chunk_rx(n0)
                 return
@@ -299,7 +300,7 @@ class Uart:
                 break
             t = nt
         self.rx_count += n
-        log.rx_t.extend(ts)
+        log.rx_t.fromlist(ts)
         log.rx_bytes.extend(bs)
         self._chunk_rx(n0)
         if nt < sched.now:
