@@ -65,6 +65,17 @@ def pwm_code(code: object) -> int:
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
+class _Coef:
+    """e^(A h)'s scalar terms for one interval h (s): e^(s h), cos(wd h), sin(wd h) / wd."""
+
+    def __init__(self, h: float, es: float, c: float, sn: float) -> None:
+        self.h = h
+        self.es = es
+        self.c = c
+        self.sn = sn
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # copyable: see peripherals/truth.py COPYABLE
 class CurrentSenseFilter:
     """The x10 Sallen-Key 2nd-order Butterworth low pass, exact between calls.
 
@@ -81,7 +92,8 @@ class CurrentSenseFilter:
         self.wd = self.w0 * math.sqrt(1 - zeta * zeta)
         self.y = 0.0
         self.dy = 0.0
-        self._coef: dict[float, tuple[float, float, float]] = {}   # h (s) -> (e^(s h), cos(wd h), sin(wd h) / wd)
+        self._coef: dict[float, _Coef] = {}   # h (s) -> e^(s h), cos(wd h), sin(wd h) / wd
+        self._last = _Coef(0.0, 1.0, 1.0, 0.0)   # the latest h's (h = 0 never asked: advance returns)
         # A - s I, whose terms depend on the filter only (the same expressions, evaluated once)
         self._a10 = -self.w0 ** 2
         self._a11 = -2 * self.zeta * self.w0 - self.s
@@ -93,13 +105,16 @@ class CurrentSenseFilter:
         e0, e1 = self.y - yss, self.dy
         # e^(A h) depends on h only, and the board is asked at a few recurring intervals (the
         # 10 ms PWM updates, the ADC scan spacing): the same floats, computed once per h
-        coef = self._coef.get(h_s)
-        if coef is None:
-            if len(self._coef) > 64:
-                self._coef.clear()
-            coef = self._coef[h_s] = (math.exp(self.s * h_s), math.cos(self.wd * h_s),
-                                      math.sin(self.wd * h_s) / self.wd)
-        es, c, sn = coef
+        coef = self._last
+        if coef.h != h_s:
+            got = self._coef.get(h_s)
+            if got is None:
+                if len(self._coef) > 64:
+                    self._coef.clear()
+                got = self._coef[h_s] = _Coef(h_s, math.exp(self.s * h_s), math.cos(self.wd * h_s),
+                                              math.sin(self.wd * h_s) / self.wd)
+            coef = self._last = got
+        es, c, sn = coef.es, coef.c, coef.sn
         a00, a01 = -self.s, 1.0                           # A - s I
         a10, a11 = self._a10, self._a11
         self.y = yss + es * (c * e0 + sn * (a00 * e0 + a01 * e1))
