@@ -117,7 +117,7 @@ def deepcopy_machine(obj: T, memo: dict[int, Any] | None = None) -> T:
     copied register file's hooks would still call the original objects. Here such a method is
     bound to the copy of its object, as copy does for a Python method (pure Python: the same
     result as copy.deepcopy)."""
-    dispatch: dict[Any, Any] = copy._deepcopy_dispatch     # type: ignore[attr-defined]
+    dispatch: dict[Any, Any] = getattr(copy, "_deepcopy_dispatch")     # the copy module's type table
     key = types.BuiltinMethodType
     saved = dispatch.get(key)
     dispatch[key] = _deepcopy_bound_builtin
