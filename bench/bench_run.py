@@ -72,6 +72,8 @@ if prof is not None:
     prof.dump_stats(out)
 print(json.dumps({"emu": f.wall_s, "wall": wall, "cpu": cpu, "load": max(load, os.getloadavg()[0]),
                   "compiled": compiled.summary(), "quadhil": quadhil.__file__}), flush=True)
+if mode == "perf":
+    sys.stdin.readline()                           # perf stops before the exit's teardown and GC
 """
 
 
@@ -191,7 +193,9 @@ CPYTHON_KINDS = (
     ("interpreter loop (code still interpreted)", r"_PyEval_|initialize_locals|_PyFrame_|_PyFunction_Vectorcall|"
                                                   r"_PyEvalFramePushAndInit|clear_thread_frame"),
     ("allocation, deallocation", r"Malloc|Free|alloc|dealloc|_New|FromDouble|FromLong|FromSsize|_Pack|"
-                                 r"PyObject_GC_|_PyLong_Copy|long_"),
+                                 r"PyObject_GC_|_PyLong_Copy|_Py_Dealloc"),
+    ("generic operations (compare, arithmetic, truth, hash on objects)",
+     r"[Rr]ich[Cc]ompare|PyNumber_|long_|float_|_add$|_sub$|_mul$|IsTrue|[Hh]ash|PyObject_Not"),
     ("attribute, dict and type lookups", r"[Ll]ookup|GetAttr|SetAttr|GetItem|SetItem|dict_|_PyDict_|"
                                          r"PyType_IsSubtype|_PyObject_GetMethod|unicode"),
     ("calls (vectorcall, arguments)", r"[Cc]all|_PyArg_|Vectorcall|method_"),
@@ -223,12 +227,12 @@ def group_of(dso: str, sym: str, mapped: str | None) -> str:
     return f"other: {dso}"
 
 
-def perf_report(tree: Tree, scenario: str, duration: float, top: int, tmp: Path) -> None:
+def perf_report(tree: Tree, scenario: str, duration: float, top: int, tmp: Path, keep: str | None = None) -> None:
     why = perf_why_not()
     if why:
         print(f"\n--- compiled: no perf profile: {why} ---")
         return
-    data = tmp / "perf.data"
+    data = Path(keep) if keep else tmp / "perf.data"
     argv, cwd = tree.argv(scenario, str(duration), "perf", "-")
     child = subprocess.Popen(argv, cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     assert child.stdin is not None and child.stdout is not None
@@ -240,10 +244,12 @@ def perf_report(tree: Tree, scenario: str, duration: float, top: int, tmp: Path)
     time.sleep(0.5)                            # perf attached before the flight starts
     child.stdin.write("\n")
     child.stdin.flush()
-    r = json.loads(child.stdout.read().strip().splitlines()[-1])
-    child.wait()
-    rec.send_signal(signal.SIGINT)
+    r = json.loads(child.stdout.readline())
+    rec.send_signal(signal.SIGINT)             # the flight alone: not the interpreter's teardown
     rec.wait()
+    child.stdin.write("\n")
+    child.stdin.flush()
+    child.wait()
     rep = subprocess.run(["perf", "report", "-i", str(data), "--no-children", "--sort", "dso,sym", "--stdio",
                           "-F", "overhead,dso,sym", "-q", "--percent-limit", "0"], capture_output=True, text=True)
     rows = []
@@ -275,6 +281,12 @@ def perf_report(tree: Tree, scenario: str, duration: float, top: int, tmp: Path)
         print(f"  {100 * pct / total:5.1f} %  {g}")
     cpy = sum(pct for g, pct in groups.items() if g.startswith("CPython"))
     print(f"  {100 * cpy / total:5.1f} %  = CPython runtime in all")
+    by_module: dict[str, float] = defaultdict(float)
+    for name, pct in funcs.items():
+        by_module[next((m for m in sorted(set(mod for _, mod in prefixes), key=len, reverse=True)
+                        if name.startswith(m + ".")), "?")] += pct
+    print("  compiled modules' own code by module: " + ", ".join(
+        f"{m} {100 * pct / total:.1f} %" for m, pct in sorted(by_module.items(), key=lambda t: -t[1])))
     print(f"  top {top} compiled functions (module.Class.method):")
     for name, pct in sorted(funcs.items(), key=lambda t: -t[1])[:top]:
         print(f"    {100 * pct / total:5.1f} %  {name}")
@@ -297,6 +309,7 @@ def main() -> int:
                     help="also fly this tree (built or not: e.g. an older revision), interleaved with the others")
     ap.add_argument("--profile-duration", type=float, default=20.0, help="simulated seconds profiled (default 20)")
     ap.add_argument("--no-profile", action="store_true")
+    ap.add_argument("--perf-data", default=None, metavar="FILE", help="keep the compiled flight's perf.data here")
     ap.add_argument("--json", default=None, metavar="OUT", help="also write the runs and figures as JSON")
     args = ap.parse_args()
 
@@ -364,7 +377,7 @@ def main() -> int:
         if not args.no_profile:
             pdur = min(args.profile_duration, dur)
             cprofile_report(pure, args.scenario, pdur, args.top, tmp)
-            perf_report(comp, args.scenario, pdur, args.top, tmp)
+            perf_report(comp, args.scenario, pdur, args.top, tmp, args.perf_data)
     return 0
 
 
