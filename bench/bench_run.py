@@ -2,18 +2,19 @@
 mypyc-compiled build, and where the time goes in each.
 
     python bench/bench_run.py [SCENARIO] [--repeat N] [--duration S] [--top K]
-                              [--compiled-tree DIR] [--profile-duration S] [--no-profile] [--json OUT]
+                              [--compiled-tree DIR] [--pure-tree DIR] [--tree LABEL=DIR ...]
+                              [--profile-duration S] [--no-profile] [--perf-data FILE] [--json OUT]
 
-Two trees fly SCENARIO (default: the default scenario, 60 s) with quadhil.run.fly (the Emulation
-alone: no files, no plots), each run in a fresh Python process after a 1 s warm-up flight
-(imports, the C libraries' checks), the two trees interleaved N times so that a change in the
-machine's load hits both alike:
+Two trees fly SCENARIO (default: the default scenario, 60 s): quadhil.run.make_emulation, then
+Emulation.run timed alone (no files, no plots), each run in a fresh Python process after a 1 s
+warm-up flight with quadhil.run.fly (imports, the C libraries' checks), the trees interleaved N
+times so that a change in the machine's load hits them alike:
 - "pure": this checkout's source tree (it never holds compiled modules: plain Python);
 - "compiled": the installed package (`pip install .`) when it is a fresh copy of this checkout
   with every module of quadhil/compiled.py compiled, else this working tree built by
   tools/build_inplace.py into a temporary folder (or --compiled-tree DIR, built already).
 Reported: best and median time inside Emulation.run (the issue 5 figure; target >= 100x real
-time, a 60 s flight in < 0.6 s) and of the whole fly() call, CPU time, real-time factors, the
+time, a 60 s flight in < 0.6 s), wall and CPU time of that call, real-time factors, the
 compiled/pure ratio, the 1-minute load average at each run (2 cores shared: wall ~ CPU only at
 load < 2). Then where the time goes: cProfile own time for the pure tree; for the compiled tree
 `perf record` of the flight alone, own time by function (mypyc's CPyDef_ names mapped back to
@@ -51,10 +52,11 @@ if tree:
     sys.path.insert(0, tree)
 import quadhil
 from quadhil import compiled
-from quadhil.run import fly
+from quadhil.run import fly, make_emulation
 from quadhil.scenario import load_scenario
 sc = load_scenario(scenario)
 fly(sc, duration_s=min(1.0, dur), seed=0)          # imports, C library checks, caches
+emu = make_emulation(sc, seed=0)                   # as quadhil.run.fly does, timing the run alone
 prof = None
 if mode == "perf":
     print("READY", flush=True)
@@ -65,12 +67,12 @@ elif mode == "cprofile":
     prof.enable()
 load = os.getloadavg()[0]
 t0, c0 = time.perf_counter(), time.process_time()
-f = fly(sc, duration_s=dur, seed=0)
+emu.run(dur)
 wall, cpu = time.perf_counter() - t0, time.process_time() - c0
 if prof is not None:
     prof.disable()
     prof.dump_stats(out)
-print(json.dumps({"emu": f.wall_s, "wall": wall, "cpu": cpu, "load": max(load, os.getloadavg()[0]),
+print(json.dumps({"emu": wall, "cpu": cpu, "load": max(load, os.getloadavg()[0]),
                   "compiled": compiled.summary(), "quadhil": quadhil.__file__}), flush=True)
 if mode == "perf":
     sys.stdin.readline()                           # perf stops before the exit's teardown and GC
@@ -143,7 +145,7 @@ def cprofile_report(tree: Tree, scenario: str, duration: float, top: int, tmp: P
     st = pstats.Stats(str(out), stream=buf).strip_dirs().sort_stats("tottime")
     st.print_stats(top)
     text = buf.getvalue()
-    print(f"\n--- pure: top {top} by own time, cProfile of a {duration:g} s flight "
+    print(f"\n--- pure: top {top} by own time, cProfile of a {duration:g} s Emulation.run "
           f"({r['emu']:.2f} s inside Emulation.run under the profiler, which slows Python calls ~2x) ---")
     print(text[text.find("   ncalls"):].rstrip())
 
@@ -331,8 +333,8 @@ def main() -> int:
             for tree in trees:
                 r = run_child(tree, args.scenario, dur)
                 runs[tree.name].append(r)
-                print(f"  run {k}: {tree.name:>8}: {r['emu']:.3f} s inside Emulation.run ({dur / r['emu']:.1f}x), "
-                      f"fly() {r['wall']:.3f} s, cpu {r['cpu']:.3f} s, load {r['load']:.2f}, "
+                print(f"  run {k}: {tree.name:>8}: inside Emulation.run {r['emu']:.3f} s wall ({dur / r['emu']:.1f}x), "
+                      f"{r['cpu']:.3f} s CPU ({dur / r['cpu']:.1f}x), load {r['load']:.2f}, "
                       f"compiled modules: {r['compiled']}", flush=True)
         if runs["pure"][0]["compiled"] != "none":
             print(f"WARNING: the pure tree ran {runs['pure'][0]['compiled']} modules compiled (a .so in the source tree?)")
@@ -347,29 +349,31 @@ def main() -> int:
         for tree in trees:
             rs = runs[tree.name]
             eb, em = stats([r["emu"] for r in rs])
-            wb, wm = stats([r["wall"] for r in rs])
             cb, cm = stats([r["cpu"] for r in rs])
-            fig["trees"][tree.name] = {"label": tree.label, "emu_best": eb, "emu_median": em, "fly_best": wb,
-                                       "fly_median": wm, "cpu_best": cb, "cpu_median": cm, "runs": rs}
+            fig["trees"][tree.name] = {"label": tree.label, "emu_best": eb, "emu_median": em,
+                                       "cpu_best": cb, "cpu_median": cm, "runs": rs}
             print(f"  {tree.label}")
-            print(f"    inside Emulation.run: best {eb:.3f} s ({dur / eb:.1f}x real time), median {em:.3f} s "
-                  f"({dur / em:.1f}x); fly(): best {wb:.3f} s, median {wm:.3f} s; cpu best {cb:.3f} s "
-                  f"({dur / cb:.1f}x per CPU second); compiled modules: {rs[0]['compiled']}")
+            print(f"    inside Emulation.run: wall best {eb:.3f} s ({dur / eb:.1f}x real time), median {em:.3f} s "
+                  f"({dur / em:.1f}x); CPU best {cb:.3f} s ({dur / cb:.1f}x per CPU second), median {cm:.3f} s "
+                  f"({dur / cm:.1f}x); compiled modules: {rs[0]['compiled']}")
         p, c = fig["trees"]["pure"], fig["trees"]["compiled"]
         print(f"  compiled/pure: {p['emu_median'] / c['emu_median']:.2f}x faster (medians), "
-              f"{p['emu_best'] / c['emu_best']:.2f}x (best), {p['cpu_best'] / c['cpu_best']:.2f}x in CPU time (best)")
+              f"{p['emu_best'] / c['emu_best']:.2f}x (best), {p['cpu_median'] / c['cpu_median']:.2f}x in CPU time (medians)")
         for tree in extra:
             x = fig["trees"][tree.name]
             print(f"  {tree.name} against pure: {p['emu_median'] / x['emu_median']:.2f}x faster (medians), "
-                  f"{p['cpu_best'] / x['cpu_best']:.2f}x in CPU time (best); compiled against {tree.name}: "
+                  f"{p['cpu_median'] / x['cpu_median']:.2f}x in CPU time (medians); compiled against {tree.name}: "
                   f"{x['emu_median'] / c['emu_median']:.2f}x faster (medians), "
-                  f"{x['cpu_best'] / c['cpu_best']:.2f}x in CPU time (best)")
+                  f"{x['cpu_median'] / c['cpu_median']:.2f}x in CPU time (medians)")
         target = dur / 100
         met = c["emu_median"] < target
         print(f"  target >= 100x real time ({dur:g} s in < {target:.2f} s inside Emulation.run): "
-              f"{'met' if met else 'NOT met'} by the compiled median ({c['emu_median']:.3f} s = "
+              f"{'met' if met else 'NOT met'} by the compiled median wall time ({c['emu_median']:.3f} s = "
               f"{dur / c['emu_median']:.1f}x; best {dur / c['emu_best']:.1f}x)"
               + ("" if met else f", {c['emu_median'] / target:.2f}x too slow"))
+        print(f"  per CPU second (what the wall time would be on idle cores): {c['cpu_median']:.3f} s median = "
+              f"{dur / c['cpu_median']:.1f}x: {'met' if c['cpu_median'] < target else 'NOT met'}"
+              + ("" if max(loads) < 2 else f" (the load was {max(loads):.1f}: the wall time measures the neighbours too)"))
         fig["target_met"] = met
         if args.json:
             Path(args.json).write_text(json.dumps(fig, indent=1) + "\n")
