@@ -312,6 +312,7 @@ def write_run(flight: Flight, out: Path, *, scenario_text: str, effects, params_
               plots: bool = True, argv: Sequence[str] = ()) -> dict[str, Any]:
     """Write flight.csv, capture.qcap, trace.csv, summary.json, the plots, scenario.toml and
     effects.toml into `out` (docs/run-output.md); returns the summary."""
+    from quadhil.compiled import summary as compiled_summary
     from quadhil.summary import summarize, timing_from_trace
     from quadhil.tables import write_table
 
@@ -339,6 +340,7 @@ def write_run(flight: Flight, out: Path, *, scenario_text: str, effects, params_
             "flight_csv_sha256": sha256_file(out / "flight.csv"),
             "wall_s": round(flight.wall_s, 4),
             "real_time_factor": round(flight.real_time_factor, 2),
+            "compiled": compiled_summary(),   # modules run compiled: "all", "none" or "k of n"
         },
     )
     with open(out / "summary.json", "w", encoding="utf-8") as fh:
