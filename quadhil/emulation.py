@@ -54,6 +54,7 @@ Stepper = Callable[..., list[float]]        # plant.model.make_stepper's step, o
 Interpolator = Callable[..., list[float]]   # _interp_py's signature, or its C copy
 Push3 = Callable[[float], Sequence[float]]   # wind force / disturbance torque at t_s: 3 floats
 _NAN: Final = math.nan
+HISTORY: Final = 64               # grid points LazyPlant keeps for instants already passed
 # young-generation GC threshold during Emulation.run (CPython's default 700): a cycle leaves few
 # objects alive (rows, trace records) but allocates many short-lived containers. Measured compiled
 # (60 s default flight, 3 runs each): the collector's own CPU time inside run 0.050 -> 0.020 s;
@@ -77,12 +78,15 @@ class LazyPlant:
         self.hz = mclk_hz
         self.v: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         self.vdd = vdd
-        self.changes: deque[tuple[int, tuple[float, ...]]] = deque()     # (t_apply, volts) not yet reached
+        # (t_apply, volts) not yet reached, in time order (plain lists, not deques: compiled, list
+        # operations are primitives, a deque's are Python method calls)
+        self.changes: list[tuple[int, tuple[float, ...]]] = []
         # the step ahead: the state at grid point ahead_t (-1: none computed)
         self.ahead_t = -1
         self.ahead_s: list[float] = self.s
         # (t, state, volts of the step ending there)
-        self.history: deque[tuple[int, list[float], tuple[float, ...]]] = deque(maxlen=64)
+        # the last HISTORY grid points, oldest first
+        self.history: list[tuple[int, list[float], tuple[float, ...]]] = []
         self.history.append((0, self.s, self.v))
         self.wind = wind
         self.disturbance = disturbance
@@ -137,10 +141,13 @@ class LazyPlant:
         self.ahead_t = -1
         self.s = s
         self.t_c = t_next
-        self.history.append((t_next, s, self.v))
+        hist = self.history
+        if len(hist) >= HISTORY:
+            del hist[0]
+        hist.append((t_next, s, self.v))
         changes = self.changes
         while changes and changes[0][0] <= t_next:
-            self.v = changes.popleft()[1]
+            self.v = changes.pop(0)[1]
 
     def state_at(self, t: int) -> list[float]:
         if t < self.t_c:
@@ -148,7 +155,7 @@ class LazyPlant:
         changes = self.changes
         while True:
             while changes and changes[0][0] <= self.t_c:
-                self.v = changes.popleft()[1]
+                self.v = changes.pop(0)[1]
             t_next = self._target()
             if t < t_next:
                 break
