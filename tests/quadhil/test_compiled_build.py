@@ -76,9 +76,13 @@ import importlib.util, json, sys
 spec = importlib.util.spec_from_file_location("golden_probe", sys.argv[1])
 mod = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(mod)
+import contextlib, io, tempfile
 import quadhil.cli
-print(json.dumps({"cli": quadhil.cli.__file__,
-                  "hashes": {sc: mod.run_hashes(sc, d) for sc, d in mod.CASES}}))
+hashes = {sc: mod.run_hashes(sc, d) for sc, d in mod.CASES}
+with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()):
+    quadhil.cli.main(["run", "--duration", "0.5", "--out", d + "/run", "--quiet", "--no-plots"])
+    summary = json.load(open(d + "/run/summary.json"))
+print(json.dumps({"cli": quadhil.cli.__file__, "hashes": hashes, "summary_compiled": summary["run"].get("compiled")}))
 """
 
 
@@ -166,6 +170,7 @@ def test_the_installed_build_gives_the_golden_hashes(installed):
     require_compiled(installed)
     got = run_installed(HASHES, str(Path(golden.__file__).resolve()))
     assert not (Path(got["cli"]).resolve() == ROOT or ROOT in Path(got["cli"]).resolve().parents)
+    assert got["summary_compiled"] == "all", f"summary.json's run.compiled is {got['summary_compiled']!r}"
     want = json.loads(golden.GOLDEN.read_text())
     for scenario, _ in golden.CASES:
         assert got["hashes"][scenario] == want[scenario], (
