@@ -111,6 +111,8 @@ def compiled_tree(args: argparse.Namespace, tmp: Path) -> Tree:
         info = tcb.probe_installed()
         if "missing" in info:
             why = "quadhil is not installed"
+        elif info["unimportable"]:
+            why = f"the installed quadhil is older than this checkout ({next(iter(info['unimportable']))} missing)"
         elif tcb.is_source_tree(info):
             why = "the installed quadhil is this source tree (editable)"
         elif tcb.not_compiled(info) or tcb.unlisted_extensions(info):

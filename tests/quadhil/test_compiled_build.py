@@ -51,7 +51,7 @@ try:
 except ImportError as e:
     print(json.dumps({"missing": str(e)}))
     raise SystemExit(0)
-out = {"roots": {}, "compiled": {}, "files": {}, "extensions": []}
+out = {"roots": {}, "compiled": {}, "files": {}, "extensions": [], "unimportable": {}}
 ext = tuple(importlib.machinery.EXTENSION_SUFFIXES)
 for pkg in packages:
     root = Path(importlib.import_module(pkg).__file__).resolve().parent
@@ -65,7 +65,11 @@ for pkg in packages:
         else:
             out["files"][rel] = hashlib.sha256(p.read_bytes()).hexdigest()
 for name in names:
-    f = getattr(importlib.import_module(name), "__file__", "") or ""
+    try:
+        f = getattr(importlib.import_module(name), "__file__", "") or ""
+    except ImportError as e:                       # an older install: the module is not there
+        out["unimportable"][name] = str(e)
+        continue
     out["compiled"][name] = f.endswith(ext)
 print(json.dumps(out))
 """
@@ -132,6 +136,10 @@ def installed() -> dict[str, Any]:
     if "missing" in info:
         pytest.fail(f"quadhil is not installed for {sys.executable} ({info['missing']}): pip install . first",
                     pytrace=False)
+    if info["unimportable"]:
+        name, why = next(iter(info["unimportable"].items()))
+        pytest.fail(f"the installed quadhil is not this checkout: {name} does not import ({why}): "
+                    "pip install . again", pytrace=False)
     if is_source_tree(info):
         pytest.fail(f"the installed quadhil is this source tree ({info['roots']['quadhil']}: an editable "
                     "install?): pip install . (not -e)", pytrace=False)
