@@ -301,19 +301,23 @@ def _build_ctypes() -> CtypesQC:
     return CtypesQC(ctypes.CDLL(str(path)))
 
 
-def _make():
-    """The extension module, else (no Python headers, a failed build or check, or
-    QUADHIL_FASTPATH=ctypes) the ctypes library; OSError naming both reasons when neither is
-    there."""
+def extension_or_ctypes(build_extension, build_ctypes):
+    """build_extension(), else (no Python headers, a failed build or check, or
+    QUADHIL_FASTPATH=ctypes) build_ctypes(); OSError naming both reasons when neither is there.
+    The one choice of way in for both checked C libraries (controller, plant)."""
     try:
         if os.environ.get("QUADHIL_FASTPATH") == "ctypes":
             raise OSError("not tried: QUADHIL_FASTPATH=ctypes")
-        return _build_extension()
+        return build_extension()
     except (OSError, subprocess.SubprocessError) as first:
         try:
-            return _build_ctypes()
+            return build_ctypes()
         except (OSError, subprocess.SubprocessError) as second:
             raise OSError(f"{second} (extension module: {first})") from second
+
+
+def _make():
+    return extension_or_ctypes(_build_extension, _build_ctypes)
 
 
 def _c_sizes() -> tuple[int, int, int]:

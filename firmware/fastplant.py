@@ -27,10 +27,8 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 import random
 import struct
-import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -232,18 +230,7 @@ def _build_ctypes() -> _Native:
 
 
 def _make():
-    """The extension module, else (no Python headers, a failed build or check, or
-    QUADHIL_FASTPATH=ctypes) the ctypes library; OSError naming both reasons when neither is
-    there."""
-    try:
-        if os.environ.get("QUADHIL_FASTPATH") == "ctypes":
-            raise OSError("not tried: QUADHIL_FASTPATH=ctypes")
-        return _build_extension()
-    except (OSError, subprocess.SubprocessError) as first:
-        try:
-            return _build_ctypes()
-        except (OSError, subprocess.SubprocessError) as second:
-            raise OSError(f"{second} (extension module: {first})") from second
+    return fastpath.extension_or_ctypes(_build_extension, _build_ctypes)
 
 
 LOADER = fastpath.Loader("C plant", _make)
