@@ -9,6 +9,9 @@ import pytest
 
 from hil.pacing import Pacer
 
+# paced against the wall clock: .ci/run runs these apart from the parallel workers
+pytestmark = pytest.mark.realtime
+
 
 @pytest.mark.parametrize("speed", [1.0, 0.5, 2.0])
 def test_virtual_time_runs_at_the_speed_factor_without_drift(speed):

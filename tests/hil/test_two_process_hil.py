@@ -20,6 +20,9 @@ import pytest
 
 from hil.capture import read_capture
 
+# paced against the wall clock: .ci/run runs these apart from the parallel workers
+pytestmark = pytest.mark.realtime
+
 REPO = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}
 LONG = os.environ.get("QUADHIL_LONG") == "1"
