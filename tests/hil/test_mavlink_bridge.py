@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -15,17 +14,10 @@ import pytest
 
 from firmware import tunables
 from hil.mavlink import MavlinkBridge, Snapshot, normalise_connection
+from tests._net import free_udp_port
 
 REPO = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}
-
-
-def _free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def _snap(t: float) -> Snapshot:
@@ -36,7 +28,7 @@ def _snap(t: float) -> Snapshot:
 
 def test_tlog_is_read_by_mavlogdump_with_the_stated_rates(tmp_path):
     tlog = tmp_path / "run.tlog"
-    b = MavlinkBridge(f"udpout:127.0.0.1:{_free_udp_port()}", tlog=tlog)
+    b = MavlinkBridge(f"udpout:127.0.0.1:{free_udp_port()}", tlog=tlog)
     for k in range(500):                       # 5 s of virtual time at 100 Hz
         b.update(_snap(k * 0.01))
     b.close()
@@ -67,7 +59,7 @@ def test_same_run_gives_the_same_tlog_bytes(tmp_path):
     blobs = []
     for i in range(2):
         p = tmp_path / f"{i}.tlog"
-        b = MavlinkBridge(f"udpout:127.0.0.1:{_free_udp_port()}", tlog=p)
+        b = MavlinkBridge(f"udpout:127.0.0.1:{free_udp_port()}", tlog=p)
         for k in range(200):
             b.update(_snap(k * 0.01))
         b.close()
@@ -82,7 +74,7 @@ def test_listeners_bind_loopback_unless_told():
 
 
 def test_ground_station_process_gets_heartbeat_attitude_and_the_parameter_list():
-    port = _free_udp_port()
+    port = free_udp_port()
     gcs = subprocess.Popen([sys.executable, str(REPO / "tests/hil/gcs_client.py"), f"udpin:127.0.0.1:{port}",
                             "--timeout", "15"], env=ENV, stdout=subprocess.PIPE, text=True)
     assert gcs.stdout.readline().strip() == "ready"
@@ -113,7 +105,7 @@ def test_ground_station_sets_a_gain_and_the_flight_responds(tmp_path):
     (50, from 4.9) in hover, gets the PARAM_VALUE the firmware acknowledged, and sees the roll
     loop go rough (the derivative amplifies the IMU noise; in-process measured: roll std 0.05 ->
     1.1 deg within 1.5 s)."""
-    port = _free_udp_port()
+    port = free_udp_port()
     gcs = subprocess.Popen([sys.executable, str(REPO / "tests/hil/gcs_client.py"), f"udpin:127.0.0.1:{port}",
                             "--set", "KD_ROLL=50", "--set-after-ms", "6000", "--after", "1.5", "--timeout", "40"],
                            env=ENV, stdout=subprocess.PIPE, text=True)
@@ -149,7 +141,7 @@ def test_emulation_mavlink_serves_parameter_sets_in_process():
     from quadhil.run import make_emulation
     from quadhil.scenario import load_scenario
 
-    port = _free_udp_port()
+    port = free_udp_port()
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, dialect="common")
     emu = make_emulation(load_scenario("default"), seed=0)
     live = EmulationMavlink(emu, f"udpout:127.0.0.1:{port}")

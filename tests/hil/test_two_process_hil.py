@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from hil.capture import read_capture
+from tests._net import free_udp_port
 
 # paced against the wall clock: .ci/run runs these apart from the parallel workers
 pytestmark = pytest.mark.realtime
@@ -54,10 +55,7 @@ def flight(tmp_path_factory):
     d = tmp_path_factory.mktemp("hil2")
     # a ground station on the bench PC, setting a gain the reference-driven flight does not use
     # (RC_LOST: the RC failsafe's patience), so the flight still matches the in-process one
-    sock = __import__("socket").socket(2, 2)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    sock.close()
+    port = free_udp_port()
     gcs = subprocess.Popen([sys.executable, str(REPO / "tests/hil/gcs_client.py"), f"udpin:127.0.0.1:{port}",
                             "--set", "RC_LOST=20", "--set-after-ms", "2000", "--after", "0.5",
                             "--timeout", str(DURATION + 30)], env=ENV, stdout=subprocess.PIPE, text=True)

@@ -12,11 +12,11 @@ from quadhil.emulation import LazyPlant
 HZ = 32_000_000
 
 
-def drive(dt_s, queries, changes):
+def drive(dt_s, queries, changes, motor_model=True):
     P = load_params()
     co = Coeffs(P, Effects())
     lp = LazyPlant(make_stepper(P), hover_state(P, 1.0), round(dt_s * HZ), HZ, 11.0, None,
-                   motor=(co.am, co.djk, co.bm, co.dz))
+                   motor=(co.am, co.djk, co.bm, co.dz) if motor_model else None)
     out, ci = [], 0
     for q in queries:
         # as in the emulation, a change is known a little before it takes effect
@@ -58,13 +58,6 @@ def test_a_linear_chord_would_be_much_worse(case):
     """The Hermite interpolation is doing the work: without the motor model the rotor speeds
     are interpolated linearly and the error grows by orders of magnitude."""
     changes, queries, ref = case
-    P = load_params()
-    lp = LazyPlant(make_stepper(P), hover_state(P, 1.0), round(0.01 * HZ), HZ, 11.0, None, motor=None)
-    out, ci = [], 0
-    for q in queries:
-        while ci < len(changes) and changes[ci][0] <= q + 100:
-            lp.set_volts(*changes[ci])
-            ci += 1
-        out.append(lp.state_at(q))
-    err = np.abs(np.array(out) - ref)
+    got, _ = drive(0.010, queries, changes, motor_model=False)
+    err = np.abs(got - ref)
     assert err[:, 12:16].max() > 10 * 0.01

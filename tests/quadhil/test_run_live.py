@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -13,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from quadhil.cli import main
+from tests._net import free_udp_port
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -27,19 +27,11 @@ def test_speed_paces_the_run_to_the_wall_clock(tmp_path):
     assert pacing["speed"] == 2.0 and pacing["deadlines"] == 50   # one per 20 ms step
 
 
-def _free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def test_a_ground_station_sees_the_flight_and_sets_a_gain(tmp_path):
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
 
-    port = _free_udp_port()
+    port = free_udp_port()
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, dialect="common")
     out = tmp_path / "m"
     proc = subprocess.Popen(

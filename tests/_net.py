@@ -1,0 +1,14 @@
+"""Test helpers for sockets (shared by the MAVLink, live-run and two-process HIL tests)."""
+
+from __future__ import annotations
+
+import socket
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 free a moment ago (bound and released)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
