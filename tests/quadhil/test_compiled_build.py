@@ -12,7 +12,6 @@ is also set when the tests run (then they are skipped); no install at all fails.
 
 from __future__ import annotations
 
-import ast
 import hashlib
 import json
 import os
@@ -24,20 +23,12 @@ from typing import Any
 
 import pytest
 
+from quadhil import compiled       # the checkout's module list (the tests import the source tree)
 from tests.quadhil import test_golden_hashes as golden
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("quadhil", "firmware", "peripherals", "plant", "hil")
 PURE_OK = os.environ.get("QUADHIL_PURE", "") in ("1", "true", "yes")
-
-
-def repo_modules() -> list[str]:
-    """MODULES of this checkout's quadhil/compiled.py (read as setup.py reads it)."""
-    tree = ast.parse((ROOT / "quadhil" / "compiled.py").read_text())
-    for node in tree.body:
-        if isinstance(node, ast.AnnAssign) and getattr(node.target, "id", "") == "MODULES":
-            return list(ast.literal_eval(node.value))
-    raise AssertionError("quadhil/compiled.py has no MODULES")
 
 
 # Run in the child: where the installed packages are, which modules are extensions, every file.
@@ -102,8 +93,7 @@ def run_installed(script: str, *args: str, python: str = sys.executable, timeout
 def probe_installed(python: str = sys.executable) -> dict[str, Any]:
     """Where `python` imports quadhil from ({"missing": why} when it does not), which of this
     checkout's MODULES it runs compiled, its extension files, the sha256 of every other file."""
-    names = [p[:-3].replace("/", ".") for p in repo_modules()]
-    return run_installed(PROBE, json.dumps(names), json.dumps(PACKAGES), python=python)
+    return run_installed(PROBE, json.dumps(compiled.module_names()), json.dumps(PACKAGES), python=python)
 
 
 def is_source_tree(info: dict[str, Any]) -> bool:
@@ -115,7 +105,7 @@ def not_compiled(info: dict[str, Any]) -> list[str]:
 
 
 def unlisted_extensions(info: dict[str, Any]) -> list[str]:
-    listed = {p[:-3] for p in repo_modules()}
+    listed = {p[:-3] for p in compiled.MODULES}
     return [e for e in info["extensions"] if e.split(".", 1)[0] not in listed]
 
 
