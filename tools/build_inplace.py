@@ -65,9 +65,9 @@ def copy_installed(dest: Path) -> str | None:
     from importlib.machinery import EXTENSION_SUFFIXES
 
     sys.path.insert(0, str(dest))
-    from quadhil.compiled import MODULES  # the copy's list (stdlib-only module)
+    from quadhil.compiled import MODULES, module_names  # the copy's list (stdlib-only module)
 
-    names = [p[:-3].replace("/", ".") for p in MODULES]
+    names = module_names()
     with tempfile.TemporaryDirectory() as cwd:
         r = subprocess.run([sys.executable, "-I", "-c", PROBE, json.dumps(names)], cwd=cwd,
                            capture_output=True, text=True)
