@@ -368,7 +368,7 @@ class Emulation:
                  imu_phase_s: float = DEFAULT_IMU_PHASE_S, config: TaskConfig | None = None,
                  controller: Controller | None = None, trace_bytes: bool = False,
                  pc_baud: int | None = None, imu_device=None, pc_device=None, rc_device=None,
-                 rc_loss: list[tuple[float, float]] = (), fast_plant: bool = True) -> None:  # type: ignore
+                 rc_loss: Sequence[tuple[float, float]] = (), fast_plant: bool = True) -> None:
         from plant.effects import Effects
         from plant.model import ground_state, hover_state, make_stepper
         from plant.params import load_params
