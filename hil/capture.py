@@ -92,6 +92,40 @@ def _frame(kind: int, flags: int, payload: bytes) -> bytes:
     return pre + payload + _CRC.pack(crc)
 
 
+# A data record's kind, flags and length with its payload's head (t, stream id, direction), in
+# one pack: what _frame and _DATA make in two, for the writers that encode many records at once.
+_DATA_PRE = struct.Struct("<BBIqBB")
+_TIMED_PRE = struct.Struct("<BBIqBBI")   # ... then the count of byte times (flags bit 0)
+
+
+def data_record(t: int, sid: int, direction: int, data: bytes) -> bytes:
+    """One whole data record without byte times: the bytes CaptureWriter.write writes for it."""
+    body = _DATA_PRE.pack(KIND_DATA, 0, _DATA.size + len(data), t, sid, direction) + data
+    return SYNC + body + _CRC.pack(zlib.crc32(body))
+
+
+def timed_records(sid: int, direction: int, t: np.ndarray, data: bytes,
+                  starts: np.ndarray, ends: np.ndarray) -> list[bytes]:
+    """The whole data records, with byte times, of the chunks [starts[i], ends[i]) of one stream's
+    bytes `data` completed at times `t` (non-decreasing): the bytes CaptureWriter.write writes
+    for each, the offsets of all of them converted at once."""
+    if not starts.size:
+        return []
+    lens = ends - starts
+    offs = t[starts[0]:ends[-1]] - np.repeat(t[starts], lens)
+    if offs.min() < 0 or offs.max() > 0xFFFFFFFF:
+        raise ValueError("byte times must be >= the first and within 2^32 clock units of it")
+    ob = offs.astype("<u4").tobytes()
+    base = int(starts[0])
+    out = []
+    for a, n, t0 in zip(starts.tolist(), lens.tolist(), t[starts].tolist()):
+        k = a - base
+        body = (_TIMED_PRE.pack(KIND_DATA, FLAG_BYTE_TIMES, _DATA.size + _COUNT.size + 5 * n, t0, sid, direction, n)
+                + ob[4 * k:4 * (k + n)] + data[a:a + n])
+        out.append(SYNC + body + _CRC.pack(zlib.crc32(body)))
+    return out
+
+
 class CaptureWriter:
     """Append records to a capture file.
 
@@ -175,16 +209,24 @@ class CaptureWriter:
         if times is not None:
             if len(times) != len(data):
                 raise ValueError(f"{len(times)} byte times for {len(data)} bytes")
-            offs = np.asarray(times, dtype=np.int64)
-            t = int(offs[0])
-            offs = offs - t
-            if offs.min() < 0 or offs.max() > 0xFFFFFFFF:
-                raise ValueError("byte times must be >= the first and within 2^32 clock units of it")
-            payload = _DATA.pack(t, sid, d) + _COUNT.pack(len(data)) + offs.astype("<u4").tobytes() + data
-            self._emit(_frame(KIND_DATA, FLAG_BYTE_TIMES, payload))
+            ts = np.asarray(times, dtype=np.int64)
+            self._emit(timed_records(sid, d, ts, data, np.zeros(1, dtype=np.int64),
+                                     np.full(1, ts.size, dtype=np.int64))[0])
         else:
-            self._emit(_frame(KIND_DATA, 0, _DATA.pack(int(t), sid, d) + data))
+            self._emit(data_record(int(t), sid, d, data))
         self._sync_out()
+
+    def stream_id(self, name: str) -> int:
+        """The id of a stream (declared here, without baud or info, if it was not)."""
+        sid = self._ids.get(name)
+        return self.declare_stream(name) if sid is None else sid
+
+    def write_encoded(self, records: Sequence[bytes]) -> None:
+        """Whole records made by data_record or timed_records for this writer's stream ids, in
+        file order: many records encoded at once cost a fraction of a write() each."""
+        if records:
+            self._emit(b"".join(records))
+            self._sync_out()
 
     def event(self, t: int, event: str, stream: str | None = None, **detail) -> None:
         """A link event (e.g. "link_lost", "link_restored", "overrun") at time t."""
@@ -614,11 +656,11 @@ def _times(ts, a: int = 0, b: int | None = None) -> np.ndarray:
     return t[a:b]
 
 
-def _bursts(t: np.ndarray, gap: int) -> list[tuple[int, int]]:
-    """[a, b) index ranges of the bursts of byte times t: bytes closer than `gap` go together."""
+def _bursts(t: np.ndarray, gap: int) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, ends): the [a, b) index ranges of the bursts of byte times t, bytes closer than
+    `gap` together."""
     cuts = np.flatnonzero(np.diff(t) > gap) + 1
-    bounds = [0, *cuts.tolist(), t.size]
-    return list(zip(bounds[:-1], bounds[1:]))
+    return np.concatenate(([0], cuts)).astype(np.int64), np.concatenate((cuts, [t.size])).astype(np.int64)
 
 
 def _declare(w: CaptureWriter, stream: str, uart: str, baud: int | None) -> None:
@@ -635,25 +677,29 @@ def write_uart_logs(path: str | Path, uart_log: dict, mclk_hz: int, streams: dic
 
     One record per burst (CHUNK_GAP_S): an MTData frame, spread over ~8 ms by the MTi-G, is one
     record; so is a cycle's telemetry frame. Records are written in time order across streams so
-    that the file reads like a logic-analyser capture."""
+    that the file reads like a logic-analyser capture (ties: the UARTs by name, what each
+    received before what it sent)."""
     gap = int(CHUNK_GAP_S * mclk_hz)
     bauds = bauds or {}
-    chunks: list[tuple[int, int, str, int, bytes, np.ndarray]] = []
-    for order, (uart, log) in enumerate(sorted(uart_log.items())):
-        stream = streams.get(uart, uart.lower())
-        for direction, ts, data in _log_sides(log):
-            t = _times(ts)
-            if t.size == 0:
-                continue
-            raw = bytes(data)
-            for a, b in _bursts(t, gap):
-                chunks.append((int(t[a]), order * 2 + direction, stream, direction, raw[a:b], t[a:b]))
-    chunks.sort(key=lambda c: (c[0], c[1]))
     with CaptureWriter(path, CLOCK_MCLK, mclk_hz=mclk_hz, meta=meta) as w:
         for uart in sorted(uart_log):
             _declare(w, streams.get(uart, uart.lower()), uart, bauds.get(uart))
-        for t0, _, stream, direction, data, times in chunks:
-            w.write(t0, stream, direction, data, times=times.tolist())
+        records: list[bytes] = []
+        firsts: list[np.ndarray] = []
+        ranks: list[np.ndarray] = []
+        for order, (uart, log) in enumerate(sorted(uart_log.items())):
+            sid = w.stream_id(streams.get(uart, uart.lower()))
+            for direction, ts, data in _log_sides(log):
+                t = _times(ts)
+                if t.size == 0:
+                    continue
+                starts, ends = _bursts(t, gap)
+                records += timed_records(sid, direction, t, bytes(data), starts, ends)
+                firsts.append(t[starts])
+                ranks.append(np.full(starts.size, order * 2 + direction))
+        if records:
+            order_of = np.lexsort((np.concatenate(ranks), np.concatenate(firsts)))
+            w.write_encoded([records[i] for i in order_of.tolist()])
         if devices is not None:
             # the device side (hil/device_log.py): what replay needs to place every input
             DeviceStreamWriter(w, devices).drain()
@@ -717,14 +763,19 @@ class DeviceStreamWriter:
     def drain(self, t_upto: int | None = None) -> int:
         self._declare()
         n = 0
+        records: list[bytes] = []
         for name, s in self.rec.streams.items():
             items = s.items
             a = self._done.get(name, 0)
-            b = a
-            while b < len(items) and (t_upto is None or items[b][0] <= t_upto):
-                t, v = items[b]
-                self.w.write(t, name, TO_BOARD, s.encode(v))
-                b += 1
+            b = len(items)
+            if t_upto is not None:
+                b = a
+                while b < len(items) and items[b][0] <= t_upto:
+                    b += 1
+            if b > a:
+                sid, enc = self.w.stream_id(name), s.encode
+                records += [data_record(t, sid, TO_BOARD, enc(v)) for t, v in items[a:b]]
             self._done[name] = b
             n += b - a
+        self.w.write_encoded(records)
         return n

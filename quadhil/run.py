@@ -329,14 +329,15 @@ def _parser() -> ArgumentParser:
 
 def write_run(flight: Flight, out: Path, *, scenario_text: str, effects, params_path: str | None,
               plots: bool = True, argv: Sequence[str] = (), plotter: Any = None,
-              interrupted: str | None = None, trace_written: bool = False) -> dict[str, Any]:
+              interrupted: str | None = None, journal: RunJournal | None = None) -> dict[str, Any]:
     """Write flight.csv, capture.qcap, trace.csv, summary.json, the plots, scenario.toml and
     effects.toml into `out` (docs/run-output.md); returns the summary. With `plotter` (a
     quadhil.plot_workers.PlotWorkers started before the flight) the plots are drawn in its
     worker processes while this process writes the other files. The data files go to a
-    temporary name renamed over what the run's journal wrote (quadhil/journal.py).
-    `interrupted` ("interrupted at t = ... s by SIGTERM") goes into the summary. `trace_written`:
-    the journal's trace.csv is already the final one (RunJournal.trace_final), kept as it is."""
+    temporary name renamed over what the run's journal wrote (quadhil/journal.py), flight.csv
+    from the journal's own lines (RunJournal.finish_flight_csv); its trace.csv is kept when it
+    already is the final one (RunJournal.trace_final). `interrupted` ("interrupted at t = ... s
+    by SIGTERM") goes into the summary."""
     from quadhil.compiled import summary as compiled_summary
     from quadhil.plot_workers import PlotWorkers
     from quadhil.summary import summarize, timing_from_trace
@@ -348,9 +349,12 @@ def write_run(flight: Flight, out: Path, *, scenario_text: str, effects, params_
         plotter = own = PlotWorkers(workers=1)
     if plots:
         plotter.submit(flight.columns, flight.scenario, out)
-    _replacing(out / "flight.csv", lambda p: write_table(p, flight.columns))
+    if journal is not None:
+        journal.finish_flight_csv(flight.columns, out / "flight.csv")
+    else:
+        _replacing(out / "flight.csv", lambda p: write_table(p, flight.columns))
     _replacing(out / "capture.qcap", lambda p: write_capture(emu, p))
-    if not trace_written:
+    if journal is None or not journal.trace_final():
         _replacing(out / "trace.csv", emu.trace.write_csv)
     (out / "scenario.toml").write_text(scenario_text, encoding="utf-8")
     effects.dump(out / "effects.toml")
@@ -469,8 +473,7 @@ def run_main(argv: list[str]) -> int:
                     live.close()
             summary = write_run(flight, out, scenario_text=scenario_text, effects=effects, params_path=args.params,
                                 plots=not args.no_plots and len(flight.columns["t_s"]) > 0, argv=argv,
-                                plotter=plotter, interrupted=interrupted,
-                                trace_written=flown.journal is not None and flown.journal.trace_final())
+                                plotter=plotter, interrupted=interrupted, journal=flown.journal)
     except KeyboardInterrupt:
         if plotter is not None:
             plotter.close(cancel=True)

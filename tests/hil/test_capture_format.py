@@ -9,8 +9,10 @@ import subprocess
 import sys
 import textwrap
 import time
+import types
 from pathlib import Path
 
+import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from hil.capture import (
@@ -170,3 +172,61 @@ def test_missing_file_is_an_input_error(tmp_path):
 
     with pytest.raises(InputError, match="nope.qcap"):
         read_capture(tmp_path / "nope.qcap")
+
+
+class _Log:
+    """A UartLog's shape (firmware/mcu/uart.py): byte times and bytes each way."""
+
+    def __init__(self, rx_t, rx_bytes, tx_t, tx_bytes):
+        self.rx_t, self.rx_bytes, self.tx_t, self.tx_bytes = rx_t, rx_bytes, tx_t, tx_bytes
+
+
+def _one_by_one(path, uart_log, mclk_hz, streams, devices):
+    """write_uart_logs's file written as its docstring says, one write() per burst and per
+    device item: the reference for the writer that encodes them all at once."""
+    from hil.capture import CHUNK_GAP_S, FROM_BOARD, TO_BOARD
+
+    gap = int(CHUNK_GAP_S * mclk_hz)
+    chunks = []
+    for order, (uart, log) in enumerate(sorted(uart_log.items())):
+        for d, ts, data in ((TO_BOARD, log.rx_t, log.rx_bytes), (FROM_BOARD, log.tx_t, log.tx_bytes)):
+            a = 0
+            for i in range(1, len(ts) + 1):
+                if i == len(ts) or ts[i] - ts[i - 1] > gap:
+                    chunks.append((ts[a], order * 2 + d, streams[uart], d, bytes(data[a:i]), list(ts[a:i])))
+                    a = i
+    chunks.sort(key=lambda c: (c[0], c[1]))
+    with CaptureWriter(path, CLOCK_MCLK, mclk_hz=mclk_hz) as w:
+        for uart in sorted(uart_log):
+            w.declare_stream(streams[uart], uart=uart)
+        for t0, _, stream, d, data, times in chunks:
+            w.write(t0, stream, d, data, times=times)
+        for name, s in devices.streams.items():
+            w.declare_stream(name, kind=s.kind, device=True)
+        for name, s in devices.streams.items():
+            for t, v in s.items:
+                w.write(t, name, TO_BOARD, s.encode(v))
+
+
+byte_times = st.lists(st.integers(0, 200_000), max_size=60).map(lambda d: list(np.cumsum(d)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(byte_times, byte_times), min_size=1, max_size=3),
+       st.lists(st.tuples(st.integers(0, 2**40), st.floats(allow_nan=False)), max_size=20),
+       st.lists(st.tuples(st.integers(0, 2**40), st.integers(0, 1)), max_size=5))
+def test_the_emulators_capture_is_its_records_written_one_by_one(tmp_path_factory, logs, analog, pin):
+    """write_uart_logs encodes every record of a run at once: the same bytes as writing each
+    burst (bytes closer than 2 ms) and each device item by itself, in time order across streams."""
+    from hil.capture import write_uart_logs
+    from hil.device_log import ANALOG, PIN, DeviceStream
+
+    uart_log = {f"UART{k}": _Log(rx, bytes(i % 251 for i in range(len(rx))), tx, bytes(range(len(tx))))
+                for k, (rx, tx) in enumerate(logs)}
+    streams = {u: f"s{u[-1]}" for u in uart_log}
+    devices = types.SimpleNamespace(streams={"ir": DeviceStream("ir", ANALOG, sorted(analog)),
+                                             "oc1": DeviceStream("oc1", PIN, sorted(pin))})
+    d = tmp_path_factory.mktemp("cap")
+    write_uart_logs(d / "bulk.qcap", uart_log, 32_000_000, streams, devices=devices)
+    _one_by_one(d / "ref.qcap", uart_log, 32_000_000, streams, devices)
+    assert (d / "bulk.qcap").read_bytes() == (d / "ref.qcap").read_bytes()
