@@ -198,15 +198,88 @@ CHUNK_FRAMES = 10
 EXACT_COLOURS = 160   # palette entries taken exact from the samples' commonest colours
 
 
+def _glyph_cache_canvas(fig):
+    """An Agg canvas for `fig` whose renderer keeps every glyph it rasterised (FreeType's bitmap
+    of one glyph at one subpixel offset) and every string's layout, and draws a glyph seen
+    before from its bitmap: the same pixels, as FreeType renders a glyph moved by whole pixels
+    to the same bitmap moved. A frame's texts (tick labels, axis labels, the title) are half of
+    its drawing, and nearly all of their glyphs recur from frame to frame. The layouts hold
+    FreeType faces, which a forked process must not share with its parent (they read the font
+    file through one file offset; matplotlib drops its own font cache at a fork): a process
+    drops the layouts it did not make. Matplotlib before 3.11 rasterises a string at a time:
+    there the stock canvas."""
+    import matplotlib as mpl
+    from matplotlib.backends import backend_agg
+    from matplotlib.ft2font import RenderMode
+
+    if not hasattr(backend_agg.RendererAgg, "_draw_text_glyphs_and_boxes"):
+        return backend_agg.FigureCanvasAgg(fig)
+
+    class Renderer(backend_agg.RendererAgg):
+        def __init__(self, width, height, dpi):
+            super().__init__(width, height, dpi)
+            self.layouts: dict = {}
+            self.glyphs: dict = {}
+            self.pid = os.getpid()
+
+        def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+            if ismath:
+                return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
+            flags = backend_agg.get_hinting_flag()
+            size = prop.get_size_in_points()
+            features = mtext.get_fontfeatures() if mtext is not None else None
+            language = mtext.get_language() if mtext is not None else None
+            if self.pid != os.getpid():
+                self.layouts.clear()
+                self.pid = os.getpid()
+            key = (prop, s, flags, features, language)
+            items = self.layouts.get(key)
+            if items is None:
+                items = [(it.ft_object, it.glyph_index, it.x, it.y) for it in self._prepare_font(prop)._layout(
+                    s, flags=flags, features=features, language=language)]
+                self.layouts[(prop.copy(), *key[1:])] = items
+            # as RendererAgg._draw_text_glyphs_and_boxes: each glyph placed in 1/64 pixel
+            cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+            aa = bool(gc.get_antialiased())
+            height = int(self.height)
+            for font, glyph, dx, dy in items:
+                tx = round(0x40 * (x + dx * cos - dy * sin))
+                ty = round(0x40 * (self.height - y + dx * sin + dy * cos))
+                gkey = (font.fname, font.postscript_name, size, glyph, angle, tx & 63, ty & 63, flags, aa)
+                hit = self.glyphs.get(gkey)
+                if hit is None:
+                    font.set_size(size, self.dpi)
+                    font._set_transform((0x10000 * np.array([[cos, -sin], [sin, cos]])).round().astype(int),
+                                        [tx & 63, ty & 63])
+                    bitmap = font._render_glyph(glyph, flags, RenderMode.NORMAL if aa else RenderMode.MONO)
+                    buf = np.array(bitmap.buffer)
+                    if not aa:
+                        buf *= 0xff
+                    hit = self.glyphs[gkey] = (buf, bitmap.left, bitmap.top)
+                buf, left, top = hit
+                # draw_text_image's y is downwards and the bitmap's bottom side
+                self._renderer.draw_text_image(buf, left + (tx >> 6), height - (top + (ty >> 6)) + buf.shape[0], 0, gc)
+
+    class Canvas(backend_agg.FigureCanvasAgg):
+        def get_renderer(self):
+            w, h = self.get_width_height(physical=True)
+            if self._lastKey != (w, h, self.figure.dpi):
+                self.renderer = Renderer(w, h, self.figure.dpi)
+                self._lastKey = (w, h, self.figure.dpi)
+            return self.renderer
+
+    del mpl
+    return Canvas(fig)
+
+
 def _frame_setup(track: dict[str, np.ndarray]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
-    canvas = FigureCanvasAgg(fig)
+    canvas = _glyph_cache_canvas(fig)
     _WORKER.update(canvas=canvas, scene=_Scene(fig.add_subplot(projection="3d"), track))
 
 
@@ -216,9 +289,17 @@ def _frame_rgb(i: int) -> np.ndarray:
     canvas, scene = _WORKER["canvas"], _WORKER["scene"]
     scene.draw(int(i))
     canvas.draw()
-    rgba = np.asarray(canvas.buffer_rgba())
-    return ((rgba[..., 0].astype(np.uint32) << 16) | (rgba[..., 1].astype(np.uint32) << 8)
-            | rgba[..., 2].astype(np.uint32))
+    return pack(np.asarray(canvas.buffer_rgba()))
+
+
+def pack(rgba: np.ndarray) -> np.ndarray:
+    """(h, w) packed 0xRRGGBB pixels of an (h, w, 4) RGBA uint8 array (its bytes read big-endian)."""
+    return np.ascontiguousarray(rgba).view(">u4")[..., 0] >> 8
+
+
+def unpack(packed: np.ndarray) -> np.ndarray:
+    """(..., 3) uint8 RGB of packed 0xRRGGBB pixels."""
+    return np.stack([(packed >> 16) & 255, (packed >> 8) & 255, packed & 255], axis=-1).astype(np.uint8)
 
 
 class Palette:
@@ -239,16 +320,14 @@ class Palette:
             px = np.repeat(colours[rare], counts[rare]).astype(np.uint32)
             from PIL import Image
 
-            strip = Image.frombytes("RGB", (len(px), 1), np.stack(
-                [(px >> 16) & 255, (px >> 8) & 255, px & 255], axis=1).astype(np.uint8).tobytes())
+            strip = Image.frombytes("RGB", (len(px), 1), unpack(px).tobytes())
             cut = strip.quantize(256 - EXACT_COLOURS, method=Image.Quantize.MEDIANCUT).getpalette()
             cut = np.asarray(cut[:3 * (256 - EXACT_COLOURS)], dtype=np.uint32).reshape(-1, 3)
             extra = np.setdiff1d((cut[:, 0] << 16) | (cut[:, 1] << 8) | cut[:, 2], colours[common])
             self.packed = np.concatenate([colours[common], extra])[:256]
         else:
             self.packed = colours[order]
-        self.rgb = np.stack([(self.packed >> 16) & 255, (self.packed >> 8) & 255, self.packed & 255],
-                            axis=1).astype(np.int64)
+        self.rgb = unpack(self.packed).astype(np.int64)
         self.table = np.full(1 << 24, -1, dtype=np.int16)     # packed colour -> palette entry
         self.table[self.packed] = np.arange(len(self.packed))
 
@@ -260,7 +339,7 @@ class Palette:
         new = idx < 0
         if new.any():
             c = np.unique(packed[new])
-            rgb = np.stack([(c >> 16) & 255, (c >> 8) & 255, c & 255], axis=1).astype(np.int64)
+            rgb = unpack(c).astype(np.int64)
             self.table[c] = np.argmin(((rgb[:, None, :] - self.rgb[None, :, :]) ** 2).sum(axis=2), axis=1)
             idx = self.table[packed]
         h, w = packed.shape
