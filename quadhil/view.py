@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -280,7 +281,7 @@ def _frame_setup(track: dict[str, np.ndarray]) -> None:
 
     fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
     canvas = _glyph_cache_canvas(fig)
-    _WORKER.update(canvas=canvas, scene=_Scene(fig.add_subplot(projection="3d"), track))
+    _WORKER.update(canvas=canvas, scene=_Scene(fig.add_subplot(projection="3d"), track), track=track)
 
 
 def _frame_rgb(i: int) -> np.ndarray:
@@ -361,56 +362,75 @@ def frame_rows(t: np.ndarray, fps: float, speed: float, max_frames: int) -> np.n
     return np.minimum(np.searchsorted(t, instants), len(t) - 1)
 
 
+def _write_still(png: Path) -> None:
+    still_figure(_WORKER["track"]).savefig(png, dpi=100)
+
+
 def write_gif(track: dict[str, np.ndarray], gif: Path, *, fps: float, speed: float, max_frames: int,
-              workers: int | None = None, progress=None) -> int:
+              workers: int | None = None, progress=None, still: Path | None = None) -> int:
     """Draw the animation's frames and write them as one GIF; returns the number of frames.
 
     This process sets the figure up once and draws PALETTE_SAMPLES frames spread over the
     animation (they are frames of the GIF too) for its palette; then `workers` processes
     (default: the cores, at most 4), forked with the figure, the scene and the palette already
-    made, draw the rest in chunks of CHUNK_FRAMES, in order. The same frames with workers=1."""
+    made, draw the rest in chunks of CHUNK_FRAMES, in order, while this process hands each
+    frame to Pillow's GIF writer as it comes (the writer compares each frame with the one before
+    it as it takes it: ~3/4 of its work; it encodes them all at the end). `still`: the PNG
+    still is drawn too, by the first drawer free (by this process at the end with workers=1).
+    The same bytes with workers=1."""
     idx = [int(i) for i in frame_rows(track["t"], fps, speed, max_frames)]
     n = len(idx)
     _frame_setup(track)
     picks = sorted({round(k * (n - 1) / max(PALETTE_SAMPLES - 1, 1)) for k in range(min(PALETTE_SAMPLES, n))})
     sampled = {k: _frame_rgb(idx[k]) for k in picks}
     pal = _WORKER["palette"] = Palette([sampled[k] for k in picks])
-    images: list = [None] * n
-    for k, im in sampled.items():
-        images[k] = pal.image(im)
-    rest = [k for k in range(n) if images[k] is None]
+    ready = {k: pal.image(im) for k, im in sampled.items()}
+    rest = [k for k in range(n) if k not in ready]
     chunks = [rest[j:j + CHUNK_FRAMES] for j in range(0, len(rest), CHUNK_FRAMES)]
-    done = len(picks)
     if progress is not None:
-        progress(done, n)
+        progress(len(picks), n)
 
-    def collect(ks: list[int], part: list) -> None:
-        nonlocal done
-        for k, im in zip(ks, part):
-            images[k] = im
-        done += len(part)
-        if progress is not None:
-            progress(done, n)
+    def in_order(parts) -> Iterator:
+        """Frames 1..n-1: the sampled ones and the drawers' chunks (in the order of `rest`)."""
+        done = len(picks)
+        drawn = iter(())
+        for k in range(1, n):
+            if k in ready:
+                yield ready.pop(k)
+                continue
+            im = next(drawn, None)
+            if im is None:
+                part = next(parts)
+                done += len(part)
+                if progress is not None:
+                    progress(done, n)
+                drawn = iter(part)
+                im = next(drawn)
+            yield im
 
     if workers is None:
         workers = min(os.cpu_count() or 1, 4)
     workers = max(1, min(workers, len(chunks)))
     import multiprocessing
 
-    if workers == 1 or "fork" not in multiprocessing.get_all_start_methods():
-        for ks in chunks:
-            collect(ks, _frames([idx[k] for k in ks]))
-    else:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
-            for ks, part in zip(chunks, pool.map(_frames, [[idx[k] for k in ks] for ks in chunks])):
-                collect(ks, part)
     # Pillow's optimize (on by default) makes the pixels a frame shares with the one before it
     # transparent: ~0.5 s more for the default run's 300 frames, and a third smaller a file
     # (4.2 MB against 6.1; per-frame adaptive palettes, PillowWriter's way, ~4.4 MB judged on
     # every fifth frame)
-    images[0].save(gif, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    first = ready.pop(0)
+    save = dict(save_all=True, duration=int(1000 / fps), loop=0)
+    if workers == 1 or "fork" not in multiprocessing.get_all_start_methods():
+        first.save(gif, append_images=in_order(_frames([idx[k] for k in ks]) for ks in chunks), **save)
+        if still is not None:
+            _write_still(still)
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+            drawn = pool.submit(_write_still, still) if still is not None else None
+            first.save(gif, append_images=in_order(pool.map(_frames, [[idx[k] for k in ks] for ks in chunks])), **save)
+            if drawn is not None:
+                drawn.result()
     return n
 
 
@@ -435,13 +455,12 @@ def render(track: dict[str, np.ndarray], gif: Path | None, png: Path | None, *, 
            speed: float = 1.0, max_frames: int = 600, progress=None, workers: int | None = None) -> int:
     """Write the animation (one frame per 1/fps s of playback, `speed` x real time) and the still.
     Returns the number of animation frames written."""
-    frames = 0
     if gif is not None:
-        frames = write_gif(track, gif, fps=fps, speed=speed, max_frames=max_frames, workers=workers,
-                           progress=progress)
+        return write_gif(track, gif, fps=fps, speed=speed, max_frames=max_frames, workers=workers,
+                         progress=progress, still=png)
     if png is not None:
         still_figure(track).savefig(png, dpi=100)
-    return frames
+    return 0
 
 
 def view_main(argv: list[str]) -> int:

@@ -167,3 +167,26 @@ def test_gif_frames_drawn_in_worker_processes_are_the_frames_matplotlib_draws(tm
     assert got.shape == drawn.shape
     assert np.mean(np.abs(got - drawn)) <= 1.5 * np.mean(np.abs(own - drawn)) + 0.05
     assert np.mean(np.any(np.abs(got - drawn) > 24, axis=2)) < 0.002   # no pixel visibly off
+
+
+@pytest.mark.parametrize("drift", [False, True])
+def test_every_frame_is_the_picture_matplotlibs_own_canvas_draws(tmp_path, drift):
+    # the frame drawer's canvas (glyphs kept from frame to frame) against a stock Agg canvas
+    # drawing the same scene, frame by frame: the fixed scene of a short flight and the
+    # followed one of a drift
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from quadhil.view import DPI, FIGSIZE_IN, _Scene, _frame_rgb, _frame_setup, frame_rows, load_track, pack
+
+    track = _drifting_track(tmp_path) if drift else load_track(_flight_dir(tmp_path) / "flight.csv")
+    _frame_setup(track)
+    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
+    canvas = FigureCanvasAgg(fig)
+    scene = _Scene(fig.add_subplot(projection="3d"), track)
+    assert scene.follow == drift
+    for i in frame_rows(track["t"], 10, 1, 600):
+        got = _frame_rgb(i)
+        scene.draw(int(i))
+        canvas.draw()
+        assert np.array_equal(got, pack(np.asarray(canvas.buffer_rgba()))), i
