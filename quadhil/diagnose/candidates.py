@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -209,6 +209,31 @@ def lanes(ctx: Context, current: dict[str, dict[str, float]], say=lambda s: None
     return res, W0
 
 
+def usable_rows(flt: fl.Flight, meas: fl.Measured, residuals: Iterable[np.ndarray], t_start: float) -> np.ndarray:
+    """(n,) the rows of flt every residual in `residuals` (each (n, 4)) can use: SETTLE_S after
+    t_start, the flight's first instant (the rotor reconstruction starts at steady state), clear
+    of the cuts between excerpts, finite angle accelerations, off the ground, motors not idle,
+    and no gap in time within a row's windows."""
+    valid = flt.t - t_start >= fl.SETTLE_S
+    valid &= fl.clear_of_joins(flt)
+    valid &= np.all(np.isfinite(meas.acc[:, :3]), axis=1)
+    for r in residuals:
+        valid &= np.all(np.isfinite(r[:, :3]), axis=1)
+    # rows near the ground may be resting on it (contact is not in the acceleration model)
+    # (a row with no height sample near it may be resting too: a SONAR is blind below its minimum
+    # range, so a long gap is read as "cannot rule out contact" when the table has heights at all)
+    if np.isfinite(meas.z).any():
+        hz = fl.heights(flt, np.nan_to_num(meas.ang))
+        airborne = (np.nan_to_num(meas.z, nan=0.0) >= fl.GROUND_Z_M) & hz.ok
+        valid &= fl.window_all(airborne, max(fl.LAG_HEIGHT, fl.LAG_ANGLE))
+    idle = np.mean(flt.codes, axis=1) < 20       # motors idle: on the ground, whatever heights say
+    valid &= fl.window_all(~idle, fl.LAG_ANGLE)
+    # gaps in time (a dropped row breaks the second differences)
+    gap = np.concatenate([[False], np.diff(flt.t) > 1.5 * fl.ROW_S])
+    valid &= fl.window_all(~gap, max(fl.LAG_HEIGHT, fl.LAG_ANGLE) + 1)
+    return valid
+
+
 def prepare(flt: fl.Flight, P: Params, progress: Callable[[str], None] | None = None) -> Prepared:
     say = progress or (lambda s: None)
     n = flt.n
@@ -216,27 +241,7 @@ def prepare(flt: fl.Flight, P: Params, progress: Callable[[str], None] | None = 
     ctx = Context(flt, P, volts, {int(d): fl.measure(flt, int(d)) for d in GRID["imu_delay"]})
     res, W0 = lanes(ctx, {}, say)
     m0 = ctx.meas[0]
-    # rows every lane can use: the flight mask, after the rotor reconstruction has settled
-    valid = np.ones(n, bool)
-    valid &= flt.t - flt.t[0] >= fl.SETTLE_S
-    valid &= fl.clear_of_joins(flt)
-    ang_ok = np.all(np.isfinite(m0.acc[:, :3]), axis=1)
-    for lanes_ in res.values():
-        for r in lanes_:
-            ang_ok &= np.all(np.isfinite(r[:, :3]), axis=1)
-    valid &= ang_ok
-    # rows near the ground may be resting on it (contact is not in the acceleration model)
-    # (a row with no height sample near it may be resting too: a SONAR is blind below its minimum
-    # range, so a long gap is read as "cannot rule out contact" when the table has heights at all)
-    if np.isfinite(m0.z).any():
-        hz = fl.heights(flt, np.nan_to_num(m0.ang))
-        airborne = (np.nan_to_num(m0.z, nan=0.0) >= fl.GROUND_Z_M) & hz.ok
-        valid &= fl.window_all(airborne, max(fl.LAG_HEIGHT, fl.LAG_ANGLE))
-    idle = np.mean(flt.codes, axis=1) < 20       # motors idle: on the ground, whatever heights say
-    valid &= fl.window_all(~idle, fl.LAG_ANGLE)
-    # gaps in time (a dropped row breaks the second differences)
-    gap = np.concatenate([[False], np.diff(flt.t) > 1.5 * fl.ROW_S])
-    valid &= fl.window_all(~gap, max(fl.LAG_HEIGHT, fl.LAG_ANGLE) + 1)
+    valid = usable_rows(flt, m0, [r for lanes_ in res.values() for r in lanes_], float(flt.t[0]))
     for lanes_ in res.values():
         for r in lanes_:
             r[~valid] = np.nan

@@ -220,7 +220,6 @@ class Step:
     gain: float          # marginal: 1 - E_with / E_without
     t_stat: float
     score: float         # E of the model up to and including this step
-    not_separated: list[str] = field(default_factory=list)
     # the other members of an undecided group (scoring.indistinguishable from this one), each
     # with its own fit and marginal gain; empty when the data decides
     undecided: list["Step"] = field(default_factory=list)
@@ -287,7 +286,7 @@ def forward_select(catalogue: Sequence[str], library: Sequence[str],
         if chosen is None:
             break
         tr, gain, t, c, ties = chosen
-        step = Step(c, tr.parameters[c], tr.uncertainty.get(c, {}), gain, t, tr.score, [o[0][3] for o in ties])
+        step = Step(c, tr.parameters[c], tr.uncertainty.get(c, {}), gain, t, tr.score)
         for (otr, ogain, ot, oc), t_ab, cos in ties:
             # the selection goes on from the member with the lowest held-out error; the verdict
             # names the group, not that member

@@ -71,15 +71,7 @@ def _chunk(flt: fl.Flight, P: Params, a: int, b: int, sensor_sigma: dict, R_low:
     model[:, :3] = fl.triangle(raw[:, :3], fl.LAG_ANGLE)   # as model_acc filters (the second differences' band)
     model[:, 3] = fl.triangle(raw[:, 3], fl.LAG_HEIGHT)
     r = m.acc - model
-    ok = np.all(np.isfinite(r[:, :3]), axis=1)
-    ok &= flt.t[lo:hi] - flt.t[0] >= fl.SETTLE_S
-    lag = max(fl.LAG_HEIGHT, fl.LAG_ANGLE)
-    if np.isfinite(m.z).any():
-        hz = fl.heights(sub, np.nan_to_num(m.ang))
-        ok &= fl.window_all((np.nan_to_num(m.z, nan=0.0) >= fl.GROUND_Z_M) & hz.ok, lag)
-    ok &= fl.window_all(~(np.mean(sub.codes, axis=1) < 20), fl.LAG_ANGLE)
-    gap = np.concatenate([[False], np.diff(sub.t) > 1.5 * fl.ROW_S])
-    ok &= fl.window_all(~gap, lag + 1)
+    ok = cd.usable_rows(sub, m, [r], float(flt.t[0]))   # the rows the diagnosis would use
     r[~ok] = np.nan
     sigma = cd.noise_floor(sub, m, raw[:, 3])
     k = slice(a - lo, b - lo)

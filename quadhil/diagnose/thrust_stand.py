@@ -674,7 +674,7 @@ def _groups_in_context(steps, final, pool, evaluate, sigma, group, compatible) -
         return scoring.normalised_error(scoring.channel_mse(tr.residual), sigma)
 
     for st in steps:
-        st.undecided, st.separation, st.not_separated = [], [], []
+        st.undecided, st.separation = [], []
         rest = tuple(x for x in comps if x != st.cause)
         without = evaluate(rest)
         e0 = score(without)
@@ -692,7 +692,6 @@ def _groups_in_context(steps, final, pool, evaluate, sigma, group, compatible) -
             if same:
                 st.undecided.append(scoring.Step(o, alt.parameters[o], alt.uncertainty.get(o, {}), gain, t, score(alt)))
                 st.separation.append((o, t_ab, cos))
-                st.not_separated.append(o)
 
 
 # the voltage regression's columns that take up an idle draw or a deadzone (a constant) and a
