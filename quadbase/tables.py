@@ -72,10 +72,9 @@ def read_table(
     path = Path(path)
     may_be_empty = set(may_be_empty)
     fast = _read_plain(path, required, may_be_empty, one_of)
-    if fast is not None:
+    if fast is not None and fast.n >= min_rows:   # too few rows: the cell-by-cell pass says so
         _validate(fast, path, time_column)
-        if fast.n >= min_rows:
-            return fast
+        return fast
     try:
         fh = path.open(newline="", encoding="utf-8-sig")   # a BOM (Excel's UTF-8 CSV) is not part of the header
     except OSError as exc:
@@ -87,20 +86,7 @@ def read_table(
             if header is None:
                 raise InputError("empty file, expected a CSV header row", where=str(path))
             header = [h.strip() for h in header]
-            for name in required:
-                if name not in header:
-                    raise InputError(f"missing required column {name!r}", where=str(path))
-            for group in one_of:
-                if not any(g in header for g in group):
-                    raise InputError(
-                        "missing column: one of " + ", ".join(repr(g) for g in group) + " is required",
-                        where=str(path),
-                    )
-            seen = {}
-            for i, h in enumerate(header):
-                if h in seen:
-                    raise InputError(f"column {h!r} appears twice (header fields {seen[h] + 1} and {i + 1})", where=str(path))
-                seen[h] = i
+            _check_header(header, required, one_of, path)
             must = set(required) | {g for grp in one_of for g in grp}
             # array('d') holds a cell in 8 bytes; a list of floats in ~32 (1 M rows x 11 columns: 90 MB, not 350)
             data: dict[str, array] = {h: array("d") for h in header}
@@ -151,24 +137,44 @@ _NOT_PLAIN = re.compile(r"[^0-9.,+\-eE\r\n]")   # in a plain table only decimal 
 _PLAIN_CHUNK_BYTES = 1 << 22   # text converted at once (~60,000 lines of a flight CSV)
 
 
+def _check_header(header: list[str], required: Sequence[str], one_of: Sequence[Sequence[str]], path: Path) -> None:
+    """The header's own errors: a required column missing, no column of a one_of group, a name twice."""
+    for name in required:
+        if name not in header:
+            raise InputError(f"missing required column {name!r}", where=str(path))
+    for group in one_of:
+        if not any(g in header for g in group):
+            raise InputError("missing column: one of " + ", ".join(repr(g) for g in group) + " is required",
+                             where=str(path))
+    seen: dict[str, int] = {}
+    for i, h in enumerate(header):
+        if h in seen:
+            raise InputError(f"column {h!r} appears twice (header fields {seen[h] + 1} and {i + 1})", where=str(path))
+        seen[h] = i
+
+
 def _read_plain(path: Path, required: Sequence[str], may_be_empty: set[str],
                 one_of: Sequence[Sequence[str]]) -> Table | None:
     """The table when the file is plain (every line decimal numbers or empty cells, no quotes,
-    no blanks, no blank lines, nothing read_table would question), read ~3x faster than cell by
-    cell and in chunks (the text is never held whole); None otherwise, and read_table's
-    cell-by-cell pass then finds and names the problem."""
+    no blanks, nothing read_table would question), read ~3x faster than cell by cell and in
+    chunks (the text is never held whole); None otherwise, and read_table's cell-by-cell pass
+    then finds and names the problem. A header error is raised here as read_table raises it;
+    a row of empty cells only (or a blank line) is skipped as read_table skips it."""
     try:
         fh = path.open(newline="", encoding="utf-8-sig")
     except OSError:
         return None
     blocks: list[np.ndarray] = []
+    kept: list[np.ndarray] = []    # the file line of each row of each block
+    line0 = 2
     with fh:
         try:
-            header = [h.strip() for h in fh.readline().rstrip("\r\n").split(",")]
+            first = fh.readline().rstrip("\r\n")
+            header = [h.strip() for h in first.split(",")]
             k = len(header)
-            if (k < 2 or '"' in "".join(header) or len(set(header)) != k or any(name not in header for name in required)
-                    or any(not any(g in header for g in grp) for grp in one_of)):
+            if k < 2 or '"' in first:
                 return None
+            _check_header(header, required, one_of, path)
             while True:
                 chunk = fh.readlines(_PLAIN_CHUNK_BYTES)
                 if not chunk:
@@ -178,11 +184,23 @@ def _read_plain(path: Path, required: Sequence[str], may_be_empty: set[str],
                 if _NOT_PLAIN.search(text):
                     return None
                 lines = text.splitlines()
-                if any(ln.count(",") != k - 1 for ln in lines):
-                    return None
-                cells = ",".join(lines).split(",")
+                rows = np.arange(line0, line0 + len(lines), dtype=np.int64)
+                line0 += len(lines)
+                short = [i for i, ln in enumerate(lines) if ln.count(",") != k - 1]
+                if short:
+                    if any(lines[i].strip(",") for i in short):
+                        return None     # a row of the wrong width: named cell by cell
+                    drop = set(short)   # blank, or commas only: no row
+                    lines = [ln for i, ln in enumerate(lines) if i not in drop]
+                    rows = np.delete(rows, short)
+                cells = ",".join(lines).split(",") if lines else []
                 # on these characters float() takes exactly what number() takes ("1.2.3", "e", "-" fail)
-                blocks.append(np.fromiter(map(float, [c or "nan" for c in cells]), float, len(cells)).reshape(-1, k))
+                block = np.fromiter(map(float, [c or "nan" for c in cells]), float, len(cells)).reshape(-1, k)
+                empty = np.isnan(block).all(axis=1)   # every cell empty ("nan" cannot be written here)
+                if empty.any():
+                    block, rows = block[~empty], rows[~empty]
+                blocks.append(block)
+                kept.append(rows)
         except (UnicodeDecodeError, ValueError):
             return None
     if not blocks:
@@ -196,7 +214,7 @@ def _read_plain(path: Path, required: Sequence[str], may_be_empty: set[str],
             return None   # 1e999, or an empty cell where one is not allowed: named cell by cell
         table[h] = col
     table.path = str(path)
-    table.lines = np.arange(2, n + 2, dtype=np.int64)
+    table.lines = np.concatenate(kept)
     table.n = n
     return table
 

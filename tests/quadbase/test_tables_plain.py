@@ -3,8 +3,12 @@ bit, as the cell-by-cell reader makes; anything else goes cell by cell and keeps
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from quadbase import tables
 from quadbase.errors import InputError
@@ -54,3 +58,59 @@ def test_blank_lines_blanks_and_quotes_are_read_cell_by_cell(tmp_path):
     p.write_text('t_s, v\n0, 1\n\n0.01,"2"\n', encoding="utf-8")
     t = read_table(p, ["t_s", "v"])
     assert list(t["v"]) == [1.0, 2.0] and list(t.lines) == [2, 4]
+
+
+def _outcome(read):
+    try:
+        t = read()
+    except InputError as exc:
+        return ("error", str(exc))
+    return ("table", sorted(t), t.n, list(t.lines), {k: t[k].tobytes() for k in t})
+
+
+_CELL = st.one_of(st.just(""), st.integers(-3, 300).map(str), st.floats(-1e3, 1e3, allow_nan=False).map(repr))
+_ROW = st.one_of(
+    st.lists(_CELL, min_size=4, max_size=4).map(",".join),       # a row (empty cells among the numbers)
+    st.just(",,,"), st.just(""), st.just(","),                   # no data: every cell empty, a blank line
+    st.lists(_CELL, min_size=2, max_size=5).map(",".join),       # maybe the wrong width
+)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(header=st.sampled_from(["t_s,code,v,x", "t_s,code,v,v", "code,v,x,y", "t_s,v,x,y"]),
+       rows=st.lists(_ROW, max_size=8), increasing=st.booleans(), newline=st.sampled_from(["\n", "\r\n"]),
+       min_rows=st.integers(1, 3))
+def test_both_readers_give_the_same_table_or_the_same_error(tmp_path, monkeypatch, header, rows, increasing,
+                                                             newline, min_rows):
+    """A plain file with empty rows, blank lines, rows of the wrong width, a missing or doubled
+    column: the bulk reader and the cell-by-cell reader agree to the bit, or raise the same
+    one-line error."""
+    if increasing and header.startswith("t_s"):   # most drawn times then increase: the errors after that are reached
+        rows = [f"{0.01 * i:.2f}" + r[r.index(","):] if r.count(",") == 3 and r.split(",")[0] else r
+                for i, r in enumerate(rows)]
+    p = tmp_path / "t.csv"
+    p.write_bytes((newline.join([header] + rows) + newline).encode())
+    kw = dict(may_be_empty=["x"], one_of=[("code", "duty")], min_rows=min_rows)
+    a = _outcome(lambda: read_table(p, ["v"], **kw))
+    b = _outcome(lambda: _cell_by_cell(monkeypatch, p, ["v"], **kw))
+    assert a == b
+
+
+def test_rows_of_empty_cells_are_skipped_by_the_bulk_reader_too(tmp_path, monkeypatch):
+    p = tmp_path / "t.csv"
+    p.write_text("t_s,code,x\n0,1,\n,,\n\n,\n0.01,2,3\n", encoding="utf-8")
+    fast = tables._read_plain(p, ["t_s"], {"x"}, ())
+    assert fast is not None and fast.n == 2 and list(fast.lines) == [2, 6]   # the bulk path, not a fallback
+    assert _outcome(lambda: read_table(p, ["t_s"], may_be_empty=["x"])) == \
+        _outcome(lambda: _cell_by_cell(monkeypatch, p, ["t_s"], may_be_empty=["x"]))
+
+
+@pytest.mark.parametrize("header,error", [
+    ("t_s,x\n", "missing required column 'code'"),
+    ("t_s,code,code\n", "column 'code' appears twice (header fields 2 and 3)"),
+])
+def test_a_bad_header_is_named_by_the_bulk_reader_as_cell_by_cell(tmp_path, header, error):
+    p = tmp_path / "t.csv"
+    p.write_text(header + "0,1,2\n", encoding="utf-8")
+    with pytest.raises(InputError, match=re.escape(error)):
+        tables._read_plain(p, ["t_s", "code"], set(), ())
