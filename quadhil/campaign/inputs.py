@@ -247,20 +247,34 @@ def _set_address(t: int, arg: tuple[Any, int]) -> None:
     arg[0].address = arg[1]
 
 
-class LineCut:
-    """A UART device (peripherals/bus.py UartDevice) whose bytes completing in [t0, t1) never
-    reach the MCU, as with a loose connector: the device itself keeps sampling and sending on its
-    own clock, a frame cut in the middle arrives as a bad checksum."""
+class Cut:
+    """A device (peripherals/bus.py) whose line to the MCU is cut in [t0, t1), as with a loose
+    connector. The device itself keeps running on its own clock: it is asked as before, so its
+    samples and noise draws stay where they would be. What it does not override is the device's."""
 
     def __init__(self, inner: Any, t0: int, t1: int) -> None:
         self.inner = inner
         self.t0 = t0
         self.t1 = t1
+
+    def cut(self, t: int) -> bool:
+        return self.t0 <= t < self.t1
+
+    def __getattr__(self, name: str) -> Any:      # baud, the noise and the rest: the device's own
+        return getattr(self.inner, name)
+
+
+class LineCut(Cut):
+    """A UART device (UartDevice) whose bytes completing in the cut never reach the MCU: a frame
+    cut in the middle arrives as a bad checksum."""
+
+    def __init__(self, inner: Any, t0: int, t1: int) -> None:
+        super().__init__(inner, t0, t1)
         self.lost = 0
 
     def next_tx_time(self) -> int | None:
         t = self.inner.next_tx_time()
-        while t is not None and self.t0 <= t < self.t1:
+        while t is not None and self.cut(t):
             self.inner.pop_tx(t)
             self.lost += 1
             t = self.inner.next_tx_time()
@@ -272,27 +286,15 @@ class LineCut:
     def rx(self, t: int, byte: int) -> None:
         self.inner.rx(t, byte)
 
-    def __getattr__(self, name: str) -> Any:      # baud and the rest: the device's own
-        return getattr(self.inner, name)
 
-
-class AnalogCut:
-    """An analog device (peripherals/bus.py AnalogDevice) whose line is cut in [t0, t1): the ADC
-    pin reads 0 V (our choice for the open input: code 0, which the firmware's IR table reads as
-    no target, firmware/control/height_sensors.py). The device keeps running on its own clock
-    (asked as before, its noise draws stay where they would be)."""
-
-    def __init__(self, inner: Any, t0: int, t1: int) -> None:
-        self.inner = inner
-        self.t0 = t0
-        self.t1 = t1
+class AnalogCut(Cut):
+    """An analog device (AnalogDevice) whose ADC pin reads 0 V in the cut (our choice for the
+    open input: code 0, which the firmware's IR table reads as no target,
+    firmware/control/height_sensors.py)."""
 
     def voltage(self, t: int) -> float:
         v = float(self.inner.voltage(t))
-        return 0.0 if self.t0 <= t < self.t1 else v
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.inner, name)
+        return 0.0 if self.cut(t) else v
 
 
 def _push(kind: str, values: Mapping[str, float], base: Any, where: str) -> Any:

@@ -26,6 +26,7 @@ from typing import Any, Iterable, Mapping, Sequence
 from quadbase.errors import InputError
 
 FORMAT = "quadhil-campaign/1"
+RECORD_KEYS = ("index", "error", "figures", "meta")   # in every record a task or its failure gives
 
 
 def atomic_write(path: Path, data: bytes) -> None:
@@ -51,7 +52,9 @@ class Store:
                 old = json.loads(meta.read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
                 raise InputError(f"unreadable campaign.json ({exc}): not a campaign directory", where=str(self.root))
-            if old.get("digest") != digest:
+            if not isinstance(old, dict) or "digest" not in old:
+                raise InputError("campaign.json holds no 'digest': not a campaign directory", where=str(self.root))
+            if old["digest"] != digest:
                 raise InputError("holds another campaign (its spec or inputs differ): give a fresh --out, "
                                  "or the same spec to resume it", where=str(self.root))
         elif self.root.exists() and any(self.root.iterdir()):
@@ -89,19 +92,31 @@ class Store:
         entry = {"workers": info["workers"], "scheduler": scheduler, "ran": ran, "failed": info["failed"],
                  "wall_s": round(info["wall_s"], 3), "run_s": round(info["run_s"], 3),
                  "worker_cpu_s": round(info["worker_cpu_s"], 3),
-                 "worker_run_cpu_s": {w: round(c, 3) for w, c in info.get("worker_run_cpu_s", {}).items()},
-                 "client_run_cpu_s": round(info.get("client_run_cpu_s", 0.0), 3)}
+                 "worker_run_cpu_s": {w: round(c, 3) for w, c in info["worker_run_cpu_s"].items()},
+                 "client_run_cpu_s": round(info["client_run_cpu_s"], 3)}
         with open(self.root / "sessions.jsonl", "a", encoding="utf-8") as fh:
             fh.write(json.dumps(entry, sort_keys=True) + "\n")
 
     def records(self) -> list[dict[str, Any]]:
+        """Every task's record, in index order; InputError naming the file and the field when one
+        is missing, unreadable or lacks a key every record has (RECORD_KEYS)."""
         out = []
         for i in range(self.n):
             p = self.path_of(i)
             try:
-                out.append(json.loads(p.read_text(encoding="utf-8")))
+                rec = json.loads(p.read_text(encoding="utf-8"))
             except FileNotFoundError:
                 raise InputError(f"flight {i} has no record yet", where=str(self.flights)) from None
+            except (OSError, ValueError) as exc:
+                raise InputError(f"unreadable record ({exc})", where=str(p)) from None
+            if not isinstance(rec, dict):
+                raise InputError("not a record (a JSON object)", where=str(p))
+            for key in RECORD_KEYS:
+                if key not in rec:
+                    raise InputError(f"record without {key!r}", where=f"{p} field {key}")
+            if rec["index"] != i:
+                raise InputError(f"index {rec['index']!r} in the record of flight {i}", where=f"{p} field index")
+            out.append(rec)
         return out
 
 

@@ -132,3 +132,43 @@ def test_the_new_inputs_fly_the_same_flight_when_recorded_for_a_capture_as_quadh
                    configure=st.configure, **st.emulation_kwargs())         # record_devices on: the capture's
     assert recorded.emulation.devices is not None and "ir" in recorded.emulation.devices.streams
     assert columns_digest(recorded.columns) == _fly("hover", **inputs)["flight_sha256"]
+
+
+def test_a_cut_line_drops_what_completes_in_its_window_and_the_device_runs_on():
+    """Both cuts (campaign/inputs.py Cut) hold the window [t0, t1): a UART device's bytes completing
+    inside never reach the MCU (counted lost), an analog pin reads 0 V inside; the device is asked
+    as before, and what the cut does not override is the device's own."""
+    from quadhil.campaign.inputs import AnalogCut, LineCut
+
+    class Pin:                     # an AnalogDevice: v(t) = t / 1000 V, every question counted
+        noise_mv = 3.0
+
+        def __init__(self):
+            self.asked = 0
+
+        def voltage(self, t):
+            self.asked += 1
+            return t / 1000
+
+    class Uart:                    # a UartDevice with one byte completing every 10 cycles
+        baud = 115200
+
+        def __init__(self):
+            self.times = list(range(0, 100, 10))
+
+        def next_tx_time(self):
+            return self.times[0] if self.times else None
+
+        def pop_tx(self, t):
+            assert t == self.times.pop(0)
+            return t & 0xFF
+
+    pin = Pin()
+    cut = AnalogCut(pin, 20, 40)
+    assert [cut.voltage(t) for t in (19, 20, 39, 40)] == [0.019, 0.0, 0.0, 0.04] and pin.asked == 4
+    assert cut.noise_mv == 3.0
+    line = LineCut(Uart(), 20, 40)
+    got = []
+    while (t := line.next_tx_time()) is not None:
+        got.append(line.pop_tx(t))
+    assert got == [0, 10, 40, 50, 60, 70, 80, 90] and line.lost == 2 and line.baud == 115200
