@@ -64,6 +64,16 @@ def flight_effects(result: dict) -> Effects:
     return Effects.from_dict(spec)
 
 
+def _kept_why(group: dict) -> str:
+    """Why an undecided group's first member is the one carried, as measured: every member's
+    held-out error is taken on one basis (the model with that member in the group's place)."""
+    kept, others = group["members"][0], group["members"][1:]
+    errors = ", ".join(f"{m.get('term', m['cause'])} {m['score']:.4g}" for m in group["members"])
+    lowest = all(kept["score"] <= m["score"] for m in others)
+    return (("the lowest held-out error" if lowest else "the member the selection kept, not the lowest held-out error")
+            + f" ({errors}; 1 = noise floor)")
+
+
 def effects_text(result: dict) -> str:
     """The effects file: a flight effects TOML (plant.effects) or the bench's fitted motor."""
     head = [f"# written by quadhil diagnose from {result['path']}",
@@ -72,7 +82,7 @@ def effects_text(result: dict) -> str:
     for c in result["causes"]:
         if c["cause"] == "undecided":
             head.append(f"# undecided: {' or '.join(c['names'])} explain the data equally well (docs/diagnose.md); "
-                        f"this file carries {c['names'][0]}, the lowest held-out error, so that it can be flown")
+                        f"this file carries {c['names'][0]} so that it can be flown, {_kept_why(c)}")
             c = c["members"][0]
         for k, v in c["parameters"].items():
             head.append(f"# {c.get('term', c['cause'])}: {k} = {v:.6g} +- {c['uncertainty'].get(k, float('nan')):.2g} "

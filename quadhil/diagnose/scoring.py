@@ -219,7 +219,9 @@ class Step:
     uncertainty: dict[str, float]
     gain: float          # marginal: 1 - E_with / E_without
     t_stat: float
-    score: float         # E of the model up to and including this step
+    score: float         # E of the model up to and including this step (a member of an undecided
+                         # group on a bench table of several causes: of the final model with it in
+                         # the group's place, thrust_stand._groups_in_context; gain and t likewise)
     # the other members of an undecided group (scoring.indistinguishable from this one), each
     # with its own fit and marginal gain; empty when the data decides
     undecided: list["Step"] = field(default_factory=list)

@@ -667,7 +667,8 @@ def _groups_in_context(steps, final, pool, evaluate, sigma, group, compatible) -
     model they both extend). A library term is no alternative to a catalogued cause: the
     catalogued cause is preferred unless the data clearly prefers the term (the rule of
     scoring.forward_select), and a term in w^3 or w^4 beside a cause's own w^3 column is that
-    cause under another name."""
+    cause under another name. Every member of a group, c too, is then scored as F with it in
+    c's place: its held-out error, and its gain and paired t against F - c."""
     comps = tuple(final.components)
 
     def score(tr):
@@ -692,6 +693,12 @@ def _groups_in_context(steps, final, pool, evaluate, sigma, group, compatible) -
             if same:
                 st.undecided.append(scoring.Step(o, alt.parameters[o], alt.uncertainty.get(o, {}), gain, t, score(alt)))
                 st.separation.append((o, t_ab, cos))
+        if st.undecided:
+            # the group's members on one basis: each added last, in c's place beside the others
+            # (st's own figures were its greedy step's, a model without the causes after it)
+            st.score = score(final)
+            st.gain = 1.0 - st.score / e0 if e0 > 0 else 0.0
+            st.t_stat = scoring.paired_t(without.residual, final.residual, sigma, group)
 
 
 # the voltage regression's columns that take up an idle draw or a deadzone (a constant) and a

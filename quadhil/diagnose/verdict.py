@@ -47,7 +47,7 @@ def conclude(result: dict) -> None:
     def entry_of(s: scoring.Step) -> dict:
         entry: dict = {"cause": "discovered" if s.cause in library else s.cause, "parameters": dict(s.parameters),
                        "uncertainty": dict(s.uncertainty), "gain": s.gain, "t_stat": s.t_stat,
-                       "not_separated_from": []}
+                       "score": s.score, "not_separated_from": []}
         if s.cause in library and describe is not None:
             value = next(iter(s.parameters.values()))
             channel, eq, words = describe(s.cause, value)
