@@ -236,7 +236,6 @@ def usable_rows(flt: fl.Flight, meas: fl.Measured, residuals: Iterable[np.ndarra
 
 def prepare(flt: fl.Flight, P: Params, progress: Callable[[str], None] | None = None) -> Prepared:
     say = progress or (lambda s: None)
-    n = flt.n
     volts = flt.codes * flt.vdd[:, None] / 255
     ctx = Context(flt, P, volts, {int(d): fl.measure(flt, int(d)) for d in GRID["imu_delay"]})
     res, W0 = lanes(ctx, {}, say)

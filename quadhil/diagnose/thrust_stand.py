@@ -672,7 +672,7 @@ def _groups_in_context(steps, final, pool, evaluate, sigma, group, compatible) -
     comps = tuple(final.components)
 
     def score(tr):
-        return scoring.normalised_error(scoring.channel_mse(tr.residual), sigma)
+        return _score(tr, sigma)
 
     for st in steps:
         st.undecided, st.separation = [], []
@@ -695,7 +695,7 @@ def _groups_in_context(steps, final, pool, evaluate, sigma, group, compatible) -
                 st.separation.append((o, t_ab, cos))
         if st.undecided:
             # the group's members on one basis: each added last, in c's place beside the others
-            # (st's own figures were its greedy step's, a model without the causes after it)
+            # (until here st carries its greedy step's figures: a model without the causes after it)
             st.score = score(final)
             st.gain = 1.0 - st.score / e0 if e0 > 0 else 0.0
             st.t_stat = scoring.paired_t(without.residual, final.residual, sigma, group)
