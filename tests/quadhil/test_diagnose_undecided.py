@@ -10,7 +10,7 @@ import json
 
 from quadhil.cli import main
 from quadhil.diagnose.cli import run
-from quadhil.diagnose.report import to_json
+from quadhil.diagnose.report import effects_text, to_json
 from quadhil.diagnose import scoring
 from tests.quadhil import hidden_cases as H
 
@@ -56,3 +56,21 @@ def test_the_same_motor_over_its_whole_range_is_decided(tmp_path):
     doc = to_json(run(case.path), None)
     assert doc["cause"] == "friction_torque" and not doc["not_separated_from"]
     assert H.right_causes(case, doc) and H.parameter_ok(case, doc)
+
+
+def test_a_group_beside_another_cause_scores_every_member_in_the_final_model(tmp_path):
+    """A narrow table with an idle draw and a thrust factor that varies with speed: the idle draw
+    comes in a group (a constant current term, friction, the idle draw) beside the thrust cause.
+    The member kept is scored as the final model (its held-out error is the extended error),
+    each alternative as that model with it in the kept one's place: all within the noise of each
+    other, and the effects file gives those errors and says which is lowest."""
+    _, path = _narrow(tmp_path, 502, ("thrust_speed_dependence", "idle_current"))
+    result = run(path)
+    [group] = [c for c in result["causes"] if c["cause"] == "undecided"]
+    assert len(result["causes"]) == 2
+    kept, others = group["members"][0], group["members"][1:]
+    assert kept["score"] == result["extended_error"]
+    assert all(abs(m["score"] - kept["score"]) < 0.05 * kept["score"] for m in others), group["members"]
+    line = next(ln for ln in effects_text(result).splitlines() if ln.startswith("# undecided:"))
+    assert f"{kept.get('term', kept['cause'])} {kept['score']:.4g}" in line
+    assert ("the lowest held-out error" in line) == all(kept["score"] <= m["score"] for m in others)
