@@ -15,8 +15,9 @@ the default is this checkout (pure Python). The target (docs/speed.md): at most 
 --phases then runs each configuration once more, in a fresh process, with timers (wall and CPU)
 on where a run's time goes: the bare interpreter, the imports, setting up and flying (of which
 the journal's appends), the writing of the files (of which the capture and flight.csv), the wait
-for the plot drawers; then, in that process, the matplotlib import and each plot drawn and saved
-alone (what the two drawers share between them). --view N then times `quadhil view` of a
+for the plot drawers; then, in that process, what the two drawers share between them: the
+matplotlib import and the warm-up figure, the five plots' frames (both made while the flight
+runs) and each plot drawn into its frame and saved. --view N then times `quadhil view` of a
 default run's directory N times (the whole process and its frame drawers, wall and CPU; the
 target: at most 6 s wall).
 """
@@ -110,7 +111,7 @@ def _child_phases(out: str) -> None:
     timed(RunJournal, "step", "  of which the journal's appends")
     timed(run, "write_run", "writing the files (with the plots' wait)")
     timed(run, "write_capture", "  of which capture.qcap")
-    timed(tables, "write_table", "  of which flight.csv")
+    timed(RunJournal, "finish_flight_csv", "  of which flight.csv")
     timed(PlotWorkers, "wait", "  of which waiting for the plot drawers")
     t0 = now()
     rc = quadhil.cli.main(["run", "--quiet", "--out", out])
@@ -129,10 +130,17 @@ def _child_phases(out: str) -> None:
     tab = tables.read_flight_csv(Path(out) / "flight.csv")
     cols = {k: np.asarray(v) for k, v in tab.items()}
     sc = load_scenario("default")
+    t0 = now()
+    plots.warm_up()
+    add("plots alone: the warm-up figure", t0)
     for name in PLOTS:
         t0 = now()
-        plots.write_plot(cols, sc, name, out)
-        add(f"plots alone: {name}.png", t0)
+        frame = plots.plot_frame(name, sc, cols)
+        plots.ready_ticks(frame)
+        add("plots alone: the five frames (made while the flight runs)", t0)
+        t0 = now()
+        plots.write_plot(cols, sc, name, out, frame)
+        add(f"plots alone: {name}.png into its frame", t0)
     print(json.dumps(res))
 
 
@@ -156,7 +164,9 @@ def phases(conf: tuple[str, str]) -> None:
     order = ["imports (quadhil.cli, quadhil.run)", "setting up and flying", "  of which the journal's appends",
              "writing the files (with the plots' wait)", "  of which capture.qcap", "  of which flight.csv",
              "  of which waiting for the plot drawers", "quadhil run in all (from cli.main)",
-             "plots alone: importing matplotlib"] + [f"plots alone: {n}.png" for n in PLOTS]
+             "plots alone: importing matplotlib", "plots alone: the warm-up figure",
+             "plots alone: the five frames (made while the flight runs)"] + [
+                 f"plots alone: {n}.png into its frame" for n in PLOTS]
     for label in order + [k for k in child if k not in order]:
         if label in child:
             w, c = child[label]

@@ -15,6 +15,7 @@ standard library.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 
 # repository-relative paths, in dependency order; one place for setup.py, the tests and the bench.
@@ -61,11 +62,16 @@ def module_names() -> list[str]:
 
 
 def status() -> dict[str, bool]:
-    """module name -> True if this process runs it compiled (a C extension, not a .py)."""
+    """module name -> True if this process runs it compiled (a C extension, not a .py). A module
+    not imported yet is looked up, not imported (the binary's modules import unicorn)."""
     out = {}
     for name in module_names():
-        mod = sys.modules.get(name) or importlib.import_module(name)
-        f = getattr(mod, "__file__", "") or ""
+        mod = sys.modules.get(name)
+        if mod is not None:
+            f = getattr(mod, "__file__", "") or ""
+        else:
+            spec = importlib.util.find_spec(name)
+            f = (spec.origin if spec is not None else "") or ""
         out[name] = not f.endswith((".py", ".pyc"))
     return out
 

@@ -1,37 +1,66 @@
 """The run's PNG plots drawn in worker processes, beside the main process writing the other files.
 
 Drawing the five plots is most of a run's wall time (docs/speed.md). One worker is forked before
-the flight and imports matplotlib while the main process flies (the import is ~0.5 s of CPU:
-paid once, on the other core), then draws a throwaway figure if the flight is still running
-(quadhil.plots.warm_up: the first plot then costs what the others do). After the flight it gets
-the flight's columns and the scenario (pickled, once), forks a second drawer that shares the
-imported modules, and the two draw the five plots while the main process writes flight.csv, the
-capture, the trace and the summary.
+the flight and imports matplotlib while the main process flies (the import is ~0.4 s of CPU:
+paid once, on the other core), then, while the flight still runs, draws a throwaway figure
+(quadhil.plots.warm_up: fonts, text metrics, the PNG encoder loaded once for both drawers),
+forks the second drawer, which shares the imported modules, and each makes the frames of its
+share of the plots (quadhil.plots.plot_frame: figures, panels, labels, titles, ticks; about a
+fifth of a plot's cost). After the flight both get the flight's columns (pickled once by the main
+process, passed on as bytes) and draw them into their frames while the main process writes
+flight.csv, the capture, the trace and the summary. A drawer collects no garbage: its figures
+are all it allocates, and it exits when they are written.
 On a single core, or where processes cannot be forked, the plots are drawn in the main process.
-The pictures are the same either way: each is quadhil.plots.write_plot of the same columns.
+The pictures are the same either way: each is quadhil.plots.write_plot of the same columns
+(tests/quadhil/test_plots_layout.py compares them pixel for pixel).
 
 This module does not import matplotlib: the main process never pays for it.
 """
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
+import pickle
 import signal
 import traceback
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Collection, Mapping
 
 PLOT_NAMES = ("roll", "pitch", "yaw", "height", "motors")   # each writes <name>.png (quadhil.plots)
 # the two drawers' shares, about equal in drawing time (motors has six panels)
 SHARES = (("motors", "roll"), ("pitch", "yaw", "height"))
 
 
-def _draw(columns: Mapping[str, Any], scenario: Any, names, out_dir: str) -> None:
-    from quadhil.plots import write_plot
+def _draw(columns: Mapping[str, Any], scenario: Any, names, out_dir: str, frames: dict | None = None) -> None:
+    from quadhil.plots import frame_key, write_plot
 
     for name in names:
-        write_plot(columns, scenario, name, out_dir)
+        frame = (frames or {}).pop(frame_key(name, scenario, columns), None)
+        write_plot(columns, scenario, name, out_dir, frame)
+
+
+def _frames(names, prepare: tuple | None) -> dict:
+    """The frames of plots `names` for prepare = (scenario, column names), by frame_key."""
+    if prepare is None:
+        return {}
+    from quadhil.plots import frame_key, plot_frame, ready_ticks
+
+    scenario, columns = prepare
+    out = {}
+    for name in names:
+        fig = plot_frame(name, scenario, columns)
+        ready_ticks(fig)
+        out[frame_key(name, scenario, columns)] = fig
+    return out
+
+
+def _settle() -> None:
+    """Nothing allocated so far is garbage (the imports, the frames): out of the collector's
+    sight; and a drawer's figures live until it exits: no collections."""
+    gc.freeze()
+    gc.disable()
 
 
 _child = 0   # in the server: the second drawer's pid while it runs
@@ -44,7 +73,26 @@ def _stop(signum, frame) -> None:
     os._exit(1)
 
 
-def _serve(conn) -> None:
+def _second_drawer(conn, prepare: tuple | None) -> None:
+    """The forked drawer: its share's frames, then the job the server passes on; exits."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    code = 0
+    try:
+        frames = _frames(SHARES[1], prepare)
+        _settle()
+        job = conn.recv_bytes()
+        if job:
+            columns, scenario, out_dir = pickle.loads(job)
+            _draw(columns, scenario, SHARES[1], out_dir, frames)
+    except EOFError:                               # the server is gone: nothing to draw
+        code = 1
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    os._exit(code)
+
+
+def _serve(conn, prepare: tuple | None) -> None:
     global _child
     # Ctrl-C goes to the whole process group: the main process cleans up and stops the drawers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -54,33 +102,39 @@ def _serve(conn) -> None:
 
         if not conn.poll():                        # the flight still runs: load fonts and caches
             quadhil.plots.warm_up()
-        job = conn.recv()
-        if job is None:
-            return
-        columns, scenario, out_dir = job
+        mine, theirs = multiprocessing.Pipe()
         pid = os.fork()
         if pid == 0:                               # the second drawer: the same imports, no cost
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            code = 0
-            try:
-                _draw(columns, scenario, SHARES[1], out_dir)
-            except BaseException:
-                traceback.print_exc()
-                code = 1
-            os._exit(code)
+            mine.close()
+            _second_drawer(theirs, prepare)
+        theirs.close()
         _child = pid
-        _draw(columns, scenario, SHARES[0], out_dir)
+        frames = _frames(SHARES[0], prepare)
+        _settle()
+        job = conn.recv_bytes()
+        mine.send_bytes(job)                       # b"": no plots after all, the drawer exits
+        if not job:
+            os.waitpid(pid, 0)
+            return
+        columns, scenario, out_dir = pickle.loads(job)
+        _draw(columns, scenario, SHARES[0], out_dir, frames)
         _, status = os.waitpid(pid, 0)
         _child = 0
         conn.send(None if status == 0 else "the second plot drawer failed (its traceback is above)")
+    except EOFError:                               # the main process is gone
+        pass
     except BaseException as exc:
         conn.send(f"{type(exc).__name__}: {exc}")
 
 
 class PlotWorkers:
-    """Start with PlotWorkers(); submit(...) after the flight; wait() for the paths; close()."""
+    """Start with PlotWorkers(); submit(...) after the flight; wait() for the paths; close().
 
-    def __init__(self, workers: int | None = None):
+    scenario and columns (the names of the flight's columns, e.g. quadhil.run.FIRST_COLUMNS):
+    what the flight will be, so the drawers make its plots' frames while it flies; a flight that
+    turns out otherwise (frame_key) has its frames made after it."""
+
+    def __init__(self, workers: int | None = None, *, scenario: Any = None, columns: Collection[str] = ()):
         n = min(os.cpu_count() or 1, 2) if workers is None else workers
         self.proc = None
         self.conn = None
@@ -89,7 +143,8 @@ class PlotWorkers:
         if n >= 2 and "fork" in multiprocessing.get_all_start_methods():
             ctx = multiprocessing.get_context("fork")
             self.conn, child = ctx.Pipe()
-            self.proc = ctx.Process(target=_serve, args=(child,), daemon=True)
+            prepare = (scenario, frozenset(columns)) if columns else None
+            self.proc = ctx.Process(target=_serve, args=(child, prepare), daemon=True)
             self.proc.start()
 
     def submit(self, columns: Mapping[str, Any], scenario: Any, out_dir: str | Path) -> None:
@@ -97,7 +152,7 @@ class PlotWorkers:
         if self.proc is None:
             self._inline = (columns, scenario, str(out_dir))
         else:
-            self.conn.send((dict(columns), scenario, str(out_dir)))
+            self.conn.send_bytes(pickle.dumps((dict(columns), scenario, str(out_dir)), pickle.HIGHEST_PROTOCOL))
 
     def wait(self) -> list[Path]:
         if self._out is None:
@@ -117,7 +172,7 @@ class PlotWorkers:
         if cancel:
             self.proc.terminate()
         elif self._out is None and self.proc.is_alive():
-            self.conn.send(None)                   # no plots after all: the server returns
+            self.conn.send_bytes(b"")              # no plots after all: the drawers return
         self.proc.join()
         self.conn.close()
         self.proc = None

@@ -18,7 +18,7 @@ Figure, so the tests read its data and limits; write_plots saves them.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Collection, Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -118,7 +118,55 @@ def clipped_peaks(t: np.ndarray, e: np.ndarray, lim: float) -> tuple[np.ndarray,
     return np.asarray(ts), np.asarray(vs)
 
 
-def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario | None) -> Figure:
+_RENDERERS: dict = {}     # (width, height, dpi) -> the Agg renderer every figure of that size draws with
+
+
+def _figure(figsize: tuple[float, float]) -> Figure:
+    """A Figure on an Agg canvas whose renderer is shared by the figures of its size in this
+    process. Matplotlib keeps the size of every text it lays out per renderer (the axes' tick
+    labels, legends, titles: a third of a plot's drawing): the four axis plots share their tick
+    labels and legend texts, and measure each once. The renderer is cleared at each draw: the
+    same pixels as a canvas of its own."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
+
+    class Canvas(FigureCanvasAgg):
+        def get_renderer(self):
+            key = (*self.get_width_height(physical=True), self.figure.dpi)
+            renderer = _RENDERERS.get(key)
+            if renderer is None:
+                renderer = _RENDERERS[key] = RendererAgg(*key)
+            self.renderer, self._lastKey = renderer, key
+            return renderer
+
+    fig = Figure(figsize=figsize)
+    Canvas(fig)
+    return fig
+
+
+def axis_frame(axis: str, scenario: Scenario | None) -> Figure:
+    """What an axis plot draws before its flight's data: the figure, its two panels, their labels
+    and grid, the title, height's note."""
+    # fixed margins, not constrained_layout: that draws every figure twice
+    fig = _figure((10.5, 6))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    fig.subplots_adjust(left=0.08, right=PANEL_RIGHT, top=0.93, bottom=0.08, hspace=0.12)
+    if axis == "height":
+        fig.text(PANEL_RIGHT + 0.01, 0.76, HEIGHT_NOTE, fontsize=6.5, va="top")
+    a1.set_ylabel(AXIS_LABEL[axis] + (" (unwrapped)" if axis == "yaw" else ""))
+    a1.grid(True, lw=0.3)
+    a2.set_ylabel(f"{axis} error [{AXIS_LABEL[axis].split('[')[1]}")
+    a2.set_xlabel("time [s]")
+    a2.grid(True, lw=0.3)
+    title = f"{axis}" + (f": {scenario.name}" if scenario is not None else "")
+    fig.suptitle(title + "  (shaded: static green, tracking orange, transient grey)", fontsize=10)
+    return fig
+
+
+def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario | None,
+                frame: Figure | None = None) -> Figure:
+    """The plot of one axis: its frame (axis_frame, or one made ahead) with the flight drawn in."""
+    fig = axis_frame(axis, scenario) if frame is None else frame
+    a1, a2 = fig.axes
     t = np.asarray(flight["t_s"])
     errs = errors(flight)
     task = errs["task"][axis]
@@ -132,10 +180,6 @@ def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario 
     else:
         sensor = np.asarray(flight[f"{axis}_deg"])
         truth = flight.get(f"{axis}_true_deg")
-    # fixed margins, not constrained_layout: that draws every figure twice
-    fig = Figure(figsize=(10.5, 6))
-    a1, a2 = fig.subplots(2, 1, sharex=True)
-    fig.subplots_adjust(left=0.08, right=PANEL_RIGHT, top=0.93, bottom=0.08, hspace=0.12)
     wins = measured_windows(flight, scenario) if scenario is not None else []
     t_end = float(t[-1])
     _shade(a1, scenario, axis, wins, t_end)
@@ -146,20 +190,14 @@ def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario 
             if col in flight:
                 m = np.isfinite(flight[col])
                 a1.plot(t[m], np.asarray(flight[col])[m], style, ms=2, alpha=0.4, label=lab)
-        fig.text(PANEL_RIGHT + 0.01, 0.76, HEIGHT_NOTE, fontsize=6.5, va="top")
     if truth is not None:
         a1.plot(t, truth, color="0.5", lw=0.8, label=f"{axis} truth")
     a1.plot(t, sensor, color="tab:blue", lw=1.0, label=f"{axis} sensor (blue)")
     a1.plot(t, task, color="tab:red", lw=1.0, label=f"{axis} task (red)")
-    a1.set_ylabel(AXIS_LABEL[axis] + (" (unwrapped)" if axis == "yaw" else ""))
     a1.legend(**LEGEND_KW)
-    a1.grid(True, lw=0.3)
     a2.plot(t, e_sensor, color="tab:blue", lw=0.8, label="task - sensor")
     if e_truth is not None:
         a2.plot(t, e_truth, color="0.5", lw=0.6, label="task - truth")
-    a2.set_ylabel(f"{axis} error [{AXIS_LABEL[axis].split('[')[1]}")
-    a2.set_xlabel("time [s]")
-    a2.grid(True, lw=0.3)
     # The error panel is zoomed to the measured windows: a take-off transient would flatten it.
     lim = _error_scale(t, e_sensor, wins, axis) if scenario is not None else None
     if lim is not None:
@@ -174,8 +212,6 @@ def axis_figure(flight: Mapping[str, np.ndarray], axis: str, scenario: Scenario 
                     a2.plot(pt[k], np.full(int(k.sum()), sign * 0.97 * lim), marker, ms=5,
                             color="tab:purple", zorder=5, label=f"off scale, peak {peak:+.3g} {unit}")
     a2.legend(**LEGEND_KW)
-    title = f"{axis}" + (f": {scenario.name}" if scenario is not None else "")
-    fig.suptitle(title + "  (shaded: static green, tracking orange, transient grey)", fontsize=10)
     return fig
 
 
@@ -186,43 +222,25 @@ def _deviation(cols: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return mean, stack - mean
 
 
-def motors_figure(flight: Mapping[str, np.ndarray]) -> Figure:
-    """The collective (mean code, mean rotor speed); each motor's code minus the mean code, one
-    panel per motor on one shared scale (on one panel the four hide each other); the rotor
-    speeds minus their mean."""
-    t = np.asarray(flight["t_s"])
-    have_w = all(f"omega_{k}_rad_s" in flight for k in range(1, 5))
-    ratios = [2.0, 1.0, 1.0, 1.0, 1.0] + ([2.0] if have_w else [])
-    fig = Figure(figsize=(10.5, 8.5 if have_w else 7.0))
+def _has_rotor_speeds(columns: Collection[str]) -> bool:
+    return all(f"omega_{k}_rad_s" in columns for k in range(1, 5))
+
+
+MOTOR_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
+
+
+def motors_frame(rotor_speeds: bool = True) -> Figure:
+    """What motors.png draws before the flight's data: the figure, its panels (the rotor speeds'
+    with rotor_speeds), their labels and grid, the title."""
+    ratios = [2.0, 1.0, 1.0, 1.0, 1.0] + ([2.0] if rotor_speeds else [])
+    fig = _figure((10.5, 8.5 if rotor_speeds else 7.0))
     axes = fig.subplots(len(ratios), 1, sharex=True, gridspec_kw={"height_ratios": ratios})
     fig.subplots_adjust(left=0.08, right=PANEL_RIGHT, top=0.95, bottom=0.06, hspace=0.10)
-    mean_code, dev_code = _deviation([flight[f"code_{k}"] for k in range(1, 5)])
-    a0 = axes[0]
-    # Codes and rad/s share one axis: both run 0..~250 here (hover: code ~196, ~213 rad/s).
-    # Lines, not steps: a code holds 10 ms, a tenth of a pixel at this width.
-    a0.plot(t, mean_code, lw=0.9, color="k", label="collective: mean code [0..255]")
-    if have_w:
-        mean_w, dev_w = _deviation([flight[f"omega_{k}_rad_s"] for k in range(1, 5)])
-        a0.plot(t, mean_w, lw=0.8, color="tab:olive", label="mean rotor speed [rad/s]")
-    a0.set_ylabel("code / rad/s")
-    a0.set_ylim(-5, 265)
-    a0.legend(**LEGEND_KW)
-    span = max(float(np.nanmax(np.abs(dev_code))), 1.0) * 1.1
-    colours = ("tab:blue", "tab:orange", "tab:green", "tab:red")
+    axes[0].set_ylabel("code / rad/s")
     for k in range(4):
-        ax = axes[1 + k]
-        ax.plot(t, dev_code[k], lw=0.6, color=colours[k], label=f"motor {MOTOR_NAMES[k]}")
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_ylim(-span, span)
-        ax.set_ylabel(f"code {k + 1}\n- mean", fontsize=8)
-        ax.legend(**LEGEND_KW)
-    if have_w:
-        a5 = axes[5]
-        for k in range(4):
-            a5.plot(t, dev_w[k], lw=0.7, color=colours[k], label=f"rotor {MOTOR_NAMES[k]}")
-        a5.axhline(0.0, color="k", lw=0.5)
-        a5.set_ylabel("rotor speed - mean\n[rad/s]", fontsize=8)
-        a5.legend(**LEGEND_KW)
+        axes[1 + k].set_ylabel(f"code {k + 1}\n- mean", fontsize=8)
+    if rotor_speeds:
+        axes[5].set_ylabel("rotor speed - mean\n[rad/s]", fontsize=8)
     for ax in axes:
         ax.grid(True, lw=0.3)
     axes[-1].set_xlabel("time [s]")
@@ -231,9 +249,67 @@ def motors_figure(flight: Mapping[str, np.ndarray]) -> Figure:
     return fig
 
 
-def plot_figure(flight: Mapping[str, np.ndarray], scenario: Scenario | None, name: str) -> Figure:
-    """The figure `name`, one of quadhil.plot_workers.PLOT_NAMES."""
-    return motors_figure(flight) if name == "motors" else axis_figure(flight, name, scenario)
+def motors_figure(flight: Mapping[str, np.ndarray], frame: Figure | None = None) -> Figure:
+    """The collective (mean code, mean rotor speed); each motor's code minus the mean code, one
+    panel per motor on one shared scale (on one panel the four hide each other); the rotor
+    speeds minus their mean. Drawn into its frame (motors_frame, or one made ahead)."""
+    t = np.asarray(flight["t_s"])
+    have_w = _has_rotor_speeds(flight)
+    fig = motors_frame(have_w) if frame is None else frame
+    axes = fig.axes
+    mean_code, dev_code = _deviation([flight[f"code_{k}"] for k in range(1, 5)])
+    a0 = axes[0]
+    # Codes and rad/s share one axis: both run 0..~250 here (hover: code ~196, ~213 rad/s).
+    # Lines, not steps: a code holds 10 ms, a tenth of a pixel at this width.
+    a0.plot(t, mean_code, lw=0.9, color="k", label="collective: mean code [0..255]")
+    if have_w:
+        mean_w, dev_w = _deviation([flight[f"omega_{k}_rad_s"] for k in range(1, 5)])
+        a0.plot(t, mean_w, lw=0.8, color="tab:olive", label="mean rotor speed [rad/s]")
+    a0.set_ylim(-5, 265)
+    a0.legend(**LEGEND_KW)
+    span = max(float(np.nanmax(np.abs(dev_code))), 1.0) * 1.1
+    for k in range(4):
+        ax = axes[1 + k]
+        ax.plot(t, dev_code[k], lw=0.6, color=MOTOR_COLOURS[k], label=f"motor {MOTOR_NAMES[k]}")
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylim(-span, span)
+        ax.legend(**LEGEND_KW)
+    if have_w:
+        a5 = axes[5]
+        for k in range(4):
+            a5.plot(t, dev_w[k], lw=0.7, color=MOTOR_COLOURS[k], label=f"rotor {MOTOR_NAMES[k]}")
+        a5.axhline(0.0, color="k", lw=0.5)
+        a5.legend(**LEGEND_KW)
+    return fig
+
+
+def frame_key(name: str, scenario: Scenario | None, columns: Collection[str]) -> tuple:
+    """What the frame of plot `name` depends on: a frame made ahead for one key serves a flight
+    of the same key (the plots' pictures are the same either way)."""
+    if name == "motors":
+        return (name, _has_rotor_speeds(columns))
+    return (name, scenario.name if scenario is not None else None)
+
+
+def plot_frame(name: str, scenario: Scenario | None, columns: Collection[str]) -> Figure:
+    """The frame of plot `name` for a flight with these columns (axis_frame, motors_frame)."""
+    return motors_frame(_has_rotor_speeds(columns)) if name == "motors" else axis_frame(name, scenario)
+
+
+def ready_ticks(fig: Figure, n: int = 9) -> None:
+    """Make n major ticks on every axis of fig now (matplotlib makes a tick, three lines and two
+    texts, when a draw first needs it; one more than the draw needs is never drawn): a plot
+    worker does it while the flight runs. 9: the plots' time axes take 9, their value axes 5-9."""
+    for ax in fig.axes:
+        ax.xaxis.get_major_ticks(n)
+        ax.yaxis.get_major_ticks(n)
+
+
+def plot_figure(flight: Mapping[str, np.ndarray], scenario: Scenario | None, name: str,
+                frame: Figure | None = None) -> Figure:
+    """The figure `name`, one of quadhil.plot_workers.PLOT_NAMES, drawn into `frame` when given
+    (plot_frame of the same frame_key)."""
+    return motors_figure(flight, frame) if name == "motors" else axis_figure(flight, name, scenario, frame)
 
 
 # zlib level 1: the same pixels as the default level 6, a quarter less time per plot, ~10 % larger files
@@ -266,9 +342,10 @@ def warm_up() -> None:
     fig.savefig(io.BytesIO(), format="png", **PNG_KW)
 
 
-def write_plot(flight: Mapping[str, np.ndarray], scenario: Scenario | None, name: str, out_dir: str | Path) -> Path:
+def write_plot(flight: Mapping[str, np.ndarray], scenario: Scenario | None, name: str, out_dir: str | Path,
+               frame: Figure | None = None) -> Path:
     path = Path(out_dir) / f"{name}.png"
-    plot_figure(flight, scenario, name).savefig(path, **PNG_KW)
+    plot_figure(flight, scenario, name, frame).savefig(path, **PNG_KW)
     return path
 
 

@@ -435,23 +435,30 @@ def run_main(argv: list[str]) -> int:
 
     if args.gdb and not args.firmware:
         raise InputError("--gdb needs --firmware (arm or an ELF): the task model has no instructions to debug")
-    params = load_params(args.params)
-    effects = build_effects(scenario, args.effect, args.effects_file)
-    existed = bool(args.out) and Path(args.out).is_dir()
-    out = fresh_dir(args.out, scenario.name, args.seed)
-    prog = Progress("run", unit="s sim", enabled=not args.quiet)
-    live = LiveHooks.from_args(args)
-    extra: dict[str, Any] = {}
-    if args.firmware:
-        extra["firmware"] = args.firmware
-    if args.gdb:
-        from hil.gdb_server import GdbSession
-
-        live = GdbSession(args.gdb)
-    t0 = time.perf_counter()
     from quadhil.plot_workers import PlotWorkers
 
-    plotter = PlotWorkers() if not args.no_plots else None
+    # the drawers start first: matplotlib imports and the plots' frames are made while this
+    # process sets up and flies (quadhil/plot_workers.py)
+    plotter = PlotWorkers(scenario=scenario, columns=FIRST_COLUMNS) if not args.no_plots else None
+    try:
+        params = load_params(args.params)
+        effects = build_effects(scenario, args.effect, args.effects_file)
+        existed = bool(args.out) and Path(args.out).is_dir()
+        out = fresh_dir(args.out, scenario.name, args.seed)
+        prog = Progress("run", unit="s sim", enabled=not args.quiet)
+        live = LiveHooks.from_args(args)
+        extra: dict[str, Any] = {}
+        if args.firmware:
+            extra["firmware"] = args.firmware
+        if args.gdb:
+            from hil.gdb_server import GdbSession
+
+            live = GdbSession(args.gdb)
+    except BaseException:
+        if plotter is not None:
+            plotter.close(cancel=True)
+        raise
+    t0 = time.perf_counter()
     flown = Journaled(out, scenario, scenario_text, effects, prog)
     interrupted = None
     try:

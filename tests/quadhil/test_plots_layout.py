@@ -112,16 +112,23 @@ def test_clipped_peaks_finds_one_peak_per_excursion():
     assert list(pv) == [3.0, -5.0, 9.0]
 
 
-def test_plots_drawn_in_the_workers_are_the_plots_drawn_inline(tmp_path):
+@pytest.mark.parametrize("frames_for", ["the flight", "another flight", None])
+def test_plots_drawn_in_the_workers_are_the_plots_drawn_inline(tmp_path, frames_for):
+    """The workers draw into frames made while the flight runs (for the columns they were told
+    of: a flight without rotor speeds has its motors frame made afresh), or without: the same
+    pixels as the plots drawn at once in this process."""
     from PIL import Image
 
     from quadhil.plot_workers import PLOT_NAMES, PlotWorkers
     from quadhil.plots import write_plots
 
     sc, f = _flight("takeoff-landing", noise_deg=0.1)
+    columns = list(f)
+    if frames_for == "another flight":
+        f = {k: v for k, v in f.items() if not k.startswith("omega_")}
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
-    w = PlotWorkers(workers=2)
+    w = PlotWorkers(workers=2, scenario=sc, columns=columns if frames_for else ())
     try:
         w.submit(f, sc, tmp_path / "a")
         paths = w.wait()
@@ -133,3 +140,13 @@ def test_plots_drawn_in_the_workers_are_the_plots_drawn_inline(tmp_path):
         a = np.asarray(Image.open(tmp_path / "a" / f"{name}.png"))
         b = np.asarray(Image.open(tmp_path / "b" / f"{name}.png"))
         assert a.shape == b.shape and np.array_equal(a, b), name
+
+
+def test_workers_told_of_a_flight_that_never_comes_exit_cleanly():
+    from quadhil.plot_workers import PlotWorkers
+
+    sc, f = _flight("hover")
+    w = PlotWorkers(workers=2, scenario=sc, columns=list(f))
+    proc = w.proc
+    w.close()
+    assert proc is None or proc.exitcode == 0
