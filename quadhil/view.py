@@ -273,6 +273,71 @@ def _glyph_cache_canvas(fig):
     return Canvas(fig)
 
 
+class _Frames:
+    """Draws the frames of one scene, each from a background drawn once.
+
+    Axes3D.draw draws the figure's and the axes' backgrounds, the three panes, the three axes'
+    grid lines, then each axis (its edge line, ticks, tick labels and label), then the lines and
+    the title. The backgrounds, the panes and the axis labels sit at the same pixels in every
+    frame (the axes' limits move, the box and the view do not): they are drawn once, before
+    anything else is, into a background each frame starts from; the frame draws the rest, in
+    Axes3D.draw's order. The first frame is drawn both ways and must come out the same pixels,
+    else (another matplotlib's Axes3D.draw) every frame is drawn whole. A scene with collections
+    or patches (Axes3D sorts those by depth in its draw) is drawn whole too."""
+
+    def __init__(self, canvas, scene: _Scene):
+        self.canvas, self.scene, self.ax = canvas, scene, scene.ax
+        self.axes = (self.ax.xaxis, self.ax.yaxis, self.ax.zaxis)
+        self.background = None
+        self.whole = bool(self.ax.collections or self.ax.patches) or not hasattr(self.ax.xaxis, "draw_grid")
+
+    def rgb(self, i: int) -> np.ndarray:
+        """The frame at flight row i, as packed 0xRRGGBB pixels (h, w) (matplotlib's PillowWriter
+        grabs RGBA and drops the alpha: the same colours)."""
+        self.scene.draw(int(i))
+        if self.whole:
+            self.canvas.draw()
+        elif self.background is None:
+            self.canvas.draw()
+            whole = pack(np.asarray(self.canvas.buffer_rgba()))
+            self.background = self._background()
+            self._moving()
+            if not np.array_equal(pack(np.asarray(self.canvas.buffer_rgba())), whole):
+                self.whole = True
+            return whole
+        else:
+            self._moving()
+        return pack(np.asarray(self.canvas.buffer_rgba()))
+
+    def _background(self):
+        """The backgrounds, the panes and the axis labels (placed by the draw just done)."""
+        renderer, ax = self.canvas.get_renderer(), self.ax
+        renderer.clear()
+        ax.get_figure(root=True).patch.draw(renderer)
+        ax.patch.draw(renderer)
+        for axis in self.axes:
+            axis.draw_pane(renderer)
+        for axis in self.axes:
+            axis.label.draw(renderer)
+        return self.canvas.copy_from_bbox(ax.get_figure(root=True).bbox)
+
+    def _moving(self) -> None:
+        from matplotlib.axes import Axes
+
+        renderer, ax = self.canvas.get_renderer(), self.ax
+        self.canvas.restore_region(self.background)
+        ax.apply_aspect()
+        ax.M = ax.get_proj()
+        ax.invM = np.linalg.inv(ax.M)
+        for axis in self.axes:
+            axis.draw_grid(renderer)
+        for axis in self.axes:
+            axis.label.set_visible(False)
+            axis.draw(renderer)
+            axis.label.set_visible(True)
+        Axes.draw(ax, renderer)       # the lines and the title (Axes3D.draw's last step)
+
+
 def _frame_setup(track: dict[str, np.ndarray]) -> None:
     import matplotlib
 
@@ -281,16 +346,12 @@ def _frame_setup(track: dict[str, np.ndarray]) -> None:
 
     fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
     canvas = _glyph_cache_canvas(fig)
-    _WORKER.update(canvas=canvas, scene=_Scene(fig.add_subplot(projection="3d"), track), track=track)
+    _WORKER.update(frames=_Frames(canvas, _Scene(fig.add_subplot(projection="3d"), track)), track=track)
 
 
 def _frame_rgb(i: int) -> np.ndarray:
-    """The frame at flight row i, drawn, as packed 0xRRGGBB pixels (h, w) (matplotlib's
-    PillowWriter grabs RGBA and drops the alpha: the same colours)."""
-    canvas, scene = _WORKER["canvas"], _WORKER["scene"]
-    scene.draw(int(i))
-    canvas.draw()
-    return pack(np.asarray(canvas.buffer_rgba()))
+    """The frame at flight row i, drawn, as packed 0xRRGGBB pixels (h, w)."""
+    return _WORKER["frames"].rgb(i)
 
 
 def pack(rgba: np.ndarray) -> np.ndarray:

@@ -190,3 +190,8 @@ def test_every_frame_is_the_picture_matplotlibs_own_canvas_draws(tmp_path, drift
         scene.draw(int(i))
         canvas.draw()
         assert np.array_equal(got, pack(np.asarray(canvas.buffer_rgba()))), i
+    from matplotlib.backends.backend_agg import RendererAgg
+    from quadhil.view import _WORKER
+
+    if hasattr(RendererAgg, "_draw_text_glyphs_and_boxes"):      # matplotlib 3.11's Agg and Axes3D
+        assert not _WORKER["frames"].whole                         # drawn on the background
