@@ -119,11 +119,11 @@ class _Scene:
         ax.set_zlabel("z [m] (up)")
         # The three axes from the origin, x red, y black, z green, and the square in the xy plane.
         L = 0.5 if self.follow else self.span * 0.6
-        ax.plot([0, L], [0, 0], [0, 0], color="red", lw=1.5)
-        ax.plot([0, 0], [0, L], [0, 0], color="black", lw=1.5)
-        ax.plot([0, 0], [0, 0], [0, L], color="green", lw=1.5)
+        self.at_origin = [ax.plot([0, L], [0, 0], [0, 0], color="red", lw=1.5)[0],
+                          ax.plot([0, 0], [0, L], [0, 0], color="black", lw=1.5)[0],
+                          ax.plot([0, 0], [0, 0], [0, L], color="green", lw=1.5)[0]]
         q = 0.8 * (0.5 if self.follow else self.span)
-        ax.plot([-q, q, q, -q, -q], [-q, -q, q, q, -q], [0, 0, 0, 0, 0], color="0.6", lw=0.8)
+        self.at_origin += ax.plot([-q, q, q, -q, -q], [-q, -q, q, q, -q], [0, 0, 0, 0, 0], color="0.6", lw=0.8)
         self.path, = ax.plot([], [], [], color="gold", lw=1.5)
         self.arms = [ax.plot([], [], [], color="0.2", lw=2.5)[0] for _ in range(2)]
         self.circles = [ax.plot([], [], [], color=("red" if k == 0 else "blue"), lw=1.5)[0] for k in range(4)]
@@ -273,6 +273,9 @@ def _glyph_cache_canvas(fig):
     return Canvas(fig)
 
 
+CLIP_MARGIN_PX = 4.0   # beyond a line's vertices: half its width and the antialiasing, with room
+
+
 class _Frames:
     """Draws the frames of one scene, each from a background drawn once.
 
@@ -281,9 +284,12 @@ class _Frames:
     the title. The backgrounds, the panes and the axis labels sit at the same pixels in every
     frame (the axes' limits move, the box and the view do not): they are drawn once, before
     anything else is, into a background each frame starts from; the frame draws the rest, in
-    Axes3D.draw's order. The first frame is drawn both ways and must come out the same pixels,
-    else (another matplotlib's Axes3D.draw) every frame is drawn whole. A scene with collections
-    or patches (Axes3D sorts those by depth in its draw) is drawn whole too."""
+    Axes3D.draw's order; of the lines at the origin (the axes and the square) only those that
+    reach into the axes' box, where the lines are clipped (a followed vehicle soon leaves them
+    far behind: each projected polyline lies within the box around its projected vertices). The
+    first frame is drawn both ways and must come out the same pixels, else (another
+    matplotlib's Axes3D.draw) every frame is drawn whole. A scene with collections or patches
+    (Axes3D sorts those by depth in its draw) is drawn whole too."""
 
     def __init__(self, canvas, scene: _Scene):
         self.canvas, self.scene, self.ax = canvas, scene, scene.ax
@@ -323,6 +329,7 @@ class _Frames:
 
     def _moving(self) -> None:
         from matplotlib.axes import Axes
+        from mpl_toolkits.mplot3d import proj3d
 
         renderer, ax = self.canvas.get_renderer(), self.ax
         self.canvas.restore_region(self.background)
@@ -335,7 +342,16 @@ class _Frames:
             axis.label.set_visible(False)
             axis.draw(renderer)
             axis.label.set_visible(True)
+        box = ax.bbox
+        for line in self.scene.at_origin:
+            x, y, z = proj3d.proj_transform(*(np.asarray(v, dtype=np.float64) for v in line.get_data_3d()), ax.M)
+            xy = ax.transData.transform(np.column_stack([x, y]))
+            lo, hi = xy.min(axis=0) - CLIP_MARGIN_PX, xy.max(axis=0) + CLIP_MARGIN_PX
+            # written so that a NaN keeps the line (drawn, as it would be)
+            line.set_visible(not (hi[0] < box.x0 or lo[0] > box.x1 or hi[1] < box.y0 or lo[1] > box.y1))
         Axes.draw(ax, renderer)       # the lines and the title (Axes3D.draw's last step)
+        for line in self.scene.at_origin:
+            line.set_visible(True)
 
 
 def _frame_setup(track: dict[str, np.ndarray]) -> None:
