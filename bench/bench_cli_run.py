@@ -17,7 +17,8 @@ on where a run's time goes: the bare interpreter, the imports, setting up and fl
 the journal's appends), the writing of the files (of which the capture and flight.csv), the wait
 for the plot drawers; then, in that process, what the two drawers share between them: the
 matplotlib import and the warm-up figure, the five plots' frames (both made while the flight
-runs) and each plot drawn into its frame and saved. --view N then times `quadhil view` of a
+runs) and each plot drawn into its frame and saved (a tree from before the frames: each
+plot whole). --view N then times `quadhil view` of a
 default run's directory N times (the whole process and its frame drawers, wall and CPU; the
 target: at most 6 s wall).
 """
@@ -90,7 +91,9 @@ def _child_phases(out: str) -> None:
         res[label] = [prev[0] + w - t0[0], prev[1] + c - t0[1]]
 
     def timed(owner, name: str, label: str) -> None:
-        f = getattr(owner, name)
+        f = getattr(owner, name, None)
+        if f is None:              # a tree from before that function: not timed
+            return
 
         def wrapper(*a, **k):
             t0 = now()
@@ -134,13 +137,17 @@ def _child_phases(out: str) -> None:
     plots.warm_up()
     add("plots alone: the warm-up figure", t0)
     for name in PLOTS:
-        t0 = now()
-        frame = plots.plot_frame(name, sc, cols)
-        plots.ready_ticks(frame)
-        add("plots alone: the five frames (made while the flight runs)", t0)
-        t0 = now()
-        plots.write_plot(cols, sc, name, out, frame)
-        add(f"plots alone: {name}.png into its frame", t0)
+        if hasattr(plots, "plot_frame"):
+            t0 = now()
+            frame = plots.plot_frame(name, sc, cols)
+            plots.ready_ticks(frame)
+            add("plots alone: the five frames (made while the flight runs)", t0)
+            t0 = now()
+            plots.write_plot(cols, sc, name, out, frame)
+        else:                      # a tree from before the frames: each plot whole
+            t0 = now()
+            plots.write_plot(cols, sc, name, out)
+        add(f"plots alone: {name}.png", t0)
     print(json.dumps(res))
 
 
@@ -166,7 +173,7 @@ def phases(conf: tuple[str, str]) -> None:
              "  of which waiting for the plot drawers", "quadhil run in all (from cli.main)",
              "plots alone: importing matplotlib", "plots alone: the warm-up figure",
              "plots alone: the five frames (made while the flight runs)"] + [
-                 f"plots alone: {n}.png into its frame" for n in PLOTS]
+                 f"plots alone: {n}.png" for n in PLOTS]
     for label in order + [k for k in child if k not in order]:
         if label in child:
             w, c = child[label]
