@@ -48,6 +48,7 @@ from construct import (Checksum, Const, FixedSized, GreedyBytes, Int8ul, Int16ul
 
 from firmware import pins, tunables
 from firmware.cycle_record import CycleRecord
+from firmware.telemetry_pack import TelemetryPacker
 
 SYNC = b"\xA5\x5A"
 T_TELEMETRY, T_PARAM_SET, T_PARAM_GET, T_ACK, T_NACK = 0x01, 0x10, 0x11, 0x20, 0x21
@@ -470,29 +471,14 @@ class PcLink:
         """telemetry() as the task pipeline calls it: its own CycleRecord, and the MCU's figures
         as ints.
 
-        Speed: built as one flat list in the wire order (_TELEM_PLAN) and packed by the
-        precompiled struct; telemetry_reference() is the same frame through the named record
-        (tests/firmware/test_pclink_fast.py holds the two equal). A value out of its field's
-        range makes struct refuse: that frame goes the reference way, which saturates."""
-        tel = rec.telemetry
-        rc = rec.rc_us
-        if len(tel) == _N_OUT and len(rc) == 5:
-            a = rec.t_frame_start
-            b = rec.t_acq_end
-            t_acq = (b - a) * 1_000_000 // mclk if a >= 0 and b >= a else 0
-            a = rec.t_ctrl_start
-            b = rec.t_ctrl_end
-            t_ctrl = (b - a) * 1_000_000 // mclk if a >= 0 and b >= a else 0
-            src = list(tel)
-            src.extend((rec.roll_q20, rec.pitch_q20, rec.yaw_q20, rec.sonar_cm, rec.ir_code,
-                        rc[1], rc[2], rc[0], rc[3], rc[4],
-                        (rec.imu_status & 3) | (rec.sonar_status & 3) << 2 | (rec.ir_status & 3) << 4
-                        | (rec.rc_status & 3) << 6,
-                        rec.oc_alarm & 0xFF, t_acq, t_ctrl,
-                        last_pc_cycles * 1_000_000 // mclk, overruns, missed_frames, self.cmd_ok, self.cmd_refused))
-            frame = _pack_telemetry(src)
-            if frame is not None:
-                return frame
+        Speed: built by the compiled firmware/telemetry_pack.py as one flat list in the wire
+        order (_TELEM_PLAN) and packed by the precompiled struct; telemetry_reference() is the
+        same frame through the named record (tests/firmware/test_pclink_fast.py holds the two
+        equal). A value out of its field's range makes struct refuse: that frame goes the
+        reference way, which saturates."""
+        frame = _PACKER.frame(rec, mclk, last_pc_cycles, overruns, missed_frames, self.cmd_ok, self.cmd_refused)
+        if frame is not None:
+            return frame
         return self.telemetry_reference(rec, McuFigures(mclk, last_pc_cycles, overruns, missed_frames))
 
     def telemetry_reference(self, rec: Any, firmware: Any = None) -> bytes:
@@ -532,35 +518,8 @@ _TELEM_EXTRA = ("roll_q20", "pitch_q20", "yaw_q20", "sonar_cm", "ir_code", "rc1_
 _TELEM_PLAN, _N_OUT = _telemetry_plan()
 
 
-def _runs(plan: tuple[int, ...]) -> tuple[tuple[int, int], ...]:
-    """The plan as runs of consecutive source indexes: src[a:b] for each (a, b), joined, is
-    [src[i] for i in plan] (8 slices instead of 53 items)."""
-    runs: list[tuple[int, int]] = []
-    for i in plan:
-        if runs and runs[-1][1] == i:
-            runs[-1] = (runs[-1][0], i + 1)
-        else:
-            runs.append((i, i + 1))
-    return tuple(runs)
-
-
-_TELEM_RUNS = _runs(_TELEM_PLAN)
-assert [i for a, b in _TELEM_RUNS for i in range(a, b)] == list(_TELEM_PLAN)
 _TELEM_BODY0 = bytes((T_TELEMETRY, TELEMETRY_LEN))
-_TELEM_HEAD = SYNC + _TELEM_BODY0
-
-
-def _pack_telemetry(src: list[int]) -> bytes | None:
-    """The TELEMETRY frame of PcLink.telemetry's flat source list (ControllerOutput values, then
-    _TELEM_EXTRA), or None when a value does not fit its field (struct refuses it)."""
-    vals: list[int] = []
-    for a, b in _TELEM_RUNS:
-        vals += src[a:b]
-    try:
-        payload = _TELEM.pack(*vals)
-    except struct.error:
-        return None
-    return _TELEM_HEAD + payload + crc16(_TELEM_BODY0 + payload).to_bytes(2, "little")
+_PACKER = TelemetryPacker(_TELEM, _TELEM_PLAN, _N_OUT, SYNC + _TELEM_BODY0, _TELEM_BODY0)
 
 
 class McuFigures:

@@ -39,6 +39,7 @@ MODULES: tuple[str, ...] = (
     "firmware/arm_ports.py",
     "firmware/arm_machine.py",
     "firmware/cycle_record.py",
+    "firmware/telemetry_pack.py",
     "firmware/acquisition.py",
     "firmware/sonar_acquisition.py",
     "firmware/adc_acquisition.py",
@@ -53,6 +54,7 @@ MODULES: tuple[str, ...] = (
     "peripherals/srf08.py",
     "peripherals/sharp_ir.py",
     "peripherals/power_board.py",
+    "quadhil/ramps.py",
     "quadhil/emulation.py",
 )
 

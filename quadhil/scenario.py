@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from bisect import bisect_right
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -27,11 +26,11 @@ from mypy_extensions import mypyc_attr
 
 from quadbase.errors import InputError
 from quadbase.timebase import CONTROL_PERIOD_S
+from quadhil.ramps import REF_AXES, STICK_CHANNELS, Ramps, ReferenceSchedule, StickScript  # noqa: F401 (re-exported)
 
-# The four references of the thesis controller (ch. 4.2) and their units.
-REF_AXES = ("roll_deg", "pitch_deg", "yaw_rate_dps", "height_m")
-# Stick channels of the RC receiver (peripherals/rc_receiver.py): positions in -1..1.
-STICK_CHANNELS = ("stick_throttle", "stick_roll", "stick_pitch", "stick_yaw", "stick_mode")
+# REF_AXES: the four references of the thesis controller (ch. 4.2); STICK_CHANNELS: the RC
+# receiver's sticks. The per-cycle look-ups (Ramps, ReferenceSchedule, StickScript) are compiled
+# in quadhil/ramps.py.
 
 # Sanity limits, so a typo (degrees for radians, cm for m) is an error, not a crash landing.
 REF_LIMITS = {
@@ -128,35 +127,6 @@ class PushSchedule:
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
-class _Ramps:
-    """One table (a segment's refs or sticks) as plain floats for the per-cycle look-ups:
-    segment_index by bisect on the start times (np.searchsorted side="right" on the same floats
-    gives the same index), each channel's (from, to) pair and the segment's t0, t1, duration."""
-
-    def __init__(self, segments: tuple[Segment, ...], table: str, names: tuple[str, ...]) -> None:
-        self.t0: list[float] = [float(s.t0_s) for s in segments]
-        self.t1: list[float] = [float(s.t1_s) for s in segments]
-        self.dur: list[float] = [float(s.duration_s) for s in segments]
-        self.ab: list[list[float]] = [[float(x) for name in names for x in getattr(s, table)[name]]
-                                      for s in segments]
-        self.last: int = len(segments) - 1
-
-    def index(self, t_s: float) -> int:
-        i = bisect_right(self.t0, t_s) - 1
-        return min(max(i, 0), self.last)
-
-    def value(self, i: int, j: int, t_s: float) -> float:
-        """Channel j of segment i at t_s: its ramp, held at the end values from t1 on."""
-        ab = self.ab[i]
-        a = ab[2 * j]
-        b = ab[2 * j + 1]
-        t1 = self.t1[i]
-        if a == b or t_s >= t1:
-            return b if t_s >= t1 else a
-        return a + (b - a) * (t_s - self.t0[i]) / self.dur[i]
-
-
-@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -170,13 +140,13 @@ class Scenario:
     disturbance: PushSchedule
     effects: tuple[str, ...] = ()
     _starts: np.ndarray = field(default=None, repr=False, compare=False)  # type: ignore
-    _refs: _Ramps | None = field(default=None, init=False, repr=False, compare=False)
-    _sticks: _Ramps | None = field(default=None, init=False, repr=False, compare=False)
+    _refs: Ramps | None = field(default=None, init=False, repr=False, compare=False)
+    _sticks: Ramps | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_starts", np.array([s.t0_s for s in self.segments]))
-        object.__setattr__(self, "_refs", _Ramps(self.segments, "refs", REF_AXES))
-        object.__setattr__(self, "_sticks", _Ramps(self.segments, "sticks", STICK_CHANNELS))
+        object.__setattr__(self, "_refs", Ramps(self.segments, "refs", REF_AXES))
+        object.__setattr__(self, "_sticks", Ramps(self.segments, "sticks", STICK_CHANNELS))
 
     @property
     def duration_s(self) -> float:
@@ -192,16 +162,13 @@ class Scenario:
         """(roll_deg, pitch_deg, yaw_rate_dps, height_m) the scenario asks for at t_s."""
         r = self._refs
         assert r is not None
-        i = r.index(t_s)
-        return (r.value(i, 0, t_s), r.value(i, 1, t_s), r.value(i, 2, t_s), r.value(i, 3, t_s))
+        return r.four(t_s)
 
     def sticks_at(self, t_s: float) -> tuple[float, float, float, float, float]:
         """(throttle, roll, pitch, yaw, mode) stick positions in -1..1 at t_s."""
         r = self._sticks
         assert r is not None
-        i = r.index(t_s)
-        return (r.value(i, 0, t_s), r.value(i, 1, t_s), r.value(i, 2, t_s), r.value(i, 3, t_s),
-                r.value(i, 4, t_s))
+        return r.five(t_s)
 
     def references(self, t_s: np.ndarray) -> dict[str, np.ndarray]:
         """The references sampled at the instants t_s (vectorised: for the CSV and summary)."""
@@ -221,39 +188,6 @@ class Scenario:
         """Segment index of every instant (an int array)."""
         idx = np.searchsorted(self._starts, np.asarray(t_s, dtype=np.float64), side="right") - 1
         return np.clip(idx, 0, len(self.segments) - 1)
-
-
-@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
-class ReferenceSchedule:
-    """The scenario's references as the firmware takes them in place of the RC decode.
-
-    `at(t_s)` (also callable) -> (roll_deg, pitch_deg, yaw_rate_dps, height_m).
-    """
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.scenario = scenario
-
-    def at(self, t_s: float) -> tuple[float, float, float, float]:
-        return self.scenario.reference_at(t_s)
-
-    def __call__(self, t_s: float) -> tuple[float, float, float, float]:
-        return self.scenario.reference_at(t_s)
-
-
-@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
-class StickScript:
-    """The scenario's stick positions (-1..1) for the RC receiver: `at(t_s)` -> 5 floats."""
-
-    channels = STICK_CHANNELS
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.scenario = scenario
-
-    def at(self, t_s: float) -> tuple[float, float, float, float, float]:
-        return self.scenario.sticks_at(t_s)
-
-    def __call__(self, t_s: float) -> tuple[float, float, float, float, float]:
-        return self.scenario.sticks_at(t_s)
 
 
 # ---------------------------------------------------------------- loading
