@@ -27,6 +27,7 @@ from firmware import tunables
 from firmware.cycle_record import ST_NEW, ST_NONE, CycleRecord
 from firmware.mcu.tim import Tim
 from peripherals.bus import FEED_RC_PULSES, FEED_REFERENCES, InputFeed
+from quadbase.rounding import round_half_even
 
 ARMING_PULSES: tuple[int, int, int, int, int] = (1000, 1500, 1500, 1500, 2000)   # throttle low, switch on
 _ATT_MAX: Final = tunables.BY_NAME["REF_ATT_MAX"].id
@@ -36,12 +37,12 @@ _Z_MAX: Final = tunables.BY_NAME["REF_Z_MAX"].id
 
 def stick_pulse(v: float, vmax: float) -> int:
     """A stick reference as the pulse width (us) the controller's RC decode maps back onto it."""
-    return min(2000, max(1000, 1500 + round(500 * v / vmax))) if vmax > 0 else 1500
+    return min(2000, max(1000, 1500 + round_half_even(500 * v / vmax))) if vmax > 0 else 1500
 
 
 def height_pulse(z: float, zmax: float) -> int:
     """A height reference as the throttle pulse width (us) the controller maps back onto it."""
-    return min(2000, max(1000, 1000 + round(1000 * z / zmax))) if zmax > 0 else 1000
+    return min(2000, max(1000, 1000 + round_half_even(1000 * z / zmax))) if zmax > 0 else 1000
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # docs/design.md, "Compiled Python"

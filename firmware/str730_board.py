@@ -75,10 +75,19 @@ class Program(Protocol):
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # docs/design.md, "Compiled Python"
+class UnkeptTrace(Trace):
+    """A trace that records nothing: the model never reads its trace, so a run whose trace
+    nobody reads flies the same bytes without its ~12 records a cycle."""
+
+    def add(self, t: int, event: str, cycle: int = -1, value: int = 0) -> None:
+        pass
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # docs/design.md, "Compiled Python"
 class Board:
     def __init__(self, mclk_hz: int = DEFAULT_MCLK_HZ, *, imu_baud: int = pins.IMU_BAUD,
                  pc_baud: int = pins.PC_BAUD, eic_latency_cycles: int = EIC_LATENCY_CYCLES, trace_bytes: bool = False,
-                 i2c_hz: int = 100_000, priorities: dict[str, int] | None = None) -> None:
+                 i2c_hz: int = 100_000, priorities: dict[str, int] | None = None, keep_trace: bool = True) -> None:
         if not isinstance(mclk_hz, int) or mclk_hz <= 0:
             raise InputError(f"MCLK {mclk_hz!r}: expected a positive whole number of Hz")
         # before any block is clocked from it: a UART divisor of an absurd clock does not fit its register
@@ -88,7 +97,8 @@ class Board:
                              "(the RC timers need a 1 us tick from the 8-bit prescaler)")
         self.tb: TimeBase = TimeBase(mclk_hz)
         self.sched: Scheduler = Scheduler()
-        self.trace: Trace = Trace(mclk_hz, bytes=trace_bytes)
+        # keep_trace=False: a run nobody reads the trace of (a campaign flight): nothing recorded
+        self.trace: Trace = Trace(mclk_hz, bytes=trace_bytes) if keep_trace else UnkeptTrace(mclk_hz)
         self.eic: Eic = Eic(eic_latency_cycles)
         self.eic.enable_irq()
         prios = dict(PRIORITIES)

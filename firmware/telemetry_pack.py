@@ -42,15 +42,17 @@ class TelemetryPacker:
         a = rec.t_ctrl_start
         b = rec.t_ctrl_end
         t_ctrl = (b - a) * 1_000_000 // mclk if a >= 0 and b >= a else 0
-        # the sources: the ControllerOutput values, then pclink's _TELEM_EXTRA in its order
-        src = list(tel)
+        # the sources: the ControllerOutput values, then pclink's _TELEM_EXTRA in its order; as
+        # objects (list[Any]), so that moving a value is a reference copy, not an int unboxed
+        # and boxed again
+        src: list[Any] = list(tel)
         src.extend((rec.roll_q20, rec.pitch_q20, rec.yaw_q20, rec.sonar_cm, rec.ir_code,
                     rc[1], rc[2], rc[0], rc[3], rc[4],
                     (rec.imu_status & 3) | (rec.sonar_status & 3) << 2 | (rec.ir_status & 3) << 4
                     | (rec.rc_status & 3) << 6,
                     rec.oc_alarm & 0xFF, t_acq, t_ctrl,
                     last_pc_cycles * 1_000_000 // mclk, overruns, missed_frames, cmd_ok, cmd_refused))
-        vals = [src[i] for i in self.plan]
+        vals: list[Any] = [src[i] for i in self.plan]
         try:
             payload: bytes = self.payload.pack(*vals)
         except struct.error:

@@ -49,6 +49,8 @@ from construct import (
     this,
 )
 
+from quadbase.rounding import round_half_even
+
 # --- message identifiers (MT0101P, "message reference"); acknowledgement = request MID + 1 ---
 PREAMBLE: Final = 0xFA
 BID_MASTER: Final = 0xFF          # bus identifier of the master device (a single MT on a UART)
@@ -460,17 +462,6 @@ def encode_1220(deg: float, *, saturate: bool = False) -> int:
             return 0x7FFFFFFF if k > 0 else -0x80000000
         raise ValueError(f"12.20: {x!r} degrees is outside -2048 .. 2048-2^-20")
     return int(k)
-
-
-def round_half_even(x: float) -> int:
-    """round(x) for a finite float: the nearest int, ties to even (the same int; written out
-    so that it compiles to C, docs/design.md "Compiled Python").
-    x - floor(x) is exact for every finite double, so the tie test is exact."""
-    f = math.floor(x)
-    d = x - f
-    if d > 0.5 or (d == 0.5 and f & 1):
-        return f + 1
-    return f
 
 
 def decode_1220(code: int) -> float:

@@ -25,6 +25,7 @@ import sys
 # (docs/speed.md, "What the install compiles"). Dropping the other small ones cost 28 %: their
 # calls come from compiled code on every cycle.
 MODULES: tuple[str, ...] = (
+    "quadbase/rounding.py",
     "firmware/scheduler.py",
     "firmware/trace.py",
     "firmware/mcu/registers.py",

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import gc
 import math
-import operator
 from collections import deque
 from typing import Any, Callable, Final, Sequence
 
@@ -345,7 +344,7 @@ class Emulation:
                  controller: Controller | None = None, trace_bytes: bool = False,
                  pc_baud: int | None = None, imu_device=None, pc_device=None, rc_device=None,
                  rc_loss: Sequence[tuple[float, float]] = (), fast_plant: bool = True,
-                 start_firmware: bool = True, record_devices: bool = False) -> None:
+                 start_firmware: bool = True, record_devices: bool = False, keep_trace: bool = True) -> None:
         from plant.effects import Effects
         from plant.model import initial_state
         from plant.params import load_params
@@ -357,10 +356,11 @@ class Emulation:
         self.params = P = params if params is not None else load_params()
         self.effects = fx = effects if effects is not None else Effects()
         self.seed = seed
+        # keep_trace=False: the firmware's event trace not recorded (a campaign flight never reads it)
         if pc_baud is None:
-            b = Board(mclk_hz, trace_bytes=trace_bytes)
+            b = Board(mclk_hz, trace_bytes=trace_bytes, keep_trace=keep_trace)
         else:
-            b = Board(mclk_hz, trace_bytes=trace_bytes, pc_baud=pc_baud)
+            b = Board(mclk_hz, trace_bytes=trace_bytes, pc_baud=pc_baud, keep_trace=keep_trace)
         self.board = b
         # start_firmware=False: the board without the flight firmware (a binary runs on its
         # blocks: quadhil/arm_emulation.py)
@@ -584,8 +584,53 @@ class Emulation:
         rows = self._rows if rows is None else rows
         if not rows:
             return {name: np.array([]) for name in ROW_FIELDS}
-        get = operator.attrgetter(*ROW_FIELDS)          # one tuple per row, then by column
-        return {name: np.array(col) for name, col in zip(ROW_FIELDS, zip(*map(get, rows)))}
+        # one list per column of native attribute reads (compiled; a generic getattr per value
+        # through operator.attrgetter cost twice as much), each made an array as np.array makes
+        # one of the values (ints -> int64, floats -> float64)
+        cols: dict[str, list] = {
+            "t_s": [r.t_s for r in rows],
+            "k": [r.k for r in rows],
+            "roll_deg": [r.roll_deg for r in rows],
+            "pitch_deg": [r.pitch_deg for r in rows],
+            "yaw_deg": [r.yaw_deg for r in rows],
+            "imu_new": [r.imu_new for r in rows],
+            "height_sonar_m": [r.height_sonar_m for r in rows],
+            "height_ir_m": [r.height_ir_m for r in rows],
+            "code_1": [r.code_1 for r in rows],
+            "code_2": [r.code_2 for r in rows],
+            "code_3": [r.code_3 for r in rows],
+            "code_4": [r.code_4 for r in rows],
+            "vdd_v": [r.vdd_v for r in rows],
+            "ref_roll_deg": [r.ref_roll_deg for r in rows],
+            "ref_pitch_deg": [r.ref_pitch_deg for r in rows],
+            "ref_yaw_rate_dps": [r.ref_yaw_rate_dps for r in rows],
+            "ref_height_m": [r.ref_height_m for r in rows],
+            "x_m": [r.x_m for r in rows],
+            "y_m": [r.y_m for r in rows],
+            "z_m": [r.z_m for r in rows],
+            "roll_true_deg": [r.roll_true_deg for r in rows],
+            "pitch_true_deg": [r.pitch_true_deg for r in rows],
+            "yaw_true_deg": [r.yaw_true_deg for r in rows],
+            "omega_1_rad_s": [r.omega_1_rad_s for r in rows],
+            "omega_2_rad_s": [r.omega_2_rad_s for r in rows],
+            "omega_3_rad_s": [r.omega_3_rad_s for r in rows],
+            "omega_4_rad_s": [r.omega_4_rad_s for r in rows],
+            "mode": [r.mode for r in rows],
+            "flags": [r.flags for r in rows],
+            "z_est_m": [r.z_est_m for r in rows],
+            "out_code_1": [r.out_code_1 for r in rows],
+            "out_code_2": [r.out_code_2 for r in rows],
+            "out_code_3": [r.out_code_3 for r in rows],
+            "out_code_4": [r.out_code_4 for r in rows],
+            "t_pwm_applied_s": [r.t_pwm_applied_s for r in rows],
+            "latency_pwm_ms": [r.latency_pwm_ms for r in rows],
+            "latency_pc_ms": [r.latency_pc_ms for r in rows],
+            "rc_valid": [r.rc_valid for r in rows],
+            "imu_status": [r.imu_status for r in rows],
+            "sonar_status": [r.sonar_status for r in rows],
+            "ir_status": [r.ir_status for r in rows],
+        }
+        return {name: np.array(cols[name]) for name in ROW_FIELDS}
 
     def telemetry_columns(self, rows: list[FlightRow] | None = None) -> dict[str, np.ndarray]:
         """Every telemetry field of the controller (firmware.controller.OUTPUT_FIELDS, raw ints in

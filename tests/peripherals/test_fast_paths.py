@@ -49,7 +49,7 @@ FINITE = st.floats(allow_nan=False, allow_infinity=False)
 
 @given(FINITE)
 def test_round_half_even_is_pythons_round(x):
-    from peripherals.xsens_protocol import round_half_even
+    from quadbase.rounding import round_half_even
 
     assert round_half_even(x) == round(x)
 
@@ -57,7 +57,7 @@ def test_round_half_even_is_pythons_round(x):
 @given(st.sampled_from([0.5, 1.5, 2.5, -0.5, -2.5, 0.49999999999999994, -0.49999999999999994,
                         2.0**51 + 0.5, -(2.0**51 + 0.5), 2.0**52, 1e300, -5e-324]))
 def test_round_half_even_at_the_ties_and_the_ends(x):
-    from peripherals.xsens_protocol import round_half_even
+    from quadbase.rounding import round_half_even
 
     assert round_half_even(x) == round(x)
 
