@@ -584,9 +584,9 @@ class Emulation:
         rows = self._rows if rows is None else rows
         if not rows:
             return {name: np.array([]) for name in ROW_FIELDS}
-        # one list per column of native attribute reads (compiled; a generic getattr per value
-        # through operator.attrgetter cost twice as much), each made an array as np.array makes
-        # one of the values (ints -> int64, floats -> float64)
+        # one list per column of native attribute reads (compiled: a generic getattr per value
+        # through operator.attrgetter cost ~1.5x as much, docs/speed.md), each made an array as
+        # np.array makes one of the values (ints -> int64, floats -> float64)
         cols: dict[str, list] = {
             "t_s": [r.t_s for r in rows],
             "k": [r.k for r in rows],

@@ -46,6 +46,19 @@ def test_same_seed_same_bytes_and_rows_different_seed_differs():
     assert [r.roll_deg for r in ra] != [r.roll_deg for r in rc]
 
 
+
+def test_without_the_trace_a_run_flies_the_same_bytes_and_records_nothing():
+    """keep_trace=False (a campaign flight): the model never reads its trace, so the rows and
+    every byte on the lines are those of the run with it."""
+    a = Emulation(references=hover_refs, seed=5)
+    b = Emulation(references=hover_refs, seed=5, keep_trace=False)
+    a.run(1.5)
+    b.run(1.5)
+    assert digest(a) == digest(b)
+    ca, cb = a.columns(), b.columns()
+    assert list(ca) == list(cb) and all(np.array_equal(ca[k], cb[k], equal_nan=True) for k in ca)
+    assert len(a.trace) > 100 and len(b.trace) == 0
+
 def test_the_firmware_takes_off_and_holds_the_reference_height(flight):
     emu, rows = flight
     # the wiring, not the controller's tuning (that is docs/controller.md's and quadhil run's
