@@ -97,8 +97,7 @@ class ArmMachine:
         # the blocks, at ST's addresses
         self.eic = EicPort(board.eic, self._wake)
         self._eic_block: Eic = board.eic      # its irq_line() is the port's request() >= 0, asked per access
-        self.eic.now = lambda: max(self.cpu.t, self.sched.now)
-        self.eic.on_change = self._irq_recheck
+        self.eic.now = lambda: max(self.clock.t, self.sched.now)
         self.uarts = {name: UartPort(u, self.sched, self.eic) for name, u in board.uart.items()}
         self.i2c = I2cPort(board.i2c, self.sched, self.eic, self.mclk_hz)
         self.adc = AdcPort(board.adc, self.eic)
@@ -109,6 +108,7 @@ class ArmMachine:
         self.tb0 = TimeBasePort(tb0, self.eic)
         self.prccu = board.prccu                # the block: its SMR and CFR tell the CPU
         self.prccu.on_wfi = self._wfi
+        self._wfi_stop = self.cpu.stop_code("wfi")
         self.prccu.on_clock = self._clock
         blocks = block_table(board)
         self.wdg = Wdg(self.sched, self._watchdog_reset)
@@ -119,12 +119,12 @@ class ArmMachine:
             self._by_base[APB + off] = (name, blocks.get(name))
         self._bases = sorted(self._by_base)
         self._where: dict[int, tuple[str, RegisterFile | None, int]] = {}
-        self.cpu.add_mmio_raw(APB, 0x8000, self._apb_read_raw, self._apb_write_raw)
-        self.cpu.add_mmio_raw(PRCCU_BASE, 0x1000, self._prccu_read_raw, self._prccu_write_raw)
-        self.cpu.add_mmio(CFG_BASE, 0x1000, self._cfg_access_r, self._cfg_access_w)
+        self._map(APB, 0x8000, self._apb)
+        self._map(PRCCU_BASE, 0x1000, self._prccu_access)
+        self._map(CFG_BASE, 0x1000, self._cfg_access)
         mark = self.elf.symbols.get("qf_mark")
         if mark is not None:
-            self.cpu.add_break(mark, self._mark)
+            self.cpu.add_break_raw(mark, self._mark_raw)
         self.cpu.reset()
         self._slice_posted = False
         self._post(self.sched.now)
@@ -185,65 +185,61 @@ class ArmMachine:
         clock.irq_due = 1 if self._eic_block.irq_line() else 0
         return v
 
-    def _apb_read(self, addr: int, size: int) -> int:
+    def _apb(self, addr: int, size: int, value: int | None) -> int:
         name, regs, off = self._block(addr)
-        return self._access(regs, name, off, addr, size, None)
+        return self._access(regs, name, off, addr, size, value)
 
-    def _apb_write(self, addr: int, size: int, value: int) -> None:
-        name, regs, off = self._block(addr)
-        self._access(regs, name, off, addr, size, value)
+    def _prccu_access(self, addr: int, size: int, value: int | None) -> int:
+        return self._access(self.prccu.regs, "PRCCU", addr - PRCCU_BASE, addr, size, value)
 
-    # libunicorn's callbacks (Arm7tdmi.add_mmio_raw): the offset from the mapping's base, and
-    # any exception handed to the CPU, which ends the run with it
-    def _apb_read_raw(self, _h: Any, off: int, size: int, _ud: Any) -> int:
-        try:
-            return self._apb_read(APB + off, size)
-        except BaseException as e:       # noqa: BLE001 (run() raises it)
-            self.cpu.hook_failed(e)
-            return 0
+    def _cfg_access(self, addr: int, size: int, value: int | None) -> int:
+        return self._access(None, "CFG (system configuration)", 0, addr, size, value)
 
-    def _apb_write_raw(self, _h: Any, off: int, size: int, value: int, _ud: Any) -> None:
-        try:
-            self._apb_write(APB + off, size, value)
-        except BaseException as e:       # noqa: BLE001
-            self.cpu.hook_failed(e)
+    def _map(self, base: int, size: int, access: Callable[[int, int, int | None], int]) -> None:
+        """MMIO [base, base + size) onto access(address, size, value or None for a read):
+        libunicorn calls the two callbacks with its own arguments (Arm7tdmi.add_mmio_raw), and
+        each hands any exception to the CPU, which ends the run and raises it (run())."""
+        cpu = self.cpu
 
-    def _prccu_read_raw(self, _h: Any, off: int, size: int, _ud: Any) -> int:
-        try:
-            return self._access(self.prccu.regs, "PRCCU", off, PRCCU_BASE + off, size, None)
-        except BaseException as e:       # noqa: BLE001
-            self.cpu.hook_failed(e)
-            return 0
+        def read(_h: Any, off: int, sz: int, _ud: Any) -> int:
+            try:
+                return access(base + off, sz, None)
+            except BaseException as e:       # noqa: BLE001 (run() raises it)
+                cpu.hook_failed(e)
+                return 0
 
-    def _prccu_write_raw(self, _h: Any, off: int, size: int, value: int, _ud: Any) -> None:
-        try:
-            self._access(self.prccu.regs, "PRCCU", off, PRCCU_BASE + off, size, value)
-        except BaseException as e:       # noqa: BLE001
-            self.cpu.hook_failed(e)
+        def write(_h: Any, off: int, sz: int, value: int, _ud: Any) -> None:
+            try:
+                access(base + off, sz, value)
+            except BaseException as e:       # noqa: BLE001
+                cpu.hook_failed(e)
 
-    def _cfg_access_r(self, addr: int, size: int) -> int:
-        return self._access(None, "CFG (system configuration)", 0, addr, size, None)
-
-    def _cfg_access_w(self, addr: int, size: int, value: int) -> None:
-        self._access(None, "CFG (system configuration)", 0, addr, size, value)
+        cpu.add_mmio_raw(base, size, read, write)
 
     def _clock(self, hz: int) -> None:
         if hz != self.mclk_hz:
             self.cpu.fail("clock set-up", f"PRCCU gives MCLK = {hz} Hz; the board runs at {self.mclk_hz} Hz")
 
     def _wfi(self) -> None:
-        self.cpu.request_stop("wfi")
+        if not self.clock.stop:
+            self.clock.stop = self._wfi_stop
 
     # ---------------------------------------------------------------- phase marks
-    def _mark(self, _addr: int) -> None:
+    def _mark_raw(self, _h: Any, _addr: int, _size: int, _ud: Any) -> None:
+        try:
+            self._mark()
+        except BaseException as e:       # noqa: BLE001 (run() raises it)
+            self.cpu.hook_failed(e)
+
+    def _mark(self) -> None:
         cpu = self.cpu
-        ev, k, val = cpu.reg(0), cpu.reg(1), cpu.reg(2)
+        ev, k, val = cpu.args3()            # qf_mark(event, cycle, value)
         k = k - (1 << 32) if k >= 1 << 31 else k
         val = val - (1 << 32) if val >= 1 << 31 else val
         name = MARKS.get(ev)
         if name is None:
             return
-        t = cpu.t
+        t = self.clock.t
         self.b.trace.add(t, name, k, val)
         if name == "ctrl_start":
             self.b.eic.window_start(t)        # the task model's ISR bookkeeping: keep it bounded
@@ -253,9 +249,6 @@ class ArmMachine:
             self.on_mark(t, name, k, val)
 
     # ---------------------------------------------------------------- running
-    def _irq_recheck(self) -> None:
-        self.clock.irq_due = 1 if self._eic_block.irq_line() else 0
-
     def _post(self, t: int) -> None:
         """The CPU's next slice at t (one pending at most)."""
         if not self._slice_posted:
@@ -271,10 +264,11 @@ class ArmMachine:
         if self.fault is not None or self.halted:
             return
         cpu = self.cpu
-        if cpu.t < t:
-            cpu.t = t                          # caught up with an idle stretch
-        if self.clock.unmasked_at > self._masked_since:
-            self._masked_since = self.clock.unmasked_at   # the hook took an IRQ with CPSR.I clear then
+        clock = self.clock
+        if clock.t < t:
+            clock.t = t                        # caught up with an idle stretch
+        if clock.unmasked_at > self._masked_since:
+            self._masked_since = clock.unmasked_at   # the hook took an IRQ with CPSR.I clear then
         # the EIC's IRQ output, asked once: nothing below changes it before the run
         due = self._eic_block.irq_line()
         if self.sleeping:
@@ -289,21 +283,21 @@ class ArmMachine:
                 cpu.enter_irq()                # IRQ mode: CPSR.I set
                 masked = True
                 self.irqs_taken += 1
-            self._masked_since = cpu.t
-        elif cpu.t - self._masked_since > MASKED_LIMIT_MS * self.mclk_hz // 1000:
+            self._masked_since = clock.t
+        elif clock.t - self._masked_since > MASKED_LIMIT_MS * self.mclk_hz // 1000:
             self._fail(CpuFault("interrupts off", cpu.pc, cpu.symbol(cpu.pc),
                                 f"IRQs masked (CPSR.I set) for over {MASKED_LIMIT_MS} ms: a loop with interrupts off"))
             return
         limit = sched.horizon()
         if masked:                             # look again when the masked stretch gets too long
             limit = min(limit, self._masked_since + MASKED_LIMIT_MS * self.mclk_hz // 1000 + 1)
-        cpu.irq_due = due                      # taken as soon as the firmware unmasks IRQs
+        clock.irq_due = 1 if due else 0        # taken as soon as the firmware unmasks IRQs
         try:
             reason = cpu.run(limit)
         except CpuFault as f:
             self._fail(f)
             return
-        now = cpu.t if cpu.t > sched.now else sched.now
+        now = clock.t if clock.t > sched.now else sched.now
         if reason in ("break", "watch"):
             self.halted = True                 # held: nothing reposts the CPU until resume()
             self.halt_reason = reason

@@ -56,7 +56,6 @@ class EicPort:
         self.entries = 0
         self.max_depth = 0
         self.now: Callable[[], int] = lambda: 0
-        self.on_change: Callable[[], None] = lambda: None   # the CPU re-asks request() after an entry or an end
         self.raised_at: dict[int, int] = {}
         self._entered: list[tuple[int, int]] = []           # (channel, IVR read instant) of the levels in service
         self.latency: dict[int, list[int]] = {}
@@ -103,7 +102,6 @@ class EicPort:
             r = self.raised_at.pop(ch, -1)
             if r >= 0:
                 self.latency.setdefault(ch, []).append(t - r)
-            self.on_change()
         return out
 
     def _ipr(self, remaining: int, first: int) -> int:
@@ -117,8 +115,6 @@ class EicPort:
             if first <= ch < first + 32 and not out >> (ch - first) & 1 and line():
                 out |= 1 << (ch - first)
                 self.raised_at[ch] = self.now()
-        self.regs.values["IPR0" if first == 0 else "IPR1"] = out   # (the file stores it after us: the CPU asks now)
-        self.on_change()
         return out
 
 
@@ -180,7 +176,14 @@ class UartPort:
         return v
 
     def line(self) -> bool:
-        return bool(self._read_sr(0) & self.u.regs.values["IER"] & 0x3FF)
+        """SR & IER (the bits _read_sr gives), the FIFO's bits first: the block's own SR is
+        computed only when IER enables one of its flags (the line is asked at every EIC update)."""
+        ier = self.u.regs.values["IER"] & 0x3FF
+        n = len(self.fifo)
+        if (ier & 0x001 and n) or (ier & 0x100 and n >= 8) or (ier & 0x020 and self.overruns):
+            return True
+        own = ier & ~0x0121
+        return bool(own and self._sr_model(0) & own)
 
     def _tx(self, v: int) -> int:
         self._write_tx(v)
@@ -441,7 +444,7 @@ class TimeBasePort:
 
     def line(self) -> bool:
         r = self.tb.regs
-        return bool(r.read("SR") & r.values["MR"] & 1)
+        return bool(r.values["MR"] & 1) and bool(r.read("SR") & 1)
 
 
 def block_table(board: Board) -> dict[str, RegisterFile]:

@@ -297,3 +297,20 @@ class RcChannelPin:
                 return fall, 0
             f = nf + 1
         return None
+
+    def quiet_until(self, after: int) -> int:
+        """An instant before which this pin has no edge after `after`, whatever the sticks do
+        from now on (a reader may skip next_edge until then: firmware/mcu/tim.py). Call with
+        `after` at or before now: the frame holding it has started, so its edges are final; a
+        later frame's edges, not final before it starts, all come at or after its start."""
+        f = self.rx.frame_of(after)
+        if f >= 0 and not self.rx.lost(f):
+            e = self.rx.edges(f, after)
+            if e is not None:
+                rise, fall = e[self.index], e[self.index + 1]
+                if rise > after:
+                    return rise
+                if fall > after:
+                    return fall
+        nf = self.rx.next_unlost_frame(f + 1)
+        return self.rx.frame_start(nf) if nf is not None else 1 << 62

@@ -217,6 +217,12 @@ def _clock_field(name: str, doc: str) -> Any:
     return property(lambda self: getattr(self.clock, name), lambda self, v: setattr(self.clock, name, int(v)), doc=doc)
 
 
+# uc_emu_start called with the GIL held (a PYFUNCTYPE prototype; the binding's CDLL call drops it):
+# every MMIO callback and hook of the run comes back into Python, and re-taking the GIL at each
+# one costs more than the register's model (docs/speed.md "The binary mode")
+_EMU_START = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint64, ctypes.c_uint64,
+                               ctypes.c_size_t)(ctypes.cast(uclib.uc_emu_start, ctypes.c_void_p).value)
+_CODE_HOOK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint32, ctypes.c_void_p)
 _MMIO_READ = ctypes.CFUNCTYPE(ctypes.c_uint64, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint, ctypes.c_void_p)
 _MMIO_WRITE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint, ctypes.c_uint64, ctypes.c_void_p)
 
@@ -318,6 +324,9 @@ class Arm7tdmi:
         self._uch = self.uc._uch
         self._rbuf = ctypes.c_uint64()
         self._rref = ctypes.byref(self._rbuf)
+        self._args_ids = (ctypes.c_int * 3)(A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2)
+        self._args_buf = (ctypes.c_uint64 * 3)()
+        self._args_ptrs = (ctypes.c_void_p * 3)(*(ctypes.addressof(self._args_buf) + 8 * i for i in range(3)))
         self.clock_lib = CLOCK.get()
         if self.clock_lib is not None:
             h = ctypes.c_size_t()
@@ -465,6 +474,25 @@ class Arm7tdmi:
         self._breaks[addr] = self.uc.hook_add(UC_HOOK_CODE, hook, None, addr, addr)
         self.uc.ctl_remove_cache(addr, addr + 4)     # a block translated before sees no new hook
 
+    def add_break_raw(self, addr: int, fn: Callable[[Any, int, int, Any], None]) -> None:
+        """add_break with libunicorn's own callback arguments (handle, address, size, user
+        data), no guard (fn catches every exception itself and hands it to hook_failed), for
+        good: remove_break does not see it."""
+        cb = _CODE_HOOK(fn)
+        self._mmio_keep.append(cb)
+        h = ctypes.c_size_t()
+        err = uclib.uc_hook_add(self._uch, ctypes.byref(h), UC_HOOK_CODE, ctypes.cast(cb, ctypes.c_void_p), None,
+                                ctypes.c_uint64(addr), ctypes.c_uint64(addr))
+        if err:
+            raise UcError(err)
+        self.uc.ctl_remove_cache(addr, addr + 4)      # (kept for the run: not in remove_break's table)
+
+    def args3(self) -> tuple[int, int, int]:
+        """r0, r1, r2 in one call into libunicorn (a called function's first three arguments)."""
+        uclib.uc_reg_read_batch(self._uch, self._args_ids, self._args_ptrs, 3)
+        b = self._args_buf
+        return b[0] & 0xFFFFFFFF, b[1] & 0xFFFFFFFF, b[2] & 0xFFFFFFFF
+
     def add_halt(self, addr: int) -> None:
         """A breakpoint: the run stops before the instruction at addr ("break"), except when
         that instruction is the first one of the run (resuming from the breakpoint itself)."""
@@ -494,10 +522,14 @@ class Arm7tdmi:
         if not self.clock.stop:
             self._force_stop(reason)
 
-    def _force_stop(self, reason: str) -> None:
+    def stop_code(self, reason: str) -> int:
+        """The clock's stop code of `reason` (a caller that stops often sets clock.stop itself)."""
         if reason not in self._reasons:
             self._reasons.append(reason)
-        self.clock.stop = self._reasons.index(reason)
+        return self._reasons.index(reason)
+
+    def _force_stop(self, reason: str) -> None:
+        self.clock.stop = self.stop_code(reason)
 
     # ---------------------------------------------------------------- running
     def _on_block_py(self, uc: Uc, addr: int, size: int, _ud: object) -> None:
@@ -542,12 +574,15 @@ class Arm7tdmi:
         st = self.clock
         st.limit = limit
         st.stop = 0
-        pc = self.pc
-        try:
-            self.uc.emu_start(pc, 0xFFFFFFFF)
-        except UcError as e:
+        uc = self.uc
+        uc._hook_exception = None            # what the binding's hook wrappers (add_break) catch
+        err = _EMU_START(self._uch, self._rd(A.UC_ARM_REG_PC), 0xFFFFFFFF, 0, 0)
+        if err:
             st.prev_end = -1
-            raise self._fault_of(e) from None
+            raise self._fault_of(UcError(err)) from None
+        if uc._hook_exception is not None:
+            e, uc._hook_exception = uc._hook_exception, None
+            raise e
         if self._hook_exc is not None:
             e, self._hook_exc = self._hook_exc, None
             raise e

@@ -23,6 +23,10 @@ Two modes are modelled, the two the flight firmware uses:
   reads the registers, which is what the thesis firmware does ("reads the last data memorized
   in the PWM inputs"): no event per edge. Ticks are counted on the prescaled clock: an edge at
   MCLK cycle t falls in tick t // (CC + 1). A period longer than 65536 ticks sets TOF.
+  A pin that can bound its next edge (`quiet_until(after)`: no edge after `after` comes before
+  that instant, whatever its source does later; peripherals/rc_receiver.py RcChannelPin) is
+  not asked again until then: a read between two edges costs nothing, where asking for the
+  next edge means computing a receiver frame that has not started.
 """
 
 from __future__ import annotations
@@ -65,7 +69,7 @@ REGISTERS: tuple[Register, ...] = check_table("TIM", (
 class Tim:
     __slots__ = ("name", "sched", "regs", "t_start", "pin", "sink", "_edge_t", "_edge_level",
                  "_last_rise", "_period_ticks", "_pulse_ticks", "capture_t", "captures",
-                 "_pending_code", "applied_code", "_apply_cb")
+                 "_pending_code", "applied_code", "_apply_cb", "_quiet", "_quiet_after")
 
     def __init__(self, name: str, sched: Scheduler) -> None:
         self.name: str = name
@@ -88,6 +92,8 @@ class Tim:
         self.captures: int = 0
         self.applied_code: int = 0
         self._apply_cb: Callback = self._apply     # bound once (a deep copy rebinds it)
+        self._quiet: int = -1          # no edge after _quiet_after comes before this instant
+        self._quiet_after: int = -2
 
     def _read_icar(self, _v: int) -> int:
         return self._capture()[0]
@@ -207,28 +213,33 @@ class Tim:
         now = self.sched.now
         div = self.div
         sr = self.regs.values["SR"]
-        while True:
-            e = pin.next_edge(self._edge_t)
-            if e is None or e[0] > now:
-                break
-            te, level = e
-            self._edge_t = te
-            if level == 1:
-                if self._last_rise is not None:
-                    period = te // div - self._last_rise // div
-                    if period > 0xFFFF:
-                        sr |= SR_TOF
-                    self._period_ticks = period & 0xFFFF
-                    self.regs.values["ICAR"] = self._period_ticks
-                    sr |= SR_ICFA
-                self._last_rise = te
-            elif self._last_rise is not None:
-                pulse = te // div - self._last_rise // div
-                self._pulse_ticks = pulse & 0xFFFF
-                self.regs.values["ICBR"] = self._pulse_ticks
-                sr |= SR_ICFB
-                self.capture_t = te
-                self.captures += 1
+        if self._quiet_after != self._edge_t or now >= self._quiet:
+            while True:
+                e = pin.next_edge(self._edge_t)
+                if e is None or e[0] > now:
+                    break
+                te, level = e
+                self._edge_t = te
+                if level == 1:
+                    if self._last_rise is not None:
+                        period = te // div - self._last_rise // div
+                        if period > 0xFFFF:
+                            sr |= SR_TOF
+                        self._period_ticks = period & 0xFFFF
+                        self.regs.values["ICAR"] = self._period_ticks
+                        sr |= SR_ICFA
+                    self._last_rise = te
+                elif self._last_rise is not None:
+                    pulse = te // div - self._last_rise // div
+                    self._pulse_ticks = pulse & 0xFFFF
+                    self.regs.values["ICBR"] = self._pulse_ticks
+                    sr |= SR_ICFB
+                    self.capture_t = te
+                    self.captures += 1
+            quiet = getattr(pin, "quiet_until", None)
+            if quiet is not None:
+                self._quiet = quiet(self._edge_t)
+                self._quiet_after = self._edge_t
         ref = self._last_rise if self._last_rise is not None else self.t_start
         if (now // div - ref // div) > 0xFFFF:
             sr |= SR_TOF                   # the counter wrapped with no rising edge to reset it

@@ -23,7 +23,8 @@ The bits act (write hooks and the byte paths read them):
   when the last byte of the TX FIFO has left the shift register (SR.TxEmpty rises), or at once
   when it is enabled while the transmitter is already empty (the flag is a level: ST's UART
   interrupts while TxEmpty & IER.TxEmpty; the ISR writes more bytes or clears the enable), and
-  `tx_empty_handler(t, entry, exit)` runs the firmware's part. The receive-timeout, RxHalfFull
+  `tx_empty_handler(t, entry, exit)` runs the firmware's part (a vectored EIC, a CPU's, keeps
+  the request pending in IPRn for the CPU instead, as it does every request). The receive-timeout, RxHalfFull
   and TxFull interrupts are not modelled: setting them is a McuFault.
 
 Timing:
@@ -246,8 +247,6 @@ class Uart:
     def _tx_empty_event(self, t: int, gen: Any) -> None:
         if gen != self._txe_gen or not self.regs.values["IER"] & SR_TXE or t < self.tx_busy_until:
             return                      # superseded by a later write, or the enable cleared since
-        if self.eic.vectored:
-            return                      # a CPU emulator's port raises the line from SR & IER itself
         self.tx_empty_irqs += 1
         slot = self.eic.irq(t, self.irq_channel, self.tx_isr_cycles)
         handler = self.tx_empty_handler
