@@ -47,6 +47,7 @@ MARKS = {1: "imu_frame_start", 2: "imu_frame_end", 3: "acq_end", 4: "ctrl_start"
          6: "pwm_write", 7: "pc_start", 8: "pc_end", 9: "overrun", 10: "imu_timeout", 11: "imu_missed",
          12: "param_applied", 13: "imu_setup"}
 FWCONFIG_MAGIC = 0x46434651          # "QFCF": main.c fw_config_t
+APB_WINDOW = 0x8000                  # the APB blocks' addresses from APB (73x_map.h)
 MASKED_LIMIT_MS = 50                 # IRQs masked this long at a stretch: a firmware stuck with interrupts off
 
 
@@ -119,7 +120,9 @@ class ArmMachine:
             self._by_base[APB + off] = (name, blocks.get(name))
         self._bases = sorted(self._by_base)
         self._where: dict[int, tuple[str, RegisterFile | None, int]] = {}
-        self._map(APB, 0x8000, self._apb)
+        # _block's answers by offset in the APB window: a list index per access, not a dict look-up
+        self._apb_slots: list[tuple[str, RegisterFile | None, int] | None] = [None] * APB_WINDOW
+        self._map(APB, APB_WINDOW, self._apb)
         self._map(PRCCU_BASE, 0x1000, self._prccu_access)
         self._map(CFG_BASE, 0x1000, self._cfg_access)
         mark = self.elf.symbols.get("qf_mark")
@@ -186,7 +189,11 @@ class ArmMachine:
         return v
 
     def _apb(self, addr: int, size: int, value: int | None) -> int:
-        name, regs, off = self._block(addr)
+        i = addr - APB
+        hit = self._apb_slots[i]
+        if hit is None:
+            hit = self._apb_slots[i] = self._block(addr)
+        name, regs, off = hit
         return self._access(regs, name, off, addr, size, value)
 
     def _prccu_access(self, addr: int, size: int, value: int | None) -> int:
@@ -196,10 +203,13 @@ class ArmMachine:
         return self._access(None, "CFG (system configuration)", 0, addr, size, value)
 
     def _map(self, base: int, size: int, access: Callable[[int, int, int | None], int]) -> None:
-        """MMIO [base, base + size) onto access(address, size, value or None for a read):
-        libunicorn calls the two callbacks with its own arguments (Arm7tdmi.add_mmio_raw), and
-        each hands any exception to the CPU, which ends the run and raises it (run())."""
+        """MMIO [base, base + size) onto access(address, size, value or None for a read), from
+        the CPU's C callbacks (Arm7tdmi.add_mmio_c), else from two of ours that libunicorn calls
+        with its own arguments (add_mmio_raw); either hands any exception to the CPU, which ends
+        the run and raises it (run())."""
         cpu = self.cpu
+        if cpu.add_mmio_c(base, size, access):
+            return
 
         def read(_h: Any, off: int, sz: int, _ud: Any) -> int:
             try:

@@ -36,6 +36,7 @@ from __future__ import annotations
 import ctypes
 import random
 import struct
+import sys
 from bisect import bisect_right
 from pathlib import Path
 from typing import Any, Callable
@@ -210,6 +211,60 @@ def _build_clock() -> ctypes.CDLL:
 
 
 CLOCK = cbuild.Loader("C clock", _build_clock)
+
+
+# ---------------------------------------------------------------- the C MMIO callbacks (mmio.c)
+MMIO_SOURCE = Path(__file__).resolve().parent / "c" / "mmio.c"
+
+
+class _MmioWindow(ctypes.Structure):
+    """mmio.c's qmmio_window: the window's access and failed callables (references held by
+    this structure) and its base address."""
+
+    _fields_ = [("access", ctypes.py_object), ("failed", ctypes.py_object), ("base", ctypes.c_uint64)]
+
+
+def _check_mmio(lib: ctypes.PyDLL) -> str | None:
+    """None when qmmio_read/qmmio_write call a window's access with (base + offset, size, value
+    or None), return its value and hand an exception to failed."""
+    seen: list[Any] = []
+
+    def access(addr: int, size: int, value: int | None) -> int:
+        seen.append((addr, size, value))
+        if value == 0xBAD:
+            raise ValueError("refused")
+        return addr * 3 + size
+
+    w = _MmioWindow(access, seen.append, 0x40000000)
+    got = lib.qmmio_read(None, 0x14, 2, ctypes.byref(w))
+    lib.qmmio_write(None, 0x20, 4, 0xFFFFFFFF, ctypes.byref(w))
+    lib.qmmio_write(None, 0x24, 1, 0xBAD, ctypes.byref(w))
+    want = [(0x40000014, 2, None), (0x40000020, 4, 0xFFFFFFFF), (0x40000024, 1, 0xBAD)]
+    if got != 0x40000014 * 3 + 2 or seen[:3] != want or len(seen) != 4 or not isinstance(seen[3], ValueError):
+        return f"read gave {got:#x}, the calls {seen}"
+    return None
+
+
+def _open_mmio(path: str | Path) -> ctypes.PyDLL:
+    lib = ctypes.PyDLL(str(path))       # the check calls it from Python: with the GIL held
+    lib.qmmio_read.argtypes = [ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint, ctypes.c_void_p]
+    lib.qmmio_read.restype = ctypes.c_uint64
+    lib.qmmio_write.argtypes = [ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint, ctypes.c_uint64, ctypes.c_void_p]
+    lib.qmmio_write.restype = None
+    return lib
+
+
+def _build_mmio() -> ctypes.PyDLL:
+    def check(p: str) -> str | None:
+        why = _check_mmio(_open_mmio(p))
+        return None if why is None else f"C MMIO callbacks differ from the Python: {why}"
+
+    flags = CFLAGS + cbuild.extension_flags()
+    return _open_mmio(cbuild.build_verified("libqmmio", [MMIO_SOURCE], [MMIO_SOURCE, Path(__file__).resolve()],
+                                            flags, check, salt=f"python {sys.version_info[:2]}"))
+
+
+MMIO = cbuild.Loader("C MMIO callbacks", _build_mmio)
 
 
 def _clock_field(name: str, doc: str) -> Any:
@@ -401,6 +456,23 @@ class Arm7tdmi:
                                 ctypes.cast(cw, ctypes.c_void_p), None)
         if err:
             raise UcError(err)
+
+    def add_mmio_c(self, base: int, size: int, access: Callable[[int, int, int | None], int]) -> bool:
+        """Reads and writes of [base, base + size) call access(address, size, value or None for
+        a read) from mmio.c's C callbacks, which hand an exception to hook_failed. False (nothing
+        mapped) without the C (no compiler or Python headers, QUADHIL_FASTPATH=0): the caller
+        maps its own with add_mmio_raw."""
+        lib = MMIO.get()
+        if lib is None:
+            return False
+        w = _MmioWindow(access, self.hook_failed, base)
+        self._mmio_keep.append(w)            # libunicorn holds a bare pointer to it
+        err = uclib.uc_mmio_map(self.uc._uch, base, size, ctypes.cast(lib.qmmio_read, ctypes.c_void_p),
+                                ctypes.c_void_p(ctypes.addressof(w)), ctypes.cast(lib.qmmio_write, ctypes.c_void_p),
+                                ctypes.c_void_p(ctypes.addressof(w)))
+        if err:
+            raise UcError(err)
+        return True
 
     def hook_failed(self, e: BaseException) -> None:
         """An exception inside a callback from libunicorn: stop the run; run() raises it."""

@@ -159,7 +159,9 @@ class RegisterFile:
         return r
 
     def read(self, key: str | int) -> int:
-        r = self.reg(key)
+        return self._read(self.reg(key))
+
+    def _read(self, r: Register) -> int:
         if not r.modelled:
             raise UnmodelledRegister(f"{self.block}.{r.name} (offset 0x{r.offset:02X}) is declared but not modelled: read refused")
         if r.access == "w":
@@ -171,7 +173,9 @@ class RegisterFile:
         return v & ((1 << r.width) - 1)
 
     def write(self, key: str | int, value: int) -> None:
-        r = self.reg(key)
+        self._write(self.reg(key), value)
+
+    def _write(self, r: Register, value: int) -> None:
         if not r.modelled:
             raise UnmodelledRegister(f"{self.block}.{r.name} (offset 0x{r.offset:02X}) is declared but not modelled: write of 0x{value:X} refused")
         if r.access == "r":
@@ -203,7 +207,7 @@ class RegisterFile:
     def read_at(self, offset: int, size: int = 4) -> int:
         """A CPU load of `size` bytes at byte `offset` of the block (little-endian)."""
         r, shift = self._at(offset, size)
-        return (self.read(r.name) >> (8 * shift)) & ((1 << (8 * size)) - 1)
+        return (self._read(r) >> (8 * shift)) & ((1 << (8 * size)) - 1)
 
     def write_at(self, offset: int, value: int, size: int = 4) -> None:
         """A CPU store of `size` bytes at byte `offset`: the register's covered bytes take the
@@ -212,10 +216,10 @@ class RegisterFile:
         nbytes = r.width // 8
         value &= (1 << (8 * size)) - 1
         if shift == 0 and size >= nbytes:
-            self.write(r.name, value & ((1 << r.width) - 1))
+            self._write(r, value & ((1 << r.width) - 1))
             return
         mask = ((1 << (8 * size)) - 1) << (8 * shift)
-        self.write(r.name, (self.values[r.name] & ~mask) | (value << (8 * shift)))
+        self._write(r, (self.values[r.name] & ~mask) | (value << (8 * shift)))
 
     @property
     def span(self) -> int:

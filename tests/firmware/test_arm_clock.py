@@ -1,6 +1,7 @@
 """The CPU's clock (firmware/mcu/arm7tdmi.py, firmware/mcu/c/cpu_clock.c): the C block hook counts
 the same cycles as its Python twin, to the cycle, on hand-encoded programs and on the shipped
-firmware flying the default scenario; an MMIO callback's exception ends the run and is raised."""
+firmware flying the default scenario (with the C MMIO callbacks of firmware/mcu/c/mmio.c against
+the machine's Python ones); an MMIO callback's exception ends the run and is raised."""
 
 from __future__ import annotations
 
@@ -70,6 +71,24 @@ def test_an_exception_in_an_mmio_callback_ends_the_run_and_is_raised(clock):
         cpu.run(10_000)
 
 
+def test_the_c_mmio_callbacks_pass_their_check_and_an_exception_ends_the_run():
+    lib = arm7tdmi.MMIO.get()
+    if lib is None:
+        pytest.skip(f"no C MMIO callbacks: {arm7tdmi.MMIO.why_not}")
+    assert arm7tdmi._check_mmio(lib) is None
+    cpu = cpu_with([MOV_R2_APB, LDR_R1_R2, B_SELF])
+    seen = []
+
+    def access(addr: int, size: int, value: int | None) -> int:
+        seen.append((addr, size, value))
+        raise ValueError(f"refused 0x{addr:08X}")
+
+    assert cpu.add_mmio_c(MMIO, 0x1000, access)
+    with pytest.raises(ValueError, match="0xFF000000"):
+        cpu.run(10_000)
+    assert seen == [(MMIO, 4, None)]
+
+
 def test_the_c_and_python_clocks_fly_the_shipped_firmware_to_the_same_cycle(monkeypatch):
     from quadhil.arm_emulation import ArmEmulation
     from quadhil.run import ReferenceSchedule
@@ -80,8 +99,9 @@ def test_the_c_and_python_clocks_fly_the_shipped_firmware_to_the_same_cycle(monk
     sc = load_scenario("default")
     out = []
     for python in (False, True):
-        if python:
+        if python:                      # the clock and the MMIO callbacks, both Python
             monkeypatch.setattr(arm7tdmi, "CLOCK", _NoC())
+            monkeypatch.setattr(arm7tdmi, "MMIO", _NoC())
         emu = ArmEmulation(references=ReferenceSchedule(sc), initial=sc.initial, seed=0)
         assert (emu.machine.cpu.clock_lib is None) == python
         rows = emu.run(0.5)
