@@ -122,9 +122,9 @@ class ArmMachine:
         self._where: dict[int, tuple[str, RegisterFile | None, int]] = {}
         # _block's answers by offset in the APB window: a list index per access, not a dict look-up
         self._apb_slots: list[tuple[str, RegisterFile | None, int] | None] = [None] * APB_WINDOW
-        self._map(APB, APB_WINDOW, self._apb)
-        self._map(PRCCU_BASE, 0x1000, self._prccu_access)
-        self._map(CFG_BASE, 0x1000, self._cfg_access)
+        self.cpu.add_mmio(APB, APB_WINDOW, self._apb)
+        self.cpu.add_mmio(PRCCU_BASE, 0x1000, self._prccu_access)
+        self.cpu.add_mmio(CFG_BASE, 0x1000, self._cfg_access)
         mark = self.elf.symbols.get("qf_mark")
         if mark is not None:
             self.cpu.add_break_raw(mark, self._mark_raw)
@@ -201,30 +201,6 @@ class ArmMachine:
 
     def _cfg_access(self, addr: int, size: int, value: int | None) -> int:
         return self._access(None, "CFG (system configuration)", 0, addr, size, value)
-
-    def _map(self, base: int, size: int, access: Callable[[int, int, int | None], int]) -> None:
-        """MMIO [base, base + size) onto access(address, size, value or None for a read), from
-        the CPU's C callbacks (Arm7tdmi.add_mmio_c), else from two of ours that libunicorn calls
-        with its own arguments (add_mmio_raw); either hands any exception to the CPU, which ends
-        the run and raises it (run())."""
-        cpu = self.cpu
-        if cpu.add_mmio_c(base, size, access):
-            return
-
-        def read(_h: Any, off: int, sz: int, _ud: Any) -> int:
-            try:
-                return access(base + off, sz, None)
-            except BaseException as e:       # noqa: BLE001 (run() raises it)
-                cpu.hook_failed(e)
-                return 0
-
-        def write(_h: Any, off: int, sz: int, value: int, _ud: Any) -> None:
-            try:
-                access(base + off, sz, value)
-            except BaseException as e:       # noqa: BLE001
-                cpu.hook_failed(e)
-
-        cpu.add_mmio_raw(base, size, read, write)
 
     def _clock(self, hz: int) -> None:
         if hz != self.mclk_hz:

@@ -333,10 +333,7 @@ class Elf:
         return self._names[i] if off == 0 else f"{self._names[i]}+0x{off:X}"
 
 
-MmioRead = Callable[[int, int], int]            # (address, size in bytes) -> value
-MmioWrite = Callable[[int, int, int], None]     # (address, size, value)
-MmioReadRaw = Callable[[Any, int, int, Any], int]           # libunicorn's (handle, offset, size, user data)
-MmioWriteRaw = Callable[[Any, int, int, int, Any], None]    # (handle, offset, size, value, user data)
+MmioAccess = Callable[[int, int, int | None], int]   # (address, size in bytes, value or None: a read) -> read value
 
 
 class Arm7tdmi:
@@ -426,53 +423,39 @@ class Arm7tdmi:
         """Change the flash image (a configuration word) before power-on."""
         ctypes.memmove(ctypes.addressof(self._flash) + addr - FLASH_BASE, data, len(data))
 
-    def add_mmio(self, base: int, size: int, read: MmioRead, write: MmioWrite) -> None:
-        """Reads and writes of [base, base + size) call read(addr, size) and write(addr, size,
-        value), straight from libunicorn (ctypes callbacks; the binding's wrappers cost about as
-        much as the block's own model). An exception ends the run and is raised by run()."""
-
-        def rd(_h: int, off: int, sz: int, _ud: int) -> int:
-            try:
-                return read(base + off, sz)
-            except BaseException as e:       # noqa: BLE001 (re-raised by run(), as the binding does)
-                self.hook_failed(e)
-                return 0
-
-        def wr(_h: int, off: int, sz: int, value: int, _ud: int) -> None:
-            try:
-                write(base + off, sz, value)
-            except BaseException as e:       # noqa: BLE001
-                self.hook_failed(e)
-
-        self.add_mmio_raw(base, size, rd, wr)
-
-    def add_mmio_raw(self, base: int, size: int, read: MmioReadRaw, write: MmioWriteRaw) -> None:
-        """add_mmio with libunicorn's own callback arguments, (handle, offset from base, size[,
-        value], user data), and no guard: the callbacks catch every exception themselves and
-        hand it to hook_failed (a compiled caller saves the interpreted frame per access)."""
-        cr, cw = _MMIO_READ(read), _MMIO_WRITE(write)
-        self._mmio_keep += [cr, cw]          # libunicorn holds bare pointers: keep them alive
-        err = uclib.uc_mmio_map(self.uc._uch, base, size, ctypes.cast(cr, ctypes.c_void_p), None,
-                                ctypes.cast(cw, ctypes.c_void_p), None)
-        if err:
-            raise UcError(err)
-
-    def add_mmio_c(self, base: int, size: int, access: Callable[[int, int, int | None], int]) -> bool:
+    def add_mmio(self, base: int, size: int, access: MmioAccess) -> None:
         """Reads and writes of [base, base + size) call access(address, size, value or None for
-        a read) from mmio.c's C callbacks, which hand an exception to hook_failed. False (nothing
-        mapped) without the C (no compiler or Python headers, QUADHIL_FASTPATH=0): the caller
-        maps its own with add_mmio_raw."""
+        a read), from mmio.c's C callbacks (through the C API, the GIL held); without them (no
+        compiler or Python headers, QUADHIL_FASTPATH=0) from ctypes callbacks given straight to
+        libunicorn (the binding's wrappers cost about as much as the block's own model). An
+        exception ends the run and is raised by run(), as the binding does."""
         lib = MMIO.get()
-        if lib is None:
-            return False
-        w = _MmioWindow(access, self.hook_failed, base)
-        self._mmio_keep.append(w)            # libunicorn holds a bare pointer to it
-        err = uclib.uc_mmio_map(self.uc._uch, base, size, ctypes.cast(lib.qmmio_read, ctypes.c_void_p),
-                                ctypes.c_void_p(ctypes.addressof(w)), ctypes.cast(lib.qmmio_write, ctypes.c_void_p),
-                                ctypes.c_void_p(ctypes.addressof(w)))
+        if lib is not None:
+            w = _MmioWindow(access, self.hook_failed, base)
+            self._mmio_keep.append(w)            # libunicorn holds a bare pointer to it
+            ud = ctypes.c_void_p(ctypes.addressof(w))
+            rd: Any = ctypes.cast(lib.qmmio_read, ctypes.c_void_p)
+            wr: Any = ctypes.cast(lib.qmmio_write, ctypes.c_void_p)
+        else:
+            def read(_h: int, off: int, sz: int, _ud: int) -> int:
+                try:
+                    return access(base + off, sz, None)
+                except BaseException as e:       # noqa: BLE001 (re-raised by run())
+                    self.hook_failed(e)
+                    return 0
+
+            def write(_h: int, off: int, sz: int, value: int, _ud: int) -> None:
+                try:
+                    access(base + off, sz, value)
+                except BaseException as e:       # noqa: BLE001
+                    self.hook_failed(e)
+
+            cr, cw = _MMIO_READ(read), _MMIO_WRITE(write)
+            self._mmio_keep += [cr, cw]          # libunicorn holds bare pointers: keep them alive
+            ud, rd, wr = None, ctypes.cast(cr, ctypes.c_void_p), ctypes.cast(cw, ctypes.c_void_p)
+        err = uclib.uc_mmio_map(self.uc._uch, base, size, rd, ud, wr, ud)
         if err:
             raise UcError(err)
-        return True
 
     def hook_failed(self, e: BaseException) -> None:
         """An exception inside a callback from libunicorn: stop the run; run() raises it."""

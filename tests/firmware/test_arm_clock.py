@@ -63,10 +63,10 @@ def test_both_clocks_count_a_loop_to_the_cycle_and_stop_at_the_limit_and_the_idl
 def test_an_exception_in_an_mmio_callback_ends_the_run_and_is_raised(clock):
     cpu = cpu_with([MOV_R2_APB, LDR_R1_R2, B_SELF])
 
-    def read(addr: int, size: int) -> int:
+    def access(addr: int, size: int, value: int | None) -> int:
         raise ValueError(f"refused 0x{addr:08X}")
 
-    cpu.add_mmio(MMIO, 0x1000, read, lambda a, s, v: None)
+    cpu.add_mmio(MMIO, 0x1000, access)
     with pytest.raises(ValueError, match="0xFF000000"):
         cpu.run(10_000)
 
@@ -83,7 +83,7 @@ def test_the_c_mmio_callbacks_pass_their_check_and_an_exception_ends_the_run():
         seen.append((addr, size, value))
         raise ValueError(f"refused 0x{addr:08X}")
 
-    assert cpu.add_mmio_c(MMIO, 0x1000, access)
+    cpu.add_mmio(MMIO, 0x1000, access)
     with pytest.raises(ValueError, match="0xFF000000"):
         cpu.run(10_000)
     assert seen == [(MMIO, 4, None)]
