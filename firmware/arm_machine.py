@@ -122,9 +122,12 @@ class ArmMachine:
         self._where: dict[int, tuple[str, RegisterFile | None, int]] = {}
         # _block's answers by offset in the APB window: a list index per access, not a dict look-up
         self._apb_slots: list[tuple[str, RegisterFile | None, int] | None] = [None] * APB_WINDOW
-        self.cpu.add_mmio(APB, APB_WINDOW, self._apb)
-        self.cpu.add_mmio(PRCCU_BASE, 0x1000, self._prccu_access)
-        self.cpu.add_mmio(CFG_BASE, 0x1000, self._cfg_access)
+        # what the CPU's clock was last given (_slice, _access): written again only on a change
+        self._limit = 0
+        self._irq_due = 0
+        self.cpu.add_mmio(APB, APB_WINDOW, self._apb, apb_wait_states)
+        self.cpu.add_mmio(PRCCU_BASE, 0x1000, self._prccu_access, apb_wait_states)
+        self.cpu.add_mmio(CFG_BASE, 0x1000, self._cfg_access, apb_wait_states)
         mark = self.elf.symbols.get("qf_mark")
         if mark is not None:
             self.cpu.add_break_raw(mark, self._mark_raw)
@@ -149,12 +152,11 @@ class ArmMachine:
         self._where[addr] = hit
         return hit
 
-    def _access(self, regs: RegisterFile | None, name: str, off: int, addr: int, size: int, value: int | None) -> int:
+    def _access(self, regs: RegisterFile | None, name: str, off: int, addr: int, size: int, value: int | None,
+                t: int) -> int:
+        """An access at the CPU's time t (its APB wait states already charged, Arm7tdmi.add_mmio)."""
         cpu = self.cpu
-        clock = self.clock
         self.mmio_accesses += 1
-        t = clock.t + self.apb_wait_states
-        clock.t = t
         sched = self.sched
         if t > sched.now:
             sched.now = t                   # the blocks see the CPU's instant
@@ -181,26 +183,30 @@ class ArmMachine:
             cpu.fail(kind, f"{refused} (address 0x{addr:08X}, {'read' if value is None else f'write of 0x{value:X}'})")
             return 0
         nt = sched.next_time()
-        if nt is not None and nt < clock.limit:
-            clock.limit = nt                  # the access posted an earlier event: end the slice there
+        if nt is not None and nt < self._limit:
+            self._limit = nt                  # the access posted an earlier event: end the slice there
+            self.clock.limit = nt
         # the EIC's output after the access (a line raised, a priority or enable changed): the
         # block hook takes the IRQ at the first block with CPSR.I clear, so this stays exact
-        clock.irq_due = 1 if self._eic_block.irq_line() else 0
+        due = 1 if self._eic_block.irq_line() else 0
+        if due != self._irq_due:
+            self._irq_due = due
+            self.clock.irq_due = due
         return v
 
-    def _apb(self, addr: int, size: int, value: int | None) -> int:
+    def _apb(self, addr: int, size: int, value: int | None, t: int) -> int:
         i = addr - APB
         hit = self._apb_slots[i]
         if hit is None:
             hit = self._apb_slots[i] = self._block(addr)
         name, regs, off = hit
-        return self._access(regs, name, off, addr, size, value)
+        return self._access(regs, name, off, addr, size, value, t)
 
-    def _prccu_access(self, addr: int, size: int, value: int | None) -> int:
-        return self._access(self.prccu.regs, "PRCCU", addr - PRCCU_BASE, addr, size, value)
+    def _prccu_access(self, addr: int, size: int, value: int | None, t: int) -> int:
+        return self._access(self.prccu.regs, "PRCCU", addr - PRCCU_BASE, addr, size, value, t)
 
-    def _cfg_access(self, addr: int, size: int, value: int | None) -> int:
-        return self._access(None, "CFG (system configuration)", 0, addr, size, value)
+    def _cfg_access(self, addr: int, size: int, value: int | None, t: int) -> int:
+        return self._access(None, "CFG (system configuration)", 0, addr, size, value, t)
 
     def _clock(self, hz: int) -> None:
         if hz != self.mclk_hz:
@@ -277,7 +283,9 @@ class ArmMachine:
         limit = sched.horizon()
         if masked:                             # look again when the masked stretch gets too long
             limit = min(limit, self._masked_since + MASKED_LIMIT_MS * self.mclk_hz // 1000 + 1)
-        clock.irq_due = 1 if due else 0        # taken as soon as the firmware unmasks IRQs
+        self._irq_due = 1 if due else 0
+        clock.irq_due = self._irq_due          # taken as soon as the firmware unmasks IRQs
+        self._limit = limit
         try:
             reason = cpu.run(limit)
         except CpuFault as f:
@@ -322,6 +330,7 @@ class ArmMachine:
 
     def step(self) -> None:
         """One instruction of a halted CPU (its time advances by that instruction's cycles)."""
+        self._limit, self._irq_due = 1 << 62, 0     # as the step sets the clock
         try:
             self.cpu.step()
         except CpuFault as f:

@@ -219,27 +219,31 @@ MMIO_SOURCE = Path(__file__).resolve().parent / "c" / "mmio.c"
 
 class _MmioWindow(ctypes.Structure):
     """mmio.c's qmmio_window: the window's access and failed callables (references held by
-    this structure) and its base address."""
+    this structure), its base address, the address of the CPU's time and the wait states."""
 
-    _fields_ = [("access", ctypes.py_object), ("failed", ctypes.py_object), ("base", ctypes.c_uint64)]
+    _fields_ = [("access", ctypes.py_object), ("failed", ctypes.py_object), ("base", ctypes.c_uint64),
+                ("t", ctypes.c_void_p), ("wait_states", ctypes.c_int64)]
 
 
 def _check_mmio(lib: ctypes.PyDLL) -> str | None:
-    """None when qmmio_read/qmmio_write call a window's access with (base + offset, size, value
-    or None), return its value and hand an exception to failed."""
+    """None when qmmio_read/qmmio_write add the wait states to the time and call a window's
+    access with (base + offset, size, value or None, time), return its value and hand an
+    exception to failed."""
     seen: list[Any] = []
 
-    def access(addr: int, size: int, value: int | None) -> int:
-        seen.append((addr, size, value))
+    def access(addr: int, size: int, value: int | None, t: int) -> int:
+        seen.append((addr, size, value, t))
         if value == 0xBAD:
             raise ValueError("refused")
         return addr * 3 + size
 
-    w = _MmioWindow(access, seen.append, 0x40000000)
+    t = ctypes.c_int64(1 << 40)
+    w = _MmioWindow(access, seen.append, 0x40000000, ctypes.addressof(t), 2)
     got = lib.qmmio_read(None, 0x14, 2, ctypes.byref(w))
     lib.qmmio_write(None, 0x20, 4, 0xFFFFFFFF, ctypes.byref(w))
     lib.qmmio_write(None, 0x24, 1, 0xBAD, ctypes.byref(w))
-    want = [(0x40000014, 2, None), (0x40000020, 4, 0xFFFFFFFF), (0x40000024, 1, 0xBAD)]
+    want = [(0x40000014, 2, None, (1 << 40) + 2), (0x40000020, 4, 0xFFFFFFFF, (1 << 40) + 4),
+            (0x40000024, 1, 0xBAD, (1 << 40) + 6)]
     if got != 0x40000014 * 3 + 2 or seen[:3] != want or len(seen) != 4 or not isinstance(seen[3], ValueError):
         return f"read gave {got:#x}, the calls {seen}"
     return None
@@ -333,7 +337,7 @@ class Elf:
         return self._names[i] if off == 0 else f"{self._names[i]}+0x{off:X}"
 
 
-MmioAccess = Callable[[int, int, int | None], int]   # (address, size in bytes, value or None: a read) -> read value
+MmioAccess = Callable[[int, int, int | None, int], int]   # (address, size in bytes, value or None: a read, t) -> read value
 
 
 class Arm7tdmi:
@@ -423,30 +427,35 @@ class Arm7tdmi:
         """Change the flash image (a configuration word) before power-on."""
         ctypes.memmove(ctypes.addressof(self._flash) + addr - FLASH_BASE, data, len(data))
 
-    def add_mmio(self, base: int, size: int, access: MmioAccess) -> None:
-        """Reads and writes of [base, base + size) call access(address, size, value or None for
-        a read), from mmio.c's C callbacks (through the C API, the GIL held); without them (no
+    def add_mmio(self, base: int, size: int, access: MmioAccess, wait_states: int = 0) -> None:
+        """Reads and writes of [base, base + size) add `wait_states` cycles to the CPU's time t
+        (the bus's) and call access(address, size, value or None for a read, t), from mmio.c's
+        C callbacks (through the C API, the GIL held); without them (no
         compiler or Python headers, QUADHIL_FASTPATH=0) from ctypes callbacks given straight to
         libunicorn (the binding's wrappers cost about as much as the block's own model). An
         exception ends the run and is raised by run(), as the binding does."""
         lib = MMIO.get()
         if lib is not None:
-            w = _MmioWindow(access, self.hook_failed, base)
+            w = _MmioWindow(access, self.hook_failed, base, ctypes.addressof(self.clock), wait_states)
             self._mmio_keep.append(w)            # libunicorn holds a bare pointer to it
             ud = ctypes.c_void_p(ctypes.addressof(w))
             rd: Any = ctypes.cast(lib.qmmio_read, ctypes.c_void_p)
             wr: Any = ctypes.cast(lib.qmmio_write, ctypes.c_void_p)
         else:
+            clock = self.clock
+
             def read(_h: int, off: int, sz: int, _ud: int) -> int:
                 try:
-                    return access(base + off, sz, None)
+                    clock.t += wait_states
+                    return access(base + off, sz, None, clock.t)
                 except BaseException as e:       # noqa: BLE001 (re-raised by run())
                     self.hook_failed(e)
                     return 0
 
             def write(_h: int, off: int, sz: int, value: int, _ud: int) -> None:
                 try:
-                    access(base + off, sz, value)
+                    clock.t += wait_states
+                    access(base + off, sz, value, clock.t)
                 except BaseException as e:       # noqa: BLE001
                     self.hook_failed(e)
 

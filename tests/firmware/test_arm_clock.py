@@ -63,7 +63,7 @@ def test_both_clocks_count_a_loop_to_the_cycle_and_stop_at_the_limit_and_the_idl
 def test_an_exception_in_an_mmio_callback_ends_the_run_and_is_raised(clock):
     cpu = cpu_with([MOV_R2_APB, LDR_R1_R2, B_SELF])
 
-    def access(addr: int, size: int, value: int | None) -> int:
+    def access(addr: int, size: int, value: int | None, t: int) -> int:
         raise ValueError(f"refused 0x{addr:08X}")
 
     cpu.add_mmio(MMIO, 0x1000, access)
@@ -79,14 +79,14 @@ def test_the_c_mmio_callbacks_pass_their_check_and_an_exception_ends_the_run():
     cpu = cpu_with([MOV_R2_APB, LDR_R1_R2, B_SELF])
     seen = []
 
-    def access(addr: int, size: int, value: int | None) -> int:
-        seen.append((addr, size, value))
+    def access(addr: int, size: int, value: int | None, t: int) -> int:
+        seen.append((addr, size, value, t))
         raise ValueError(f"refused 0x{addr:08X}")
 
-    cpu.add_mmio(MMIO, 0x1000, access)
+    cpu.add_mmio(MMIO, 0x1000, access, wait_states=1)
     with pytest.raises(ValueError, match="0xFF000000"):
         cpu.run(10_000)
-    assert seen == [(MMIO, 4, None)]
+    assert seen == [(MMIO, 4, None, seen[0][3])] and cpu.t >= seen[0][3] > 0
 
 
 def test_the_c_and_python_clocks_fly_the_shipped_firmware_to_the_same_cycle(monkeypatch):

@@ -1,6 +1,8 @@
 /* MMIO windows as C callbacks of libunicorn (firmware/mcu/arm7tdmi.py Arm7tdmi.add_mmio_c):
- * libunicorn calls qmmio_read / qmmio_write with a window as user data, and they call the
- * window's Python `access(address, size, value or None)` through the C API. Through ctypes the
+ * libunicorn calls qmmio_read / qmmio_write with a window as user data; they charge the bus's
+ * wait states to the CPU's clock (clock_state.t, cpu_clock.c) and call the window's Python
+ * `access(address, size, value or None, t)` through the C API, t the CPU's time after the wait
+ * states (the instant the block sees). Through ctypes the
  * same call costs a libffi closure, a converter per argument and a tuple, about as much as the
  * register's model behind it.
  *
@@ -15,9 +17,11 @@
 
 /* shared with Python as arm7tdmi.py _MmioWindow, in this order */
 typedef struct {
-    PyObject *access;      /* access(address, size, value | None) -> int (a read's value) */
+    PyObject *access;      /* access(address, size, value | None, t) -> int (a read's value) */
     PyObject *failed;      /* failed(exception) */
     uint64_t base;         /* the window's first address: libunicorn gives offsets from it */
+    int64_t *t;            /* the CPU's time, MCLK cycles (clock_state.t) */
+    int64_t wait_states;   /* added to it by each access */
 } qmmio_window;
 
 static void hand_over(qmmio_window *w)
@@ -40,7 +44,8 @@ static uint64_t call_access(qmmio_window *w, uint64_t off, unsigned size, int wr
 {
     PyGILState_STATE g = PyGILState_Ensure();
     uint64_t out = 0;
-    PyObject *args[3];
+    PyObject *args[4];
+    *w->t += w->wait_states;
     args[0] = PyLong_FromUnsignedLongLong(w->base + off);
     args[1] = PyLong_FromUnsignedLong(size);
     if (write) {
@@ -49,8 +54,9 @@ static uint64_t call_access(qmmio_window *w, uint64_t off, unsigned size, int wr
         Py_INCREF(Py_None);
         args[2] = Py_None;
     }
-    if (args[0] != NULL && args[1] != NULL && args[2] != NULL) {
-        PyObject *r = PyObject_Vectorcall(w->access, args, 3, NULL);
+    args[3] = PyLong_FromLongLong(*w->t);
+    if (args[0] != NULL && args[1] != NULL && args[2] != NULL && args[3] != NULL) {
+        PyObject *r = PyObject_Vectorcall(w->access, args, 4, NULL);
         if (r != NULL) {
             if (!write)
                 out = PyLong_AsUnsignedLongLongMask(r);
@@ -60,6 +66,7 @@ static uint64_t call_access(qmmio_window *w, uint64_t off, unsigned size, int wr
     Py_XDECREF(args[0]);
     Py_XDECREF(args[1]);
     Py_XDECREF(args[2]);
+    Py_XDECREF(args[3]);
     if (PyErr_Occurred())
         hand_over(w);
     PyGILState_Release(g);
