@@ -43,7 +43,8 @@ from typing import Any, Callable
 
 from unicorn import (UC_ARCH_ARM, UC_ERR_FETCH_PROT, UC_ERR_FETCH_UNMAPPED, UC_ERR_INSN_INVALID,
                      UC_ERR_READ_UNMAPPED, UC_ERR_WRITE_PROT, UC_ERR_WRITE_UNMAPPED, UC_HOOK_BLOCK,
-                     UC_HOOK_CODE, UC_HOOK_MEM_INVALID, UC_MODE_ARM, UC_PROT_ALL, UC_PROT_EXEC, UC_PROT_READ, Uc, UcError)
+                     UC_HOOK_CODE, UC_HOOK_MEM_INVALID, UC_MODE_ARM, UC_PROT_ALL, UC_PROT_EXEC, UC_PROT_READ, UC_PROT_WRITE, Uc,
+                     UcError)
 from unicorn import arm_const as A
 from unicorn.unicorn_py3.unicorn import uclib
 
@@ -301,9 +302,12 @@ class Elf:
         phoff, shoff = struct.unpack_from("<II", data, 0x1C)
         phentsize, phnum, shentsize, shnum, shstrndx = struct.unpack_from("<HHHHH", data, 0x2A)
         self.segments: list[tuple[int, bytes]] = []
+        self.ram_code = False            # a segment that executes from the SRAM (PF_X at a RAM address)
         for i in range(phnum):
-            p_type, off, vaddr, paddr, filesz, _memsz, _flags, _align = struct.unpack_from(
+            p_type, off, vaddr, paddr, filesz, _memsz, flags, _align = struct.unpack_from(
                 "<IIIIIIII", data, phoff + i * phentsize)
+            if p_type == 1 and flags & 1 and RAM_BASE <= vaddr < RAM_BASE + RAM_SIZE:
+                self.ram_code = True
             if p_type == 1 and filesz:
                 if off + filesz > len(data):
                     raise InputError(f"{name}: segment {i} runs past the end of the file (byte {off + filesz})")
@@ -355,7 +359,10 @@ class Arm7tdmi:
         # controller outputs and tunables, several per RC frame) without a call into unicorn
         self._ram = ctypes.create_string_buffer(RAM_SIZE)
         self._ram_addr = ctypes.addressof(self._ram)
-        self.uc.mem_map_ptr(RAM_BASE, RAM_SIZE, UC_PROT_ALL, self._ram_addr)
+        # not executable unless the ELF puts code there (load): unicorn keeps every store to a
+        # page that may hold code on its slow path (2.1's cputlb.c notdirty_write), a fifth of
+        # the binary's instructions if the stack and data pages were executable
+        self.uc.mem_map_ptr(RAM_BASE, RAM_SIZE, UC_PROT_READ | UC_PROT_WRITE, self._ram_addr)
         # the clock: time, limit and stop live in one C struct, the block hook's (C or Python)
         self.clock = st = ClockState()
         st.prev_end = -1
@@ -394,7 +401,10 @@ class Arm7tdmi:
         else:
             self.uc.hook_add(UC_HOOK_BLOCK, self._on_block_py)
         self.bad_address: int = -1       # the address of the last invalid access (for the fault report)
-        self.uc.hook_add(UC_HOOK_MEM_INVALID, self._on_invalid)
+        # an invalid access anywhere but the SRAM, which is all mapped (a write to the flash is
+        # one): a memory hook over the SRAM would keep its stores on unicorn's slow path too
+        self.uc.hook_add(UC_HOOK_MEM_INVALID, self._on_invalid, None, 0, RAM_BASE - 1)
+        self.uc.hook_add(UC_HOOK_MEM_INVALID, self._on_invalid, None, RAM_BASE + RAM_SIZE, 0xFFFFFFFF)
         self._breaks: dict[int, int] = {}       # address -> hook handle
         self._resume_at: int = -1
 
@@ -411,6 +421,8 @@ class Arm7tdmi:
     def load(self, elf: Elf) -> None:
         self.elf = elf
         self.symbol = elf.symbol_at
+        if elf.ram_code:
+            self.uc.mem_protect(RAM_BASE, RAM_SIZE, UC_PROT_ALL)    # functions run from the SRAM
         for addr, data in elf.segments:
             if FLASH_BASE <= addr and addr + len(data) <= FLASH_BASE + FLASH_SIZE:
                 ctypes.memmove(ctypes.addressof(self._flash) + addr - FLASH_BASE, data, len(data))

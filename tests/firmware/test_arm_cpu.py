@@ -4,11 +4,14 @@ the ARM7TDMI does it, budgets up to the next event. Programs are hand-encoded AR
 
 from __future__ import annotations
 
+import struct
+
 import pytest
 from unicorn import arm_const as A
 
+from firmware.arm_machine import SHIPPED_ELF
 from firmware.mcu.arm7tdmi import (FLASH_BASE, I_BIT, MODE_IRQ, MODE_SVC, MODE_SYS, RAM_BASE, Arm7tdmi,
-                                   CpuFault, cost_of)
+                                   CpuFault, Elf, cost_of)
 from tests.firmware._arm import cpu_with
 
 MOV_R0_5 = 0xE3A00005       # mov r0, #5
@@ -86,3 +89,34 @@ def test_reset_starts_in_svc_mode_with_interrupts_masked_at_the_flash_alias():
     cpu = Arm7tdmi()
     cpu.reset()
     assert cpu.pc == 0 and cpu.cpsr & 0x1F == MODE_SVC and cpu.irq_masked
+
+
+def _elf_with_ram_code(executable: bool) -> Elf:
+    """The shipped ELF, its .data segment (at the SRAM) marked executable or not."""
+    data = bytearray(SHIPPED_ELF.read_bytes())
+    phoff = struct.unpack_from("<I", data, 0x1C)[0]
+    phentsize, phnum = struct.unpack_from("<HH", data, 0x2A)
+    for i in range(phnum):
+        at = phoff + i * phentsize
+        if struct.unpack_from("<I", data, at + 8)[0] == RAM_BASE:          # p_vaddr
+            flags = struct.unpack_from("<I", data, at + 24)[0]
+            struct.pack_into("<I", data, at + 24, flags | 1 if executable else flags & ~1)   # PF_X
+    return Elf(bytes(data))
+
+
+@pytest.mark.parametrize("executable", [False, True])
+def test_the_sram_executes_only_when_the_elf_puts_code_there(executable):
+    elf = _elf_with_ram_code(executable)
+    assert elf.ram_code == executable
+    cpu = Arm7tdmi()
+    cpu.load(elf)
+    cpu.patch_flash(FLASH_BASE, struct.pack("<2I", 0xE3A024A0, 0xE1A0F002))   # mov r2, #0xA0000000; mov pc, r2
+    cpu.write_mem(RAM_BASE, struct.pack("<I", B_SELF))
+    cpu.reset()
+    cpu.uc.reg_write(A.UC_ARM_REG_PC, FLASH_BASE)
+    if executable:
+        assert cpu.run(1000) == "idle" and cpu.pc == RAM_BASE
+    else:
+        with pytest.raises(CpuFault) as e:
+            cpu.run(1000)
+        assert e.value.kind == "prefetch abort" and "0xA0000000" in str(e.value)
