@@ -3,8 +3,10 @@
     python bench/bench_cli_run.py [--repeat N] [--tree DIR ...] [--python EXE ...] [--args "..."]
 
 Each configuration runs `python -m quadhil run` (default scenario, every file and plot) in a
-fresh process, N times, interleaved so a change in the machine's load hits them alike, into a
-fresh temporary directory; it checks that the run wrote every file and plot. Reported per
+fresh process, once untimed (its bytecode written, as an installed package has it: the bench
+does not pass PYTHONDONTWRITEBYTECODE on), then N times, interleaved so a change in the
+machine's load hits them alike, into a fresh temporary directory; it checks that the run wrote
+every file and plot. Reported per
 configuration: the median and best wall time of the whole process, the user+system CPU time of
 it and its children (the plot workers), the flight's own wall time (summary.json run.wall_s),
 and the real-time factor the user sees (60 s / wall), with the load average before and after.
@@ -47,6 +49,9 @@ def _interpreter(conf: tuple[str, str]) -> tuple[str, dict[str, str]]:
     env = dict(os.environ)
     env.pop("QUADHIL_PURE", None)
     env.pop("PYTHONPATH", None)
+    # an installed quadhil has its bytecode (pip compiles it): without it every run compiles
+    # the package's sources again (~0.1 s of the imports and ~0.1 s of the set-up here)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     if kind == "tree":
         env["PYTHONPATH"] = where
     return (where if kind == "python" else sys.executable), env
@@ -229,6 +234,8 @@ def main() -> int:
     extra = a.args.split()
     load0 = os.getloadavg()
     res: dict[tuple[str, str], list[dict]] = {t: [] for t in trees}
+    for t in trees:            # untimed: each tree's bytecode written, the page cache warm
+        one(t, extra)
     for _ in range(a.repeat):
         for t in trees:
             res[t].append(one(t, extra))
