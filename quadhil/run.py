@@ -17,6 +17,8 @@ one integer time base); this module turns a scenario into its inputs and its out
 from __future__ import annotations
 
 import argparse
+import atexit
+import gc
 import hashlib
 import json
 import math
@@ -413,6 +415,11 @@ MIN_DURATION_S = 0.1   # 10 control cycles: the shortest flight with a telemetry
 
 
 def run_main(argv: list[str]) -> int:
+    # The process usually ends after the run: Python's last collection at exit walks every object
+    # the flight left behind (~0.1 s of CPU for the default minute, after the last plot); frozen
+    # at exit, they are left to the OS. Registered once, however many runs a process makes.
+    atexit.unregister(gc.freeze)
+    atexit.register(gc.freeze)
     args = _parser().parse_args(argv)
     if args.list:
         from quadhil.scenario import shipped
