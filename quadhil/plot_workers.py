@@ -8,8 +8,8 @@ forks the second drawer, which shares the imported modules, and each makes the f
 share of the plots (quadhil.plots.plot_frame: figures, panels, labels, titles, ticks; about a
 fifth of a plot's cost). After the flight both get the flight's columns (pickled once by the main
 process, passed on as bytes) and draw them into their frames while the main process writes
-flight.csv, the capture, the trace and the summary. A drawer collects no garbage: its figures
-are all it allocates, and it exits when they are written.
+flight.csv, the capture, the trace and the summary. A drawer collects no garbage: what it
+allocates is its imports and figures, and it exits when they are written.
 On a single core, or where processes cannot be forked, the plots are drawn in the main process.
 The pictures are the same either way: each is quadhil.plots.write_plot of the same columns
 (tests/quadhil/test_plots_layout.py compares them pixel for pixel).
@@ -56,13 +56,6 @@ def _frames(names, prepare: tuple | None) -> dict:
     return out
 
 
-def _settle() -> None:
-    """Nothing allocated so far is garbage (the imports, the frames): out of the collector's
-    sight; and a drawer's figures live until it exits: no collections."""
-    gc.freeze()
-    gc.disable()
-
-
 _child = 0   # in the server: the second drawer's pid while it runs
 
 
@@ -79,7 +72,6 @@ def _second_drawer(conn, prepare: tuple | None) -> None:
     code = 0
     try:
         frames = _frames(SHARES[1], prepare)
-        _settle()
         job = conn.recv_bytes()
         if job:
             columns, scenario, out_dir = pickle.loads(job)
@@ -94,6 +86,10 @@ def _second_drawer(conn, prepare: tuple | None) -> None:
 
 def _serve(conn, prepare: tuple | None) -> None:
     global _child
+    # no garbage collector in the drawers: what they allocate is their imports and figures, which
+    # live until they exit (os._exit: no collection at the end either); the collections were a
+    # tenth of the import's, the warm-up's and the frames' CPU
+    gc.disable()
     # Ctrl-C goes to the whole process group: the main process cleans up and stops the drawers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _stop)
@@ -110,7 +106,6 @@ def _serve(conn, prepare: tuple | None) -> None:
         theirs.close()
         _child = pid
         frames = _frames(SHARES[0], prepare)
-        _settle()
         job = conn.recv_bytes()
         mine.send_bytes(job)                       # b"": no plots after all, the drawer exits
         if not job:
