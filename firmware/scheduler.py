@@ -6,8 +6,12 @@ an I2C bit-phase boundary, an ADC end of conversion, a task finishing) and posts
 loop jumps straight from one event to the next. Events at the same instant run in the order they
 were posted (a sequence number breaks ties), so a run is deterministic.
 
-Hot path notes: events are plain tuples in a heapq, callbacks are bound methods taking
-(t, arg); cancellation is lazy (a cancelled sequence number is skipped when popped).
+Hot path notes: events are plain tuples in a binary heap (heapq's layout and algorithm),
+callbacks are bound methods taking (t, arg); cancellation is lazy (a cancelled sequence number
+is skipped when popped). Compiled, the heap is sifted by this module's own typed copy of
+heapq's push and pop: heapq's C compares the tuples through the generic rich comparison (two
+int comparisons and a tuple walk per step), the copy compares the (t, seq) ints natively. The
+keys are unique (seq), so either gives the same order; pure Python keeps heapq's C.
 """
 
 from __future__ import annotations
@@ -15,12 +19,77 @@ from __future__ import annotations
 import copy
 import types
 from heapq import heappop, heappush
-from typing import Any, Callable, TypeVar
+from typing import Any, Callable, Final, TypeVar
 
 from mypy_extensions import mypyc_attr
 
 Callback = Callable[[int, Any], None]
+# (t, seq, callback, arg). A variable-length tuple type on purpose: compiled, a fixed-length
+# one is unboxed into a C struct at every list read and boxed into a new tuple at every write
+Event = tuple[Any, ...]
 T = TypeVar("T")
+
+
+def heap_push(heap: list[Event], item: Event) -> None:
+    """heapq.heappush (its _siftdown), comparing (t, seq)."""
+    heap.append(item)
+    t: int = item[0]
+    seq: int = item[1]
+    pos = len(heap) - 1
+    while pos > 0:
+        parentpos = (pos - 1) >> 1
+        parent = heap[parentpos]
+        pt: int = parent[0]
+        ps: int = parent[1]
+        if t < pt or (t == pt and seq < ps):
+            heap[pos] = parent
+            pos = parentpos
+            continue
+        break
+    heap[pos] = item
+
+
+def heap_pop(heap: list[Event]) -> Event:
+    """heapq.heappop (its _siftup: the smaller child moves up to a leaf, then _siftdown)."""
+    last = heap.pop()
+    if not heap:
+        return last
+    ret = heap[0]
+    end = len(heap)
+    pos = 0
+    child = 1
+    while child < end:
+        right = child + 1
+        if right < end:
+            a = heap[child]
+            b = heap[right]
+            ta: int = a[0]
+            tb: int = b[0]
+            sa: int = a[1]
+            sb: int = b[1]
+            if ta > tb or (ta == tb and sa > sb):   # not a < b (the keys are unique)
+                child = right
+        heap[pos] = heap[child]
+        pos = child
+        child = 2 * pos + 1
+    t: int = last[0]
+    seq: int = last[1]
+    while pos > 0:
+        parentpos = (pos - 1) >> 1
+        parent = heap[parentpos]
+        pt: int = parent[0]
+        ps: int = parent[1]
+        if t < pt or (t == pt and seq < ps):
+            heap[pos] = parent
+            pos = parentpos
+            continue
+        break
+    heap[pos] = last
+    return ret
+
+
+# compiled (mypyc makes this module's functions builtins): the typed heap; pure Python: heapq's C
+NATIVE_HEAP: Final = not isinstance(heap_push, types.FunctionType)
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
@@ -31,15 +100,15 @@ class Scheduler:
 
     def __init__(self, start: int = 0) -> None:
         self.now: int = start
-        self._heap: list[tuple[int, int, Callback, Any]] = []
+        self._heap: list[Event] = []
         self._seq: int = 0
         self._cancelled: set[int] = set()
         self.events_run: int = 0
         self.limit: int = start       # end of the current run_until: no event past it may run
-        # heapq's functions as attributes: compiled, an attribute read is cheaper than the
-        # module-global lookup of each call
-        self._push: Callable[[list[tuple[int, int, Callback, Any]], tuple[int, int, Callback, Any]], None] = heappush
-        self._pop: Callable[[list[tuple[int, int, Callback, Any]]], tuple[int, int, Callback, Any]] = heappop
+        # pure Python: heapq's functions as attributes (an attribute read is cheaper than the
+        # module-global lookup of each call); compiled, the typed copies are called directly
+        self._push: Callable[[list[Event], Event], None] = heappush
+        self._pop: Callable[[list[Event]], Event] = heappop
 
     def at(self, t: int, fn: Callback, arg: Any = None) -> int:
         """Run fn(t, arg) at cycle t (>= now). Returns a handle for cancel()."""
@@ -47,7 +116,10 @@ class Scheduler:
             raise ValueError(f"event at t={t} is in the past (now={self.now})")
         seq = self._seq + 1
         self._seq = seq
-        self._push(self._heap, (t, seq, fn, arg))
+        if NATIVE_HEAP:
+            heap_push(self._heap, (t, seq, fn, arg))
+        else:
+            self._push(self._heap, (t, seq, fn, arg))
         return seq
 
     def after(self, delay: int, fn: Callback, arg: Any = None) -> int:
@@ -72,7 +144,7 @@ class Scheduler:
         self.limit = t_end
         n = 0
         while heap and heap[0][0] <= t_end:
-            t, seq, fn, arg = pop(heap)
+            t, seq, fn, arg = heap_pop(heap) if NATIVE_HEAP else pop(heap)
             if cancelled and seq in cancelled:
                 cancelled.discard(seq)
                 continue

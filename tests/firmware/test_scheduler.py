@@ -1,8 +1,11 @@
 """The scheduler: integer time, events in time order, ties in posting order, nothing polled."""
 
+import heapq
 import operator
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from firmware.scheduler import Scheduler, deepcopy_machine
 from firmware.trace import Trace
@@ -77,3 +80,24 @@ def test_a_deep_copy_of_a_machine_calls_its_own_objects():
     assert tr2.records == [(5, "ev", -1, 0)] and tr.records == []
     s.run_until(10)
     assert tr.records == [(5, "ev", -1, 0)] and len(tr2.records) == 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.one_of(st.integers(0, 50), st.none()), max_size=200))
+def test_the_typed_heap_keeps_heapqs_layout_push_for_push_and_pop_for_pop(ops):
+    """The compiled scheduler's own sift (firmware/scheduler.py heap_push, heap_pop) against
+    heapq on the same events: the same list after every step and the same item popped (a
+    number pushes an event at that time, None pops one), ties on t broken by seq."""
+    from firmware import scheduler as sch
+
+    ours: list = []
+    theirs: list = []
+    for seq, op in enumerate(ops):
+        if op is None:
+            if theirs:
+                assert sch.heap_pop(ours) == heapq.heappop(theirs)
+        else:
+            item = (op, seq, None, None)
+            sch.heap_push(ours, item)
+            heapq.heappush(theirs, item)
+        assert ours == theirs
