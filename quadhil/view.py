@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from contextlib import contextmanager
 from typing import Iterator
 
 import numpy as np
@@ -139,6 +140,9 @@ class _Scene:
         self.ax.set_xlim(centre[0] - span, centre[0] + span)
         self.ax.set_ylim(centre[1] - span, centre[1] + span)
         self.ax.set_zlim(z0, z0 + 2 * span)
+        # the axes (0 x, 1 y, 2 z) whose limits every frame shares: all three in a fixed scene,
+        # z in a followed one while the view rests on the ground
+        self.static = (0, 1, 2) if not self.follow else (2,) if z0 == 0.0 else ()
 
     def draw(self, i: int) -> list:
         tr = self.track
@@ -282,76 +286,111 @@ class _Frames:
     Axes3D.draw draws the figure's and the axes' backgrounds, the three panes, the three axes'
     grid lines, then each axis (its edge line, ticks, tick labels and label), then the lines and
     the title. The backgrounds, the panes and the axis labels sit at the same pixels in every
-    frame (the axes' limits move, the box and the view do not): they are drawn once, before
-    anything else is, into a background each frame starts from; the frame draws the rest, in
-    Axes3D.draw's order; of the lines at the origin (the axes and the square) only those that
-    reach into the axes' box, where the lines are clipped (a followed vehicle soon leaves them
-    far behind: each projected polyline lies within the box around its projected vertices). The
-    first frame is drawn both ways and must come out the same pixels, else (another
-    matplotlib's Axes3D.draw) every frame is drawn whole. A scene with collections or patches
-    (Axes3D sorts those by depth in its draw) is drawn whole too."""
+    frame (the axes' limits move, the box and the view do not), and so do the tick labels of an
+    axis whose limits stay (`_Scene.static`): they are drawn before anything else, into a
+    background (one for each set of static axes) that each frame starts from; the frame draws
+    the rest, in Axes3D.draw's order. Of the lines at the origin (the axes and the square) a
+    frame draws only those that reach into the axes' box, where the lines are clipped (a
+    followed vehicle soon leaves them far behind; each projected polyline lies within the box
+    around its projected vertices). The first frame on each background is drawn both ways too
+    and must come out the same pixels, else (another matplotlib's Axes3D.draw) every frame is
+    drawn whole. A scene with collections or patches (Axes3D sorts those by depth in its draw)
+    is drawn whole too."""
 
     def __init__(self, canvas, scene: _Scene):
         self.canvas, self.scene, self.ax = canvas, scene, scene.ax
         self.axes = (self.ax.xaxis, self.ax.yaxis, self.ax.zaxis)
-        self.background = None
+        self.backgrounds: dict = {}
         self.whole = bool(self.ax.collections or self.ax.patches) or not hasattr(self.ax.xaxis, "draw_grid")
 
     def rgb(self, i: int) -> np.ndarray:
         """The frame at flight row i, as packed 0xRRGGBB pixels (h, w) (matplotlib's PillowWriter
         grabs RGBA and drops the alpha: the same colours)."""
         self.scene.draw(int(i))
+        static = self.scene.static
         if self.whole:
             self.canvas.draw()
-        elif self.background is None:
+        elif static not in self.backgrounds:
             self.canvas.draw()
             whole = pack(np.asarray(self.canvas.buffer_rgba()))
-            self.background = self._background()
-            self._moving()
+            self.backgrounds[static] = self._background(static)
+            self._moving(static)
             if not np.array_equal(pack(np.asarray(self.canvas.buffer_rgba())), whole):
                 self.whole = True
             return whole
         else:
-            self._moving()
+            self._moving(static)
         return pack(np.asarray(self.canvas.buffer_rgba()))
 
-    def _background(self):
-        """The backgrounds, the panes and the axis labels (placed by the draw just done)."""
+    def _background(self, static: tuple[int, ...]):
+        """The backgrounds, the panes, the axis labels and the static axes' tick labels (placed
+        by the draw just done)."""
         renderer, ax = self.canvas.get_renderer(), self.ax
         renderer.clear()
         ax.get_figure(root=True).patch.draw(renderer)
         ax.patch.draw(renderer)
         for axis in self.axes:
             axis.draw_pane(renderer)
-        for axis in self.axes:
-            axis.label.draw(renderer)
+        for k, axis in enumerate(self.axes):
+            if k in static:
+                # (the axis' draw makes each tick line visible again: transparent, it leaves no pixel)
+                with _hidden([axis.line]), _transparent([t.tick1line for t in axis.majorTicks]):
+                    axis.draw(renderer)
+            else:
+                axis.label.draw(renderer)
         return self.canvas.copy_from_bbox(ax.get_figure(root=True).bbox)
 
-    def _moving(self) -> None:
+    def _moving(self, static: tuple[int, ...]) -> None:
         from matplotlib.axes import Axes
         from mpl_toolkits.mplot3d import proj3d
 
         renderer, ax = self.canvas.get_renderer(), self.ax
-        self.canvas.restore_region(self.background)
+        self.canvas.restore_region(self.backgrounds[static])
         ax.apply_aspect()
         ax.M = ax.get_proj()
         ax.invM = np.linalg.inv(ax.M)
         for axis in self.axes:
             axis.draw_grid(renderer)
-        for axis in self.axes:
-            axis.label.set_visible(False)
-            axis.draw(renderer)
-            axis.label.set_visible(True)
+        for k, axis in enumerate(self.axes):
+            with _hidden([axis.label] + ([t.label1 for t in axis.majorTicks] if k in static else [])):
+                axis.draw(renderer)
         box = ax.bbox
+        far = []
         for line in self.scene.at_origin:
             x, y, z = proj3d.proj_transform(*(np.asarray(v, dtype=np.float64) for v in line.get_data_3d()), ax.M)
             xy = ax.transData.transform(np.column_stack([x, y]))
             lo, hi = xy.min(axis=0) - CLIP_MARGIN_PX, xy.max(axis=0) + CLIP_MARGIN_PX
             # written so that a NaN keeps the line (drawn, as it would be)
-            line.set_visible(not (hi[0] < box.x0 or lo[0] > box.x1 or hi[1] < box.y0 or lo[1] > box.y1))
-        Axes.draw(ax, renderer)       # the lines and the title (Axes3D.draw's last step)
-        for line in self.scene.at_origin:
-            line.set_visible(True)
+            if hi[0] < box.x0 or lo[0] > box.x1 or hi[1] < box.y0 or lo[1] > box.y1:
+                far.append(line)
+        with _hidden(far):
+            Axes.draw(ax, renderer)       # the lines and the title (Axes3D.draw's last step)
+
+
+@contextmanager
+def _transparent(artists: list) -> Iterator[None]:
+    """The artists drawn fully transparent for the time of a draw."""
+    was = [a.get_alpha() for a in artists]
+    for a in artists:
+        a.set_alpha(0.0)
+    try:
+        yield
+    finally:
+        for a, v in zip(artists, was):
+            a.set_alpha(v)
+
+
+@contextmanager
+def _hidden(artists: list) -> Iterator[None]:
+    """The artists invisible for the time of a draw."""
+    was = [a.get_visible() for a in artists]
+    for a in artists:
+        a.set_visible(False)
+    try:
+        yield
+    finally:
+        for a, v in zip(artists, was):
+            a.set_visible(v)
 
 
 def _frame_setup(track: dict[str, np.ndarray]) -> None:
