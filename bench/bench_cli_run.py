@@ -187,7 +187,8 @@ def phases(conf: tuple[str, str]) -> None:
 
 def view_bench(conf: tuple[str, str], repeat: int) -> None:
     """`quadhil view` of the default run's directory, `repeat` times: wall and CPU (the process
-    and its frame drawers) of each, the GIF's frame count checked."""
+    and its frame drawers) of each, the GIF's frame count and the progress line (on stderr, a
+    pipe here: a line every 10 %, after the first second) checked."""
     where = conf[1]
     exe, env = _interpreter(conf)
     with tempfile.TemporaryDirectory() as tmp:
@@ -206,6 +207,9 @@ def view_bench(conf: tuple[str, str], repeat: int) -> None:
             cpus.append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
             if r.returncode != 0 or not (out / "view.png").is_file():
                 raise SystemExit(f"bench_cli_run: quadhil view failed ({where}): {r.stderr.strip()[-300:]}")
+            progress = [ln for ln in r.stderr.splitlines() if ln.startswith("view: ")]
+            if walls[-1] > 2.0 and not (progress and "(100 %" in progress[-1]):
+                raise SystemExit(f"bench_cli_run: quadhil view showed no progress line ({where})")
         from PIL import Image
 
         frames = Image.open(out / "view.gif").n_frames

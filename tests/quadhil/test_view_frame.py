@@ -195,3 +195,13 @@ def test_every_frame_is_the_picture_matplotlibs_own_canvas_draws(tmp_path, drift
 
     if hasattr(RendererAgg, "_draw_text_glyphs_and_boxes"):      # matplotlib 3.11's Agg and Axes3D
         assert not _WORKER["frames"].whole                         # drawn on the background
+
+
+def test_the_progress_counts_every_frame_in_order_up_to_the_last(tmp_path):
+    from quadhil.view import PALETTE_SAMPLES, write_gif
+
+    calls = []
+    n = write_gif(_drifting_track(tmp_path), tmp_path / "v.gif", fps=10, speed=1, max_frames=600, workers=2,
+                  progress=lambda done, total: calls.append((done, total)))
+    assert calls[0] == (PALETTE_SAMPLES, n) and calls[-1] == (n, n)
+    assert all(a[0] < b[0] for a, b in zip(calls, calls[1:]))
