@@ -97,9 +97,10 @@ class ParallelBuildExt(build_ext):
                     fut.result()
 
 
-# -O2 rather than mypyc's default -O3: the C compiles in ~25 % less time, and the emulation runs
-# as fast (docs/speed.md, "What the install compiles"); -g0: no debug info to write
-OPT_LEVEL = "2"
+# -O1 rather than mypyc's default -O3: the C compiles in about half the compiler time of -O3 (the
+# compiler is most of a first install's time), and the emulation runs within a few per cent of it
+# (docs/speed.md, "What the install compiles"); -g0: no debug info to write
+OPT_LEVEL = "1"
 # pip runs this file once per build hook, each in a new process: for the build requirements
 # (egg_info), for the metadata (dist_info) and for the wheel. Only a command that builds needs
 # the extensions; running mypyc (tens of seconds) for the metadata too tripled its cost.
