@@ -3,11 +3,14 @@
 The module list is quadhil/compiled.py (read here as a file, not imported). QUADHIL_PURE=1
 builds without compiling (every module runs as Python, slower: docs/speed.md).
 The C compilation runs on every core (QUADHIL_BUILD_JOBS=N to choose): mypyc puts all the
-modules' code into one extension of ~36 C files, which setuptools alone compiles one by one."""
+modules' code into one extension of ~50 C files, which setuptools alone compiles one by one, and
+all again at every build (ParallelBuildExt keeps the unchanged ones)."""
 
 import ast
+import hashlib
 import os
 import sys
+import sysconfig
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from importlib.machinery import EXTENSION_SUFFIXES
@@ -51,9 +54,28 @@ def _jobs(parallel) -> int:
     return os.cpu_count() or 1
 
 
+def _headers_digest(src_dir: str, include_dirs) -> str:
+    """One digest of every C header an object may include beyond Python's own: mypyc's generated
+    headers (beside the sources) and its runtime's (an include directory, with subdirectories)."""
+    h = hashlib.sha256()
+    files = [(src_dir, f) for f in sorted(Path(src_dir).glob("*.h"))]
+    for d in sorted({os.path.abspath(d) for d in include_dirs if d and os.path.isdir(d)} - SYSTEM_INCLUDES):
+        files += [(d, f) for f in sorted(Path(d).rglob("*.h"))]    # Python's: sys.version in the key
+    for d, f in files:
+        h.update(f.relative_to(d).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+SYSTEM_INCLUDES = {os.path.abspath(sysconfig.get_paths()[k]) for k in ("include", "platinclude")}
+
+
 class ParallelBuildExt(build_ext):
     """build_ext that compiles the C files of one extension in parallel (the compiler is a
-    subprocess per file, so threads suffice), then the one-file extensions in parallel."""
+    subprocess per file, so threads suffice), then the one-file extensions in parallel; an object
+    whose source, headers and compiler command are those of its last compilation is kept (the
+    key beside it, NAME.o.key): a second `pip install` of a checkout, whose build/ keeps the
+    objects, compiles only the C that changed. setuptools would compile all again, as the
+    isolated build environment's mypyc headers are new files each time."""
 
     def build_extensions(self) -> None:
         self.check_extensions_list(self.extensions)
@@ -65,24 +87,49 @@ class ParallelBuildExt(build_ext):
                 if p.name.endswith(tuple(EXTENSION_SUFFIXES)) and os.path.abspath(p) not in keep:
                     p.unlink()
         jobs = _jobs(self.parallel)
-        if jobs < 2:
-            self._build_extensions_serial()
-            return
         compile_one = self.compiler.compile
+        digests: dict = {}
+
+        def key_of(src, kwargs) -> tuple[str, str]:
+            """(object path, key): the key of the source, its headers and the compiler command."""
+            obj = self.compiler.object_filenames([src], strip_dir=0, output_dir=kwargs.get("output_dir"))[0]
+            dirs = (os.path.dirname(src), *(kwargs.get("include_dirs") or ()), *self.compiler.include_dirs)
+            if dirs not in digests:
+                digests[dirs] = _headers_digest(dirs[0], dirs[1:])
+            # no paths: pip's isolated build environment, where mypyc's headers are, is a new
+            # temporary directory each time (the headers' contents are in the digest)
+            command = (self.compiler.compiler_so, kwargs.get("macros"), kwargs.get("extra_preargs"),
+                       kwargs.get("extra_postargs"), sys.version)
+            return obj, hashlib.sha256(repr(command).encode() + Path(src).read_bytes()
+                                       + digests[dirs].encode()).hexdigest()
+
+        def kept(obj: str, key: str) -> bool:
+            stamp = Path(obj + ".key")
+            return os.path.exists(obj) and stamp.is_file() and stamp.read_text() == key
+
+        def compile_keyed(src, obj, key, kwargs):
+            Path(obj + ".key").unlink(missing_ok=True)
+            objs = compile_one([src], **kwargs)
+            Path(obj + ".key").write_text(key)
+            return objs
 
         def compile_many(sources, *args, **kwargs):
-            if len(sources) < 2:
+            if args:                  # setuptools passes all but the sources by keyword
                 return compile_one(sources, *args, **kwargs)
-            big_first = sorted(range(len(sources)), key=lambda i: -os.path.getsize(sources[i]))
-            _say(f"compiling {len(sources)} C files on {jobs} cores (the largest first)")
-            done: dict = {}
+            keys = [key_of(src, kwargs) for src in sources]
+            todo = [i for i, (obj, key) in enumerate(keys) if not kept(obj, key)]
+            if len(sources) > 1:
+                same = len(sources) - len(todo)
+                _say(f"compiling {len(todo)} of {len(sources)} C files on {jobs} core(s)"
+                     + (f" ({same} unchanged since the last build: kept)" if same else " (the largest first)"))
+            todo.sort(key=lambda i: -os.path.getsize(sources[i]))      # the largest first
             with ThreadPoolExecutor(max_workers=jobs) as pool:
-                futures = {pool.submit(compile_one, [sources[i]], *args, **kwargs): i for i in big_first}
+                futures = [pool.submit(compile_keyed, sources[i], *keys[i], kwargs) for i in todo]
                 for k, fut in enumerate(as_completed(futures), start=1):
-                    done[futures[fut]] = fut.result()
-                    if k % max(1, len(sources) // 6) == 0 or k == len(sources):
-                        _say(f"  {k}/{len(sources)} C files compiled")
-            return [obj for i in range(len(sources)) for obj in done[i]]   # the order asked for
+                    fut.result()
+                    if len(sources) > 1 and (k % max(1, len(todo) // 6) == 0 or k == len(todo)):
+                        _say(f"  {k}/{len(todo)} C files compiled")
+            return [obj for obj, _ in keys]   # the order asked for
 
         self.compiler.compile = compile_many
         big = [e for e in self.extensions if len(e.sources) > 1]
