@@ -214,17 +214,20 @@ byte_times = st.lists(st.integers(0, 200_000), max_size=60).map(lambda d: list(n
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(byte_times, byte_times), min_size=1, max_size=3),
        st.lists(st.tuples(st.integers(0, 2**40), st.floats(allow_nan=False)), max_size=20),
-       st.lists(st.tuples(st.integers(0, 2**40), st.integers(0, 1)), max_size=5))
-def test_the_emulators_capture_is_its_records_written_one_by_one(tmp_path_factory, logs, analog, pin):
+       st.lists(st.tuples(st.integers(0, 2**40), st.integers(0, 1)), max_size=5),
+       st.lists(st.tuples(st.integers(0, 2**40), st.tuples(st.integers(0, 4), st.integers(0, 255),
+                                                           st.integers(0, 255))), max_size=20))
+def test_the_emulators_capture_is_its_records_written_one_by_one(tmp_path_factory, logs, analog, pin, i2c):
     """write_uart_logs encodes every record of a run at once: the same bytes as writing each
     burst (bytes closer than 2 ms) and each device item by itself, in time order across streams."""
     from hil.capture import write_uart_logs
-    from hil.device_log import ANALOG, PIN, DeviceStream
+    from hil.device_log import ANALOG, I2C, PIN, DeviceStream
 
     uart_log = {f"UART{k}": _Log(rx, bytes(i % 251 for i in range(len(rx))), tx, bytes(range(len(tx))))
                 for k, (rx, tx) in enumerate(logs)}
     streams = {u: f"s{u[-1]}" for u in uart_log}
-    devices = types.SimpleNamespace(streams={"ir": DeviceStream("ir", ANALOG, sorted(analog)),
+    devices = types.SimpleNamespace(streams={"sonar": DeviceStream("sonar", I2C, sorted(i2c)),
+                                             "ir": DeviceStream("ir", ANALOG, sorted(analog)),
                                              "oc1": DeviceStream("oc1", PIN, sorted(pin))})
     d = tmp_path_factory.mktemp("cap")
     write_uart_logs(d / "bulk.qcap", uart_log, 32_000_000, streams, devices=devices)
