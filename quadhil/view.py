@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Iterator
 
 import numpy as np
@@ -124,7 +124,7 @@ class _Scene:
                           ax.plot([0, 0], [0, L], [0, 0], color="black", lw=1.5)[0],
                           ax.plot([0, 0], [0, 0], [0, L], color="green", lw=1.5)[0]]
         q = 0.8 * (0.5 if self.follow else self.span)
-        self.at_origin += ax.plot([-q, q, q, -q, -q], [-q, -q, q, q, -q], [0, 0, 0, 0, 0], color="0.6", lw=0.8)
+        self.at_origin += ax.plot([-q, q, q, -q, -q], [-q, -q, q, q, -q], [0] * 5, color="0.6", lw=0.8)
         self.path, = ax.plot([], [], [], color="gold", lw=1.5)
         self.arms = [ax.plot([], [], [], color="0.2", lw=2.5)[0] for _ in range(2)]
         self.circles = [ax.plot([], [], [], color=("red" if k == 0 else "blue"), lw=1.5)[0] for k in range(4)]
@@ -197,9 +197,9 @@ def _whole_path(ax, track: dict[str, np.ndarray]) -> None:
 
 FIGSIZE_IN = (6, 5)
 DPI = 80
-_WORKER: dict = {}     # the figure, scene and palette; set before the frame drawers fork
+_WORKER: dict = {}     # the frame drawer (figure, scene), the track, the palette; set before the drawers fork
 PALETTE_SAMPLES = 6    # frames, spread over the animation, that the GIF's one palette is made from
-CHUNK_FRAMES = 10
+CHUNK_FRAMES = 5      # frames a drawer draws per task: the last one ends about when the other does
 EXACT_COLOURS = 160   # palette entries taken exact from the samples' commonest colours
 
 
@@ -213,7 +213,6 @@ def _glyph_cache_canvas(fig):
     file through one file offset; matplotlib drops its own font cache at a fork): a process
     drops the layouts it did not make. Matplotlib before 3.11 rasterises a string at a time:
     there the stock canvas."""
-    import matplotlib as mpl
     from matplotlib.backends import backend_agg
     from matplotlib.ft2font import RenderMode
 
@@ -240,8 +239,8 @@ def _glyph_cache_canvas(fig):
             key = (prop, s, flags, features, language)
             items = self.layouts.get(key)
             if items is None:
-                items = [(it.ft_object, it.glyph_index, it.x, it.y) for it in self._prepare_font(prop)._layout(
-                    s, flags=flags, features=features, language=language)]
+                laid = self._prepare_font(prop)._layout(s, flags=flags, features=features, language=language)
+                items = [(it.ft_object, it.glyph_index, it.x, it.y) for it in laid]
                 self.layouts[(prop.copy(), *key[1:])] = items
             # as RendererAgg._draw_text_glyphs_and_boxes: each glyph placed in 1/64 pixel
             cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
@@ -263,7 +262,8 @@ def _glyph_cache_canvas(fig):
                     hit = self.glyphs[gkey] = (buf, bitmap.left, bitmap.top)
                 buf, left, top = hit
                 # draw_text_image's y is downwards and the bitmap's bottom side
-                self._renderer.draw_text_image(buf, left + (tx >> 6), height - (top + (ty >> 6)) + buf.shape[0], 0, gc)
+                bottom = height - (top + (ty >> 6)) + buf.shape[0]
+                self._renderer.draw_text_image(buf, left + (tx >> 6), bottom, 0, gc)
 
     class Canvas(backend_agg.FigureCanvasAgg):
         def get_renderer(self):
@@ -273,7 +273,6 @@ def _glyph_cache_canvas(fig):
                 self._lastKey = (w, h, self.figure.dpi)
             return self.renderer
 
-    del mpl
     return Canvas(fig)
 
 
@@ -357,7 +356,8 @@ class _Frames:
         box = ax.bbox
         far = []
         for line in self.scene.at_origin:
-            x, y, z = proj3d.proj_transform(*(np.asarray(v, dtype=np.float64) for v in line.get_data_3d()), ax.M)
+            verts = [np.asarray(v, dtype=np.float64) for v in line.get_data_3d()]
+            x, y, _ = proj3d.proj_transform(*verts, ax.M)
             xy = ax.transData.transform(np.column_stack([x, y]))
             lo, hi = xy.min(axis=0) - CLIP_MARGIN_PX, xy.max(axis=0) + CLIP_MARGIN_PX
             # written so that a NaN keeps the line (drawn, as it would be)
@@ -544,7 +544,8 @@ def write_gif(track: dict[str, np.ndarray], gif: Path, *, fps: float, speed: flo
 
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
             drawn = pool.submit(_write_still, still) if still is not None else None
-            first.save(gif, append_images=in_order(pool.map(_frames, [[idx[k] for k in ks] for ks in chunks])), **save)
+            parts = pool.map(_frames, [[idx[k] for k in ks] for ks in chunks])
+            first.save(gif, append_images=in_order(parts), **save)
             if drawn is not None:
                 drawn.result()
     return n
