@@ -299,6 +299,8 @@ class _Frames:
     def __init__(self, canvas, scene: _Scene):
         self.canvas, self.scene, self.ax = canvas, scene, scene.ax
         self.axes = (self.ax.xaxis, self.ax.yaxis, self.ax.zaxis)
+        for axis in self.axes:
+            _remember_ticks(axis)
         self.backgrounds: dict = {}
         self.whole = bool(self.ax.collections or self.ax.patches) or not hasattr(self.ax.xaxis, "draw_grid")
 
@@ -365,6 +367,37 @@ class _Frames:
                 far.append(line)
         with _hidden(far):
             Axes.draw(ax, renderer)       # the lines and the title (Axes3D.draw's last step)
+
+
+def _remember_ticks(axis) -> None:
+    """The axis' tick locator and label formatter (matplotlib's defaults) keep their last answer:
+    Axis3D places an axis' ticks twice in each frame, for its grid and for the axis itself, at
+    the same limits (in a figure of one size the locator answers from the limits alone, the
+    formatter from the ticks)."""
+    from matplotlib import ticker
+
+    class LastTicks(ticker.AutoLocator):
+        last: tuple = ((), None)
+
+        def __call__(self):
+            key = tuple(self.axis.get_view_interval())
+            if self.last[0] != key:
+                self.last = (key, super().__call__())
+            return self.last[1]
+
+    class LastLabels(ticker.ScalarFormatter):
+        last: tuple = ((), None)
+
+        def format_ticks(self, values):
+            key = tuple(values)
+            if self.last[0] != key:
+                self.last = (key, super().format_ticks(values))
+            return self.last[1]
+
+    if type(axis.get_major_locator()) is ticker.AutoLocator:
+        axis.set_major_locator(LastTicks())
+    if type(axis.get_major_formatter()) is ticker.ScalarFormatter:
+        axis.set_major_formatter(LastLabels())
 
 
 @contextmanager
