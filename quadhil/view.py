@@ -334,8 +334,9 @@ class _Frames:
             axis.draw_pane(renderer)
         for k, axis in enumerate(self.axes):
             if k in static:
-                # (the axis' draw makes each tick line visible again: transparent, it leaves no pixel)
-                with _hidden([axis.line]), _transparent([t.tick1line for t in axis.majorTicks]):
+                # its tick lines transparent, not hidden: the axis' draw makes each visible again
+                with _for_the_draw([axis.line], "visible", False), \
+                        _for_the_draw([t.tick1line for t in axis.majorTicks], "alpha", 0.0):
                     axis.draw(renderer)
             else:
                 axis.label.draw(renderer)
@@ -353,7 +354,8 @@ class _Frames:
         for axis in self.axes:
             axis.draw_grid(renderer)
         for k, axis in enumerate(self.axes):
-            with _hidden([axis.label] + ([t.label1 for t in axis.majorTicks] if k in static else [])):
+            with _for_the_draw([axis.label] + ([t.label1 for t in axis.majorTicks] if k in static else []),
+                               "visible", False):
                 axis.draw(renderer)
         box = ax.bbox
         far = []
@@ -365,7 +367,8 @@ class _Frames:
             # written so that a NaN keeps the line (drawn, as it would be)
             if hi[0] < box.x0 or lo[0] > box.x1 or hi[1] < box.y0 or lo[1] > box.y1:
                 far.append(line)
-        with _hidden(far):
+        # (an animated artist is left out of the axes' draw, its projection too)
+        with _for_the_draw(far, "animated", True):
             Axes.draw(ax, renderer)       # the lines and the title (Axes3D.draw's last step)
 
 
@@ -401,29 +404,16 @@ def _remember_ticks(axis) -> None:
 
 
 @contextmanager
-def _transparent(artists: list) -> Iterator[None]:
-    """The artists drawn fully transparent for the time of a draw."""
-    was = [a.get_alpha() for a in artists]
+def _for_the_draw(artists: list, prop: str, value) -> Iterator[None]:
+    """The artists' property `prop` (visible, alpha, animated) at `value` for the time of a draw."""
+    was = [getattr(a, "get_" + prop)() for a in artists]
     for a in artists:
-        a.set_alpha(0.0)
+        getattr(a, "set_" + prop)(value)
     try:
         yield
     finally:
         for a, v in zip(artists, was):
-            a.set_alpha(v)
-
-
-@contextmanager
-def _hidden(artists: list) -> Iterator[None]:
-    """The artists invisible for the time of a draw."""
-    was = [a.get_visible() for a in artists]
-    for a in artists:
-        a.set_visible(False)
-    try:
-        yield
-    finally:
-        for a, v in zip(artists, was):
-            a.set_visible(v)
+            getattr(a, "set_" + prop)(v)
 
 
 def _frame_setup(track: dict[str, np.ndarray]) -> None:
