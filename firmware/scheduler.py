@@ -24,8 +24,7 @@ from typing import Any, Callable, Final, TypeVar
 from mypy_extensions import mypyc_attr
 
 Callback = Callable[[int, Any], None]
-# (t, seq, callback, arg). A variable-length tuple type on purpose: compiled, a fixed-length
-# one is unboxed into a C struct at every list read and boxed into a new tuple at every write
+# (t, seq, callback, arg), typed variable-length on purpose (docs/design.md, "Compiled Python")
 Event = tuple[Any, ...]
 T = TypeVar("T")
 

@@ -43,8 +43,7 @@ class TelemetryPacker:
         b = rec.t_ctrl_end
         t_ctrl = (b - a) * 1_000_000 // mclk if a >= 0 and b >= a else 0
         # the sources: the ControllerOutput values, then pclink's _TELEM_EXTRA in its order; as
-        # objects (list[Any]), so that moving a value is a reference copy, not an int unboxed
-        # and boxed again
+        # objects (list[Any]: a reference copy each, docs/design.md "Compiled Python")
         src: list[Any] = list(tel)
         src.extend((rec.roll_q20, rec.pitch_q20, rec.yaw_q20, rec.sonar_cm, rec.ir_code,
                     rc[1], rc[2], rc[0], rc[3], rc[4],

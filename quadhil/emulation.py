@@ -322,6 +322,11 @@ ROW_FIELDS: tuple[str, ...] = (
     "latency_pc_ms", "rc_valid", "imu_status", "sonar_status", "ir_status",
 )
 
+# the int fields of a row (FlightRow's annotations); the rest are floats
+ROW_INT_FIELDS: frozenset[str] = frozenset((
+    "k", "imu_new", "code_1", "code_2", "code_3", "code_4", "mode", "flags", "out_code_1", "out_code_2",
+    "out_code_3", "out_code_4", "rc_valid", "imu_status", "sonar_status", "ir_status"))
+
 # telemetry positions (firmware.controller.OUTPUT_FIELDS) the rows read
 _T_REF_ROLL: Final[int] = OUT_INDEX["ref_roll_q20"]
 _T_REF_PITCH: Final[int] = OUT_INDEX["ref_pitch_q20"]
@@ -585,8 +590,9 @@ class Emulation:
         if not rows:
             return {name: np.array([]) for name in ROW_FIELDS}
         # one list per column of native attribute reads (compiled: a generic getattr per value
-        # through operator.attrgetter cost ~1.5x as much, docs/speed.md), each made an array as
-        # np.array makes one of the values (ints -> int64, floats -> float64)
+        # through operator.attrgetter cost ~1.5x as much, docs/speed.md), each made an array of
+        # its field's type (ROW_INT_FIELDS int64, the rest float64: what np.array would find in
+        # the values, without looking)
         cols: dict[str, list] = {
             "t_s": [r.t_s for r in rows],
             "k": [r.k for r in rows],
@@ -630,7 +636,8 @@ class Emulation:
             "sonar_status": [r.sonar_status for r in rows],
             "ir_status": [r.ir_status for r in rows],
         }
-        return {name: np.array(cols[name]) for name in ROW_FIELDS}
+        return {name: np.array(cols[name], dtype=np.int64 if name in ROW_INT_FIELDS else np.float64)
+                for name in ROW_FIELDS}
 
     def telemetry_columns(self, rows: list[FlightRow] | None = None) -> dict[str, np.ndarray]:
         """Every telemetry field of the controller (firmware.controller.OUTPUT_FIELDS, raw ints in

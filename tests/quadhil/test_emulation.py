@@ -59,6 +59,20 @@ def test_without_the_trace_a_run_flies_the_same_bytes_and_records_nothing():
     assert list(ca) == list(cb) and all(np.array_equal(ca[k], cb[k], equal_nan=True) for k in ca)
     assert len(a.trace) > 100 and len(b.trace) == 0
 
+
+def test_the_columns_are_the_rows_values_as_numpy_finds_them(flight):
+    """Emulation.columns types each column by its field (ROW_INT_FIELDS int64, the rest
+    float64): the arrays np.array makes of the rows' values on its own, dtype and bytes."""
+    from quadhil.emulation import ROW_FIELDS, ROW_INT_FIELDS
+
+    emu, rows = flight
+    cols = emu.columns()
+    assert list(cols) == list(ROW_FIELDS)
+    assert {k for k, v in cols.items() if v.dtype == np.int64} == ROW_INT_FIELDS
+    for name, v in cols.items():
+        found = np.array([getattr(r, name) for r in rows])
+        assert v.dtype == found.dtype and v.tobytes() == found.tobytes(), name
+
 def test_the_firmware_takes_off_and_holds_the_reference_height(flight):
     emu, rows = flight
     # the wiring, not the controller's tuning (that is docs/controller.md's and quadhil run's
