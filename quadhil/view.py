@@ -301,6 +301,7 @@ class _Frames:
         self.axes = (self.ax.xaxis, self.ax.yaxis, self.ax.zaxis)
         for axis in self.axes:
             _remember_ticks(axis)
+        _one_coord_box(self.ax)
         self.backgrounds: dict = {}
         self.whole = bool(self.ax.collections or self.ax.patches) or not hasattr(self.ax.xaxis, "draw_grid")
 
@@ -370,6 +371,22 @@ class _Frames:
         # (an animated artist is left out of the axes' draw, its projection too)
         with _for_the_draw(far, "animated", True):
             Axes.draw(ax, renderer)       # the lines and the title (Axes3D.draw's last step)
+
+
+def _one_coord_box(ax) -> None:
+    """The 3D axes' coordinate box (limits, projected cube, which panes face the viewer) worked
+    out once per projection and limits: Axis3D works it out nine times a frame, the same for
+    its three axes (it depends on the axes' limits and projection alone)."""
+    if not hasattr(ax.xaxis, "_get_coord_info"):     # another matplotlib's Axis3D
+        return
+    memo: dict = {}
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        def once(compute=axis._get_coord_info):
+            key = (ax.get_xbound(), ax.get_ybound(), ax.get_zbound())
+            if memo.get("M") is not ax.M or memo.get("key") != key:
+                memo.update(M=ax.M, key=key, value=compute())
+            return memo["value"]
+        axis._get_coord_info = once
 
 
 def _remember_ticks(axis) -> None:
