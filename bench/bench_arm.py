@@ -17,7 +17,7 @@ machine; the block models; the scheduler; devices and plant) and the top 15 func
 
 --calibrate: what the binary measured, as the task model's parameters, beside the values the
 task model uses (its defaults are these measurements, of a 60 s default flight): the control
-phase (TaskConfig.ctrl_cost_cycles), the telemetry frame's preparation (TaskConfig.pc_prep_us),
+phase (TaskConfig.ctrl_cost_cycles), the telemetry frame's preparation (TaskConfig.pc_prep_cycles),
 each ISR's time and the interrupt latency (firmware/str730_board.py UART0_RX_ISR_CYCLES,
 UART1_TX_ISR_CYCLES, I2C_ISR_CYCLES, ADC_ISR_CYCLES, EIC_LATENCY_CYCLES), as quadhil/arm_calibration.py
 measures them (tests/firmware/test_arm_flight.py holds the defaults to a short flight's).

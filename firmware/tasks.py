@@ -87,9 +87,9 @@ class TaskConfig:
     # overtaken by the next frame and that cycle is dropped. 0: off
     slow_ctrl_every: int = 0
     slow_ctrl_cost_ms: float = 0.0
-    # building the telemetry frame before its first byte goes out: the binary's 5655 cycles
-    # (bench/bench_arm.py --calibrate, as ctrl_cost_cycles)
-    pc_prep_us: float = 176.72
+    # building the telemetry frame before its first byte goes out, in MCLK cycles: the shipped
+    # binary's mean (bench/bench_arm.py --calibrate, as ctrl_cost_cycles)
+    pc_prep_cycles: int = 5655
     acq_budget_ms: float = 9.0       # thesis 8 ms + 1 ms margin
     ctrl_budget_ms: float = 5.0      # thesis 4 ms + 1 ms
     pc_budget_ms: float = 6.0        # thesis 5 ms + 1 ms
@@ -134,7 +134,9 @@ class FlightFirmware:
         self.slow_every: int = c.slow_ctrl_every
         self.slow_cost: int = tb.cycles_ms(c.slow_ctrl_cost_ms) if c.slow_ctrl_every else 0
         self._cost: int = self.ctrl_cost      # this cycle's control-law cost
-        self.pc_prep: int = tb.cycles_us(c.pc_prep_us)
+        if c.pc_prep_cycles < 0:
+            raise InputError(f"telemetry preparation must be >= 0 cycles, got {c.pc_prep_cycles}")
+        self.pc_prep: int = c.pc_prep_cycles
         self.budget: tuple[int, int, int] = (tb.cycles_ms(c.acq_budget_ms), tb.cycles_ms(c.ctrl_budget_ms),
                                              tb.cycles_ms(c.pc_budget_ms))
         self.wdg_window: int = tb.cycles_ms(c.imu_watchdog_ms)

@@ -13,7 +13,7 @@ side has none to choose (no --firmware): `quadhil board --firmware arm|F.elf` ru
 - **PC link** (`--pc`, 333333 baud, firmware/pclink.py): the board's TELEMETRY frames give its
   motor codes; each set of codes reaches the plant at the instant the board applied it,
   reconstructed as the arrival of the frame's last byte less its line time and the board's
-  telemetry preparation time (`--pc-prep-us`, by default firmware/tasks.py TaskConfig.pc_prep_us),
+  telemetry preparation time (`--pc-prep-us`, by default firmware/tasks.py TaskConfig.pc_prep_cycles),
   and never before the plant's present. The SONAR (SRF08 model, ranged every 70 ms through its I2C interface) and
   the IR (GP2D12 model, at its own ~38 ms update) readings go to the board in HIL_SENSOR frames
   (hil/hil_sensor.py).
@@ -85,8 +85,9 @@ class BenchHil:
         if pc_prep_us is None:
             from firmware.tasks import TaskConfig
 
-            pc_prep_us = TaskConfig().pc_prep_us
-        self.pc_prep_s = pc_prep_us * 1e-6
+            self.pc_prep_s = TaskConfig().pc_prep_cycles / tb.mclk_hz
+        else:
+            self.pc_prep_s = pc_prep_us * 1e-6
         # accounting
         self.frames_sent = 0
         self.frames_unsent = 0              # produced while the IMU link was down

@@ -135,7 +135,14 @@ def _task_config(task: dict) -> "TaskConfig | None":
     each value of its field's type (a whole number where the default is one), finite, not
     negative, and the period and the sensor cadences above 0 (they divide)."""
     from firmware.tasks import TaskConfig
+    from quadbase.timebase import DEFAULT_TIMEBASE
 
+    task = dict(task)
+    us = task.pop("pc_prep_us", None)      # a capture from before the cost was kept in MCLK cycles
+    if us is not None and "pc_prep_cycles" not in task:
+        if isinstance(us, bool) or not isinstance(us, (int, float)) or not math.isfinite(us) or us < 0:
+            return None
+        task["pc_prep_cycles"] = DEFAULT_TIMEBASE.cycles_us(us)
     defaults = TaskConfig()
     for key, value in task.items():
         if not hasattr(defaults, key):

@@ -15,7 +15,7 @@ from typing import Any
 
 CALIBRATE_COMMAND = "python bench/bench_arm.py --calibrate --seconds 60"
 # where the defaults live, for the message that asks for a recalibration
-DEFAULTS_AT = ("firmware/tasks.py TaskConfig (ctrl_cost_cycles, pc_prep_us) and firmware/str730_board.py "
+DEFAULTS_AT = ("firmware/tasks.py TaskConfig (ctrl_cost_cycles, pc_prep_cycles) and firmware/str730_board.py "
                "(UART0_RX_ISR_CYCLES, UART1_TX_ISR_CYCLES, I2C_ISR_CYCLES, ADC_ISR_CYCLES, EIC_LATENCY_CYCLES)")
 
 

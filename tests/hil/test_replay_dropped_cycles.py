@@ -10,6 +10,7 @@ reading would shift by one; the test shows both.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -135,3 +136,15 @@ def test_four_live_sessions_at_once_each_replay_identically(tmp_path):
         assert isinstance(c, Path), f"session {i}: {c!r}"
         res = replay(read_capture(c))
         assert res.identical, (i, res.first_divergence, res.notes)
+
+
+def test_a_capture_recorded_with_the_preparation_in_us_replays_with_it_in_cycles():
+    """Captures from before TaskConfig kept the telemetry preparation in MCLK cycles recorded
+    pc_prep_us (176.72 us = the binary's 5655 cycles at 32 MHz): still this firmware's timing."""
+    from firmware.tasks import TaskConfig
+    from hil.replay import _task_config
+
+    old = {k: v for k, v in dataclasses.asdict(TaskConfig()).items() if k != "pc_prep_cycles"}
+    old["pc_prep_us"] = 176.72
+    assert _task_config(old) == TaskConfig()
+    assert _task_config({**old, "pc_prep_us": -1.0}) is None
