@@ -31,18 +31,21 @@ def _modules() -> list[str]:
 
 
 T0 = time.monotonic()
+_said = []
 
 
 def _say(msg: str) -> None:
     """A progress line the user sees. pip hides a build backend's output (all of it shows with
     `pip install -v`), and a first install compiles for a minute: the line goes to the terminal
-    when there is one, else to stderr (pip's log)."""
+    when there is one, else to stderr (pip's log). The first starts a line of its own: pip's
+    "Building wheel for quadhil ... " waits on the terminal for its "done"."""
     line = f"quadhil build [{time.monotonic() - T0:5.1f} s]: {msg}\n"
     try:
         with open("/dev/tty", "w") as tty:
-            tty.write(line)
+            tty.write(line if _said else "\n" + line)
     except OSError:
         sys.stderr.write(line)
+    _said.append(msg)
 
 
 def _jobs(parallel) -> int:
