@@ -6,6 +6,8 @@ never shadowed by a stale extension.
 
 DEST then imports compiled modules first (a C extension wins over a .py in the same folder):
 run `cd DEST && python -m pytest ...` or `python bench/...` there. Prints the build's wall time.
+Into a DEST built before, mypyc runs again but only the C files that changed are compiled
+(setup.py keeps the others' objects in DEST/build/).
 --from-installed compiles nothing: it takes the extensions of the installed package (`pip install .`
 of this same checkout, as CI has just done), after checking that each compiled module's installed
 .py (setuptools puts it beside the extension) equals the copy's.
