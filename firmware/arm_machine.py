@@ -257,10 +257,12 @@ class ArmMachine:
             return
         cpu = self.cpu
         clock = self.clock
-        if clock.t < t:
-            clock.t = t                        # caught up with an idle stretch
-        if clock.unmasked_at > self._masked_since:
-            self._masked_since = clock.unmasked_at   # the hook took an IRQ with CPSR.I clear then
+        ct = clock.t
+        if ct < t:
+            clock.t = ct = t                   # caught up with an idle stretch
+        unmasked = clock.unmasked_at
+        if unmasked > self._masked_since:
+            self._masked_since = unmasked      # the hook took an IRQ with CPSR.I clear then
         # the EIC's IRQ output, asked once: nothing below changes it before the run
         due = self._eic_block.irq_line()
         if self.sleeping:
@@ -275,8 +277,9 @@ class ArmMachine:
                 cpu.enter_irq()                # IRQ mode: CPSR.I set
                 masked = True
                 self.irqs_taken += 1
-            self._masked_since = clock.t
-        elif clock.t - self._masked_since > MASKED_LIMIT_MS * self.mclk_hz // 1000:
+                ct = clock.t
+            self._masked_since = ct
+        elif ct - self._masked_since > MASKED_LIMIT_MS * self.mclk_hz // 1000:
             self._fail(CpuFault("interrupts off", cpu.pc, cpu.symbol(cpu.pc),
                                 f"IRQs masked (CPSR.I set) for over {MASKED_LIMIT_MS} ms: a loop with interrupts off"))
             return
@@ -291,7 +294,8 @@ class ArmMachine:
         except CpuFault as f:
             self._fail(f)
             return
-        now = clock.t if clock.t > sched.now else sched.now
+        ct = clock.t
+        now = ct if ct > sched.now else sched.now
         if reason in ("break", "watch"):
             self.halted = True                 # held: nothing reposts the CPU until resume()
             self.halt_reason = reason

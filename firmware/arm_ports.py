@@ -183,7 +183,11 @@ class UartPort:
         if (ier & 0x001 and n) or (ier & 0x100 and n >= 8) or (ier & 0x020 and self.overruns):
             return True
         own = ier & ~0x0121
-        return bool(own and self._sr_model(0) & own)
+        if not own:
+            return False
+        if not own & ~0x0206:                      # transmit flags only (the TX interrupts)
+            return bool(self.u.tx_flags(self.sched.now) & own)
+        return bool(self._sr_model(0) & own)
 
     def _tx(self, v: int) -> int:
         self._write_tx(v)
@@ -437,14 +441,15 @@ class TimeBasePort:
         self.tb = tb
         self.eic = eic
         tb.on_end_of_count = self._end
+        self._sr: Callable[[int], int] = tb.regs.on_read["SR"]     # the block's SR (EC from the count)
         eic.lines[tb.irq_channel] = self.line
 
     def _end(self, _t: int) -> None:
         self.eic.update()
 
     def line(self) -> bool:
-        r = self.tb.regs
-        return bool(r.values["MR"] & 1) and bool(r.read("SR") & 1)
+        v = self.tb.regs.values
+        return bool(v["MR"] & 1) and bool(self._sr(v["SR"]) & 1)
 
 
 def block_table(board: Board) -> dict[str, RegisterFile]:

@@ -12,8 +12,10 @@ void prccu_init(void)
     PRCCU_CFR |= PRCCU_CFR_CSU_CKSEL;
 }
 
-/* The PRCCU's wait-for-interrupt mode: the CPU clock stops until an interrupt. */
-void prccu_wait_for_interrupt(void) { PRCCU_SMR &= ~PRCCU_SMR_WFI; }
+/* The PRCCU's wait-for-interrupt mode: the CPU clock stops until an interrupt. SMR holds the two
+ * mode bits only, WFI and HALT, and this firmware never sets HALT: the mode is written whole
+ * (both clear), without reading SMR back first before every sleep. */
+void prccu_wait_for_interrupt(void) { PRCCU_SMR = 0; }
 
 /* ---- EIC: IVR/SIR vectoring. IVR[31:16] holds the upper half of every handler's address
  * (the whole program lies in one 64 KB page of flash: the linker script checks it), SIRn[31:16]

@@ -105,8 +105,7 @@ static int ack(pc_link_t *l, uint8_t *out, int seq, int id, int32_t value, uint3
  * for the cycle's one NACK_MORE_REFUSED (bounded replies: a flood cannot delay the telemetry). */
 static void damaged(pc_link_t *l, int reason, int seq, int id, int32_t value)
 {
-    if (l->own < PC_OWN_NACKS) {
-        l->own++;
+    if (l->ndamaged < PC_OWN_NACKS * PC_NACK_LEN) {
         l->ndamaged += nack(l, l->damaged + l->ndamaged, seq, id, reason, value);
     } else {
         l->cmd_refused++;
@@ -196,7 +195,6 @@ int pc_apply(pc_link_t *l, qc_state_t *s, uint8_t *out, int *applied)
     l->ndamaged = 0;
     if (l->more)
         n += nack_frame(out + n, 0xFF, 0xFF, PC_NACK_MORE_REFUSED, (int32_t)(l->more > 0x7FFFFFFFu ? 0x7FFFFFFFu : l->more));
-    l->own = 0;
     l->more = 0;
     for (i = 0; i < l->npending; i++) {
         const pc_cmd_t *c = &l->pending[i];

@@ -17,9 +17,10 @@
 #define PC_QUEUE_DEPTH 8
 #define PC_OWN_NACKS 2 /* damaged or excess frames a cycle answers one by one (pclink.OWN_NACKS) */
 #define PC_NACK_MORE_REFUSED 7 /* one NACK for the rest: value = how many (pclink.NACK_MORE_REFUSED) */
+#define PC_NACK_LEN 13 /* a NACK frame: sync, type, LEN, seq, id, reason, value, CRC */
 /* A cycle's replies: an answer per queued command, the own NACKs and one NACK_MORE_REFUSED
- * (8 x 16 + 3 x 13 = 167 bytes); ACK frames are 16 bytes, NACKs 13. */
-#define PC_REPLY_MAX (PC_QUEUE_DEPTH * 16 + (PC_OWN_NACKS + 1) * 13)
+ * (8 x 16 + 3 x 13 = 167 bytes); ACK frames are 16 bytes. */
+#define PC_REPLY_MAX (PC_QUEUE_DEPTH * 16 + (PC_OWN_NACKS + 1) * PC_NACK_LEN)
 
 typedef struct {
     uint8_t type, seq, id;
@@ -32,9 +33,9 @@ typedef struct {
     int n;                     /* bytes held */
     pc_cmd_t pending[PC_QUEUE_DEPTH];
     int npending;
-    uint8_t damaged[PC_OWN_NACKS * 13]; /* NACKs of damaged frames, sent at the next boundary */
-    int ndamaged;
-    int own;       /* damaged or excess frames NACKed one by one since the boundary */
+    uint8_t damaged[PC_OWN_NACKS * PC_NACK_LEN]; /* NACKs of damaged or excess frames since the
+                                                    boundary, one by one, sent at the next */
+    int ndamaged;  /* their bytes */
     uint32_t more; /* the ones after those, answered by one NACK_MORE_REFUSED */
     uint32_t cmd_ok, cmd_refused;
 } pc_link_t;

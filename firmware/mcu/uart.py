@@ -463,11 +463,15 @@ class Uart:
             sr |= SR_OE
         if self.frame_errors:
             sr |= SR_FE
-        if now >= self.tx_busy_until:
-            sr |= SR_TXE | SR_TXHE
-        elif (self.tx_busy_until - now) <= 8 * self.byte_cycles:
-            sr |= SR_TXHE
-        if (self.tx_busy_until - now) > FIFO_DEPTH * self.byte_cycles:
+        return sr | self.tx_flags(now)
+
+    def tx_flags(self, now: int) -> int:
+        """SR's transmit flags at `now` (TxEmpty, TxHalfEmpty, TxFull), from the byte times."""
+        left = self.tx_busy_until - now
+        if left <= 0:
+            return SR_TXE | SR_TXHE
+        sr = SR_TXHE if left <= 8 * self._byte_cycles else 0
+        if left > FIFO_DEPTH * self._byte_cycles:
             sr |= SR_TXF
         return sr
 
