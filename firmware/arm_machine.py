@@ -125,6 +125,7 @@ class ArmMachine:
         # what the CPU's clock was last given (_slice, _access): written again only on a change
         self._limit = 0
         self._irq_due = 0
+        self._eic_changes = -1                # the EIC's `changes` when its output was last asked
         self.cpu.add_mmio(APB, APB_WINDOW, self._apb, apb_wait_states)
         self.cpu.add_mmio(PRCCU_BASE, 0x1000, self._prccu_access, apb_wait_states)
         self.cpu.add_mmio(CFG_BASE, 0x1000, self._cfg_access, apb_wait_states)
@@ -186,12 +187,16 @@ class ArmMachine:
         if nt is not None and nt < self._limit:
             self._limit = nt                  # the access posted an earlier event: end the slice there
             self.clock.limit = nt
-        # the EIC's output after the access (a line raised, a priority or enable changed): the
-        # block hook takes the IRQ at the first block with CPSR.I clear, so this stays exact
-        due = 1 if self._eic_block.irq_line() else 0
-        if due != self._irq_due:
-            self._irq_due = due
-            self.clock.irq_due = due
+        # the EIC's output after the access, if it can have moved (an EIC register, or a line
+        # raised by the block's model): the block hook takes the IRQ at the first block with
+        # CPSR.I clear, so this stays exact
+        eic = self._eic_block
+        if regs is eic.regs or eic.changes != self._eic_changes:
+            self._eic_changes = eic.changes
+            due = 1 if eic.irq_line() else 0
+            if due != self._irq_due:
+                self._irq_due = due
+                self.clock.irq_due = due
         return v
 
     def _apb(self, addr: int, size: int, value: int | None, t: int) -> int:

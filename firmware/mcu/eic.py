@@ -100,7 +100,7 @@ class Eic:
 
     __slots__ = ("regs", "latency_cycles", "_active", "_busy", "requests", "preemptions",
                  "max_nesting", "_prio", "free_at", "_en", "_isr_fixed", "_periodic", "_sched_of_exit",
-                 "_exit_cb", "vectored", "_stack")
+                 "_exit_cb", "vectored", "_stack", "changes")
 
     def __init__(self, latency_cycles: int = DEFAULT_LATENCY) -> None:
         self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
@@ -119,6 +119,9 @@ class Eic:
         self.max_nesting: int = 0
         self.vectored: bool = False             # True: a CPU emulator services the IRQs (see above)
         self._stack: list[tuple[int, int]] = []  # (CIPR, CICR) of the levels an IVR read preempted
+        # counts the changes to what irq_line() depends on that come from outside a register
+        # access (a request, an enable refreshed): a CPU need not re-ask it when this stands still
+        self.changes: int = 0
         # partials of a bound method, not closures: a deep copy (Emulation.snapshot) rebinds them
         self.regs.on_write.update({f"SIR{n}": partial(self._write_sir, n) for n in range(64)})
         self.regs.on_write.update({n: partial(self._write_enables, n) for n in ("ICR", "IER0", "IER1")})
@@ -163,6 +166,7 @@ class Eic:
         """A block raises its interrupt line: the channel's IPRn bit is set."""
         reg = "IPR0" if channel < 32 else "IPR1"
         self.regs.values[reg] |= 1 << (channel & 31)
+        self.changes += 1
 
     def _best_pending(self) -> int:
         """The enabled pending channel of the highest priority (ties: the lowest number), -1 if none."""
@@ -208,6 +212,7 @@ class Eic:
 
     def _refresh(self) -> None:
         self._en = [self.enabled(ch) for ch in range(64)]
+        self.changes += 1
 
     def enabled(self, channel: int) -> bool:
         if not self.regs.values["ICR"] & 1:
@@ -265,6 +270,7 @@ class Eic:
         if not en:
             reg = "IPR0" if channel < 32 else "IPR1"
             self.regs.values[reg] |= 1 << (channel & 31)
+            self.changes += 1
             return None
         self.requests += 1
         p = self._prio[channel]
