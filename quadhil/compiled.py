@@ -35,6 +35,7 @@ MODULES: tuple[str, ...] = (
     "firmware/mcu/adc.py",
     "firmware/mcu/tim.py",
     "firmware/mcu/tb.py",
+    "firmware/mcu/prccu.py",
     "firmware/mcu/gpio.py",
     "firmware/str730_board.py",
     "firmware/arm_ports.py",
