@@ -293,6 +293,7 @@ class ArmMachine:
             limit = min(limit, self._masked_since + MASKED_LIMIT_MS * self.mclk_hz // 1000 + 1)
         self._irq_due = 1 if due else 0
         clock.irq_due = self._irq_due          # taken as soon as the firmware unmasks IRQs
+        self._eic_changes = self._eic_block.changes
         self._limit = limit
         try:
             reason = cpu.run(limit)
@@ -340,6 +341,7 @@ class ArmMachine:
     def step(self) -> None:
         """One instruction of a halted CPU (its time advances by that instruction's cycles)."""
         self._limit, self._irq_due = 1 << 62, 0     # as the step sets the clock
+        self._eic_changes = -1                        # its first access asks the EIC
         try:
             self.cpu.step()
         except CpuFault as f:
