@@ -35,7 +35,7 @@ from firmware import tunables
 from firmware.controller import OUT_INDEX
 from firmware.arm_ports import (APB, CFG_BASE, PRCCU_BASE, ST_APB_BLOCKS, AdcPort, EicPort, I2cPort, PwmPort,
                                 TimeBasePort, UartPort, block_table)
-from firmware.mcu.arm7tdmi import Arm7tdmi, ClockState, CpuFault, Elf
+from firmware.mcu.arm7tdmi import I_BIT, Arm7tdmi, ClockState, CpuFault, Elf
 from firmware.mcu.addresses import BLOCKS
 from firmware.mcu.eic import IRQ_CHANNELS, Eic
 from firmware.mcu.registers import McuFault, RegisterFile, UnmodelledRegister
@@ -276,13 +276,15 @@ class ArmMachine:
             self.sleeping = False
         self.slices += 1
         sched = self.sched
-        masked = cpu.irq_masked
+        pc, cpsr = cpu.pc_cpsr()
+        masked = bool(cpsr & I_BIT)
         if not masked:
             if due:
                 cpu.enter_irq()                # IRQ mode: CPSR.I set
                 masked = True
                 self.irqs_taken += 1
                 ct = clock.t
+                pc = -1
             self._masked_since = ct
         elif ct - self._masked_since > MASKED_LIMIT_MS * self.mclk_hz // 1000:
             self._fail(CpuFault("interrupts off", cpu.pc, cpu.symbol(cpu.pc),
@@ -296,7 +298,7 @@ class ArmMachine:
         self._eic_changes = self._eic_block.changes
         self._limit = limit
         try:
-            reason = cpu.run(limit)
+            reason = cpu.run(limit, pc)
         except CpuFault as f:
             self._fail(f)
             return

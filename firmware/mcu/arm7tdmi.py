@@ -277,11 +277,14 @@ def _clock_field(name: str, doc: str) -> Any:
     return property(lambda self: getattr(self.clock, name), lambda self, v: setattr(self.clock, name, int(v)), doc=doc)
 
 
-# uc_emu_start called with the GIL held (a PYFUNCTYPE prototype; the binding's CDLL call drops it):
-# every MMIO callback and hook of the run comes back into Python, and re-taking the GIL at each
-# one costs more than the register's model (docs/speed.md "The binary mode")
-_EMU_START = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint64, ctypes.c_uint64,
-                               ctypes.c_size_t)(ctypes.cast(uclib.uc_emu_start, ctypes.c_void_p).value)
+# libunicorn's functions as a PyDLL: called with the GIL held (the binding's CDLL calls drop it,
+# and every MMIO callback and hook of a run then takes it back, which cost more than the
+# register's model) and without the binding's argtypes (a from_param call per argument, ~1k
+# instructions a call): each argument is passed as a ctypes object or a small int
+_UC = ctypes.PyDLL(uclib._name, handle=uclib._handle)
+_UNTIL = ctypes.c_uint64(0xFFFFFFFF)
+_NO_TIMEOUT = ctypes.c_uint64(0)
+_NO_COUNT = ctypes.c_size_t(0)
 _CODE_HOOK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint32, ctypes.c_void_p)
 _MMIO_READ = ctypes.CFUNCTYPE(ctypes.c_uint64, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint, ctypes.c_void_p)
 _MMIO_WRITE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint, ctypes.c_uint64, ctypes.c_void_p)
@@ -388,6 +391,7 @@ class Arm7tdmi:
         self._rbuf = ctypes.c_uint64()
         self._rref = ctypes.byref(self._rbuf)
         self._args_ids = (ctypes.c_int * 3)(A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2)
+        self._pc_cpsr_ids = (ctypes.c_int * 2)(A.UC_ARM_REG_PC, A.UC_ARM_REG_CPSR)
         self._args_buf = (ctypes.c_uint64 * 3)()
         self._args_ptrs = (ctypes.c_void_p * 3)(*(ctypes.addressof(self._args_buf) + 8 * i for i in range(3)))
         self.clock_lib = CLOCK.get()
@@ -492,12 +496,12 @@ class Arm7tdmi:
     # ---------------------------------------------------------------- registers
     def _rd(self, regid: int) -> int:
         self._rbuf.value = 0
-        uclib.uc_reg_read(self._uch, regid, self._rref)
+        _UC.uc_reg_read(self._uch, regid, self._rref)
         return self._rbuf.value & 0xFFFFFFFF
 
     def _wr(self, regid: int, v: int) -> None:
         self._rbuf.value = v & 0xFFFFFFFF
-        uclib.uc_reg_write(self._uch, regid, self._rref)
+        _UC.uc_reg_write(self._uch, regid, self._rref)
 
     @property
     def pc(self) -> int:
@@ -565,9 +569,15 @@ class Arm7tdmi:
 
     def args3(self) -> tuple[int, int, int]:
         """r0, r1, r2 in one call into libunicorn (a called function's first three arguments)."""
-        uclib.uc_reg_read_batch(self._uch, self._args_ids, self._args_ptrs, 3)
+        _UC.uc_reg_read_batch(self._uch, self._args_ids, self._args_ptrs, 3)
         b = self._args_buf
         return b[0] & 0xFFFFFFFF, b[1] & 0xFFFFFFFF, b[2] & 0xFFFFFFFF
+
+    def pc_cpsr(self) -> tuple[int, int]:
+        """PC and CPSR in one call into libunicorn (a slice's look before it runs)."""
+        _UC.uc_reg_read_batch(self._uch, self._pc_cpsr_ids, self._args_ptrs, 2)
+        b = self._args_buf
+        return b[0] & 0xFFFFFFFF, b[1] & 0xFFFFFFFF
 
     def add_halt(self, addr: int) -> None:
         """A breakpoint: the run stops before the instruction at addr ("break"), except when
@@ -644,15 +654,17 @@ class Arm7tdmi:
         self.bad_address = address
         return False                     # not handled: unicorn stops with the error
 
-    def run(self, limit: int) -> str:
-        """Run until the CPU's time reaches `limit` ("limit"), a branch to itself ("idle"), or a
-        request_stop(reason) (reason). A fault raises CpuFault."""
+    def run(self, limit: int, pc: int = -1) -> str:
+        """Run from `pc` (else the PC) until the CPU's time reaches `limit` ("limit"), a branch
+        to itself ("idle"), or a request_stop(reason) (reason). A fault raises CpuFault."""
         st = self.clock
         st.limit = limit
         st.stop = 0
         uc = self.uc
         uc._hook_exception = None            # what the binding's hook wrappers (add_break) catch
-        err = _EMU_START(self._uch, self._rd(A.UC_ARM_REG_PC), 0xFFFFFFFF, 0, 0)
+        if pc < 0:
+            pc = self._rd(A.UC_ARM_REG_PC)
+        err = _UC.uc_emu_start(self._uch, ctypes.c_uint64(pc), _UNTIL, _NO_TIMEOUT, _NO_COUNT)
         if err:
             st.prev_end = -1
             raise self._fault_of(UcError(err)) from None
