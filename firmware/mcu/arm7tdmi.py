@@ -28,7 +28,8 @@ around it:
   `CpuFault` naming the instruction address and its ELF symbol.
 
 No Python runs per instruction, nor per basic block when the C clock is there: Python runs per
-MMIO access (straight from libunicorn's callback, without the binding's wrappers).
+MMIO access (from the C callbacks of firmware/mcu/c/mmio.c, else from ctypes callbacks given
+straight to libunicorn) and per run (a slice).
 """
 
 from __future__ import annotations
@@ -363,8 +364,8 @@ class Arm7tdmi:
         self._ram = ctypes.create_string_buffer(RAM_SIZE)
         self._ram_addr = ctypes.addressof(self._ram)
         # not executable unless the ELF puts code there (load): unicorn keeps every store to a
-        # page that may hold code on its slow path (2.1's cputlb.c notdirty_write), a fifth of
-        # the binary's instructions if the stack and data pages were executable
+        # page that may hold code on its slow path (2.1's cputlb.c notdirty_write: a memory
+        # region look-up per store), the stack's and the data's too if they were executable
         self.uc.mem_map_ptr(RAM_BASE, RAM_SIZE, UC_PROT_READ | UC_PROT_WRITE, self._ram_addr)
         # the clock: time, limit and stop live in one C struct, the block hook's (C or Python)
         self.clock = st = ClockState()
