@@ -155,8 +155,11 @@ OPT_LEVEL = "1"
 # (egg_info), for the metadata (dist_info) and for the wheel. Only a command that builds needs
 # the extensions; running mypyc (tens of seconds) for the metadata too tripled its cost.
 BUILDS = {"bdist_wheel", "build", "build_ext", "install", "develop", "editable_wheel", "bdist_egg"}
-ext_modules = []
-if os.environ.get("QUADHIL_PURE", "") not in ("1", "true", "yes") and BUILDS & set(sys.argv[1:]):
+
+
+def _extensions() -> list:
+    if os.environ.get("QUADHIL_PURE", "") in ("1", "true", "yes") or not BUILDS & set(sys.argv[1:]):
+        return []
     from mypyc.build import mypycify
 
     # mypy's checks are the compiler's input: a type error stops the build (run `mypy` on the
@@ -166,5 +169,10 @@ if os.environ.get("QUADHIL_PURE", "") not in ("1", "true", "yes") and BUILDS & s
     ext_modules = mypycify(["--ignore-missing-imports", "--follow-imports=silent", *_modules()],
                            opt_level=OPT_LEVEL, debug_level="0", multi_file=True)
     _say("mypyc: C generated")
+    return ext_modules
 
-setup(ext_modules=ext_modules, cmdclass={"build_ext": ParallelBuildExt})
+
+# pip's backend (setuptools.build_meta) runs this file as __main__, as `python setup.py` does;
+# imported (tests/quadhil/test_compiled_build.py), it only defines ParallelBuildExt
+if __name__ == "__main__":
+    setup(ext_modules=_extensions(), cmdclass={"build_ext": ParallelBuildExt})

@@ -8,16 +8,21 @@ repository, so neither the source tree nor PYTHONPATH is on the path):
   compiled module's .py beside its extension; a stale install fails with "pip install . again");
 - the three golden scenarios of test_golden_hashes.py give golden_hashes.json's hashes.
 A pure install (QUADHIL_PURE=1 pip install .) fails the compiled checks unless QUADHIL_PURE=1
-is also set when the tests run (then they are skipped); no install at all fails."""
+is also set when the tests run (then they are skipped); no install at all fails.
+One more test builds a small C extension with setup.py's build_ext (ParallelBuildExt), needing
+no install: a second build compiles only the C files that changed."""
 
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -174,3 +179,49 @@ def test_the_installed_build_gives_the_golden_hashes(installed):
         assert got["hashes"][scenario] == want[scenario], (
             f"{scenario}: the installed (compiled) build's bytes differ from golden_hashes.json "
             "although the source tree's may not: a compiled module computes differently")
+
+
+def _build_probe(build_ext_class, src: Path) -> dict[str, int]:
+    """Build a two-file C extension in src with setup.py's build_ext; {object name: mtime_ns}."""
+    from setuptools import Distribution, Extension
+
+    dist = Distribution({"ext_modules": [Extension("kept_probe", sources=[str(src / "a.c"), str(src / "b.c")],
+                                                   include_dirs=[str(src / "inc")])]})
+    cmd = build_ext_class(dist)
+    cmd.build_lib, cmd.build_temp, cmd.parallel = str(src / "lib"), str(src / "temp"), 2
+    cmd.ensure_finalized()
+    cmd.run()
+    return {o.name: o.stat().st_mtime_ns for o in sorted((src / "temp").rglob("*.o"))}
+
+
+@pytest.mark.skipif(not (shutil.which("cc") or shutil.which("gcc")), reason="no C compiler")
+def test_a_second_build_compiles_only_the_c_that_changed(tmp_path, monkeypatch):
+    """setup.py's ParallelBuildExt keeps an object whose source, headers and compiler command
+    are unchanged (setuptools alone compiles every file of an extension again)."""
+    spec = importlib.util.spec_from_file_location("quadhil_setup", ROOT / "setup.py")
+    setup_py = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(setup_py)             # not __main__: defines, builds nothing
+    monkeypatch.setattr(setup_py, "_say", lambda msg: None)
+    later = iter(range(10, 100, 10))
+
+    def write(rel: str, text: str) -> None:
+        """text into rel, dated later than every output (file times are coarser than a build)."""
+        p = tmp_path / rel
+        p.parent.mkdir(exist_ok=True)
+        p.write_text(text)
+        t = time.time() + next(later)
+        os.utime(p, (t, t))
+
+    write("inc/k.h", "#define K 1\n")
+    write("a.c", '#include "k.h"\nint a(void) { return K; }\n')
+    write("b.c", '#include "k.h"\nint b(void) { return K + 1; }\n')
+    first = _build_probe(setup_py.ParallelBuildExt, tmp_path)
+    assert set(first) == {"a.o", "b.o"}
+    write("a.c", '#include "k.h"\nint a(void) { return K; }\n')   # newer, the same bytes: setuptools
+    assert _build_probe(setup_py.ParallelBuildExt, tmp_path) == first      # rebuilds, nothing compiles
+    write("b.c", '#include "k.h"\nint b(void) { return K + 2; }\n')
+    third = _build_probe(setup_py.ParallelBuildExt, tmp_path)
+    assert third["a.o"] == first["a.o"] and third["b.o"] != first["b.o"]
+    write("inc/k.h", "#define K 2\n")             # a header: every object again
+    fourth = _build_probe(setup_py.ParallelBuildExt, tmp_path)
+    assert all(fourth[o] != third[o] for o in fourth)
