@@ -126,12 +126,17 @@ class ParallelBuildExt(build_ext):
                 _say(f"compiling {len(todo)} of {len(sources)} C files on {jobs} core(s)"
                      + (f" ({same} unchanged since the last build: kept)" if same else " (the largest first)"))
             todo.sort(key=lambda i: -os.path.getsize(sources[i]))      # the largest first
+            last = time.monotonic()
             with ThreadPoolExecutor(max_workers=jobs) as pool:
                 futures = [pool.submit(compile_keyed, sources[i], *keys[i], kwargs) for i in todo]
                 for k, fut in enumerate(as_completed(futures), start=1):
                     fut.result()
-                    if len(sources) > 1 and (k % max(1, len(todo) // 6) == 0 or k == len(todo)):
+                    # a line per sixth of the files, and at least one in 10 s (the largest go
+                    # first, each ~5 s of a compiler on a loaded machine)
+                    if len(sources) > 1 and (k % max(1, len(todo) // 6) == 0 or k == len(todo)
+                                             or time.monotonic() - last > 10):
                         _say(f"  {k}/{len(todo)} C files compiled")
+                        last = time.monotonic()
             return [obj for obj, _ in keys]   # the order asked for
 
         self.compiler.compile = compile_many
