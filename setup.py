@@ -152,8 +152,8 @@ class ParallelBuildExt(build_ext):
                     fut.result()
 
 
-# -O1 rather than mypyc's default -O3: the C compiles in about half the compiler time of -O3 (the
-# compiler is most of a first install's time), and the emulation runs within a few per cent of it
+# -O1 rather than mypyc's default -O3: the C compiles in ~40 % less compiler time than at -O2 (the
+# compiler is half of a first install's CPU time), and the emulation runs ~3 % slower than at -O2
 # (docs/speed.md, "What the install compiles"); -g0: no debug info to write
 OPT_LEVEL = "1"
 # pip runs this file once per build hook, each in a new process: for the build requirements
