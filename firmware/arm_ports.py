@@ -72,17 +72,17 @@ class EicPort:
         v = self.regs.values
         return v["IPR0"] | v["IPR1"] << 32
 
-    def update(self) -> None:
-        """Every line that is high requests its channel (a request stays pending until the ISR
-        ends it by writing its IPR bit)."""
-        p = self.pending
-        new = False
-        for ch, line in self.lines.items():
-            if not p >> ch & 1 and line():
-                self.eic.request(ch)
-                self.raised_at[ch] = self.now()
-                new = True
-        if new:
+    def update(self, ch: int, line: Line) -> None:
+        """A block's line may have risen: if it is high, it requests its channel (a request
+        stays pending until the ISR ends it by writing its IPR bit). Only that line is asked:
+        every change that can raise a line (a byte in the RX FIFO, a TX flag's instant, an
+        IER, CR or IMR write, a conversion chain's or a count's end) calls this for its own
+        line, and a line that rises while its channel is pending is asked again at the end of
+        its interrupt (_ipr)."""
+        reg = "IPR0" if ch < 32 else "IPR1"
+        if not self.regs.values[reg] >> (ch & 31) & 1 and line():
+            self.eic.request(ch)
+            self.raised_at[ch] = self.now()
             self.wake()
 
     def request(self) -> int:
@@ -152,7 +152,7 @@ class UartPort:
             self.u.overruns += 1
         else:
             self.fifo.append((t, b))
-        self.eic.update()
+        self.eic.update(self.u.irq_channel, self.line)
         return True          # the CPU must see this byte before the next one: end the batch
 
     def _read_sr(self, v: int) -> int:
@@ -197,7 +197,7 @@ class UartPort:
     def _ier(self, v: int) -> int:
         self.u.regs.values["IER"] = v
         self._watch()
-        self.eic.update()
+        self.eic.update(self.u.irq_channel, self.line)
         return v
 
     def _watch(self) -> None:
@@ -231,7 +231,7 @@ class UartPort:
             self.sched.at(self._due, self._check, gen)
             return
         self._posted_at = -1
-        self.eic.update()
+        self.eic.update(self.u.irq_channel, self.line)
 
 
 class I2cPort:
@@ -282,7 +282,7 @@ class I2cPort:
     def _flags(self) -> None:
         ev = self.sr1 & (self.SB | self.BTF) or self.sr2 & (self.AF | self.ENDAD)
         self.sr1 = (self.sr1 | self.EVF) if ev else (self.sr1 & ~self.EVF)
-        self.eic.update()
+        self.eic.update(self.i2c.irq_channel, self.line)
 
     def _read_sr2(self, _v: int) -> int:
         v = self.sr2
@@ -398,7 +398,7 @@ class AdcPort:
 
     def _imr(self, v: int) -> int:
         self.imr = v
-        self.eic.update()
+        self.eic.update(self.adc.irq_channel, self.line)
         return 0                          # the block's own IMR: no ISR booked by the block
 
     def _clr0(self, v: int) -> int:
@@ -411,7 +411,7 @@ class AdcPort:
         return out
 
     def _look(self, _t: int, _a: Any = None) -> None:
-        self.eic.update()
+        self.eic.update(self.adc.irq_channel, self.line)
 
     def line(self) -> bool:
         return bool(self.adc.regs.values["PBR"] & self.imr & 0xF)
@@ -445,7 +445,7 @@ class TimeBasePort:
         eic.lines[tb.irq_channel] = self.line
 
     def _end(self, _t: int) -> None:
-        self.eic.update()
+        self.eic.update(self.tb.irq_channel, self.line)
 
     def line(self) -> bool:
         v = self.tb.regs.values
