@@ -50,7 +50,7 @@ from __future__ import annotations
 
 from array import array
 from collections import deque
-from typing import Any, Callable
+from typing import Any, Callable, Final
 
 from mypy_extensions import mypyc_attr
 
@@ -63,11 +63,24 @@ from firmware.scheduler import Callback, Scheduler
 from firmware.trace import Trace
 from peripherals.bus import UartDevice
 
-SR_RXNE, SR_TXE, SR_TXHE, SR_PE, SR_FE, SR_OE = 0x001, 0x002, 0x004, 0x008, 0x010, 0x020
-SR_TONE, SR_TOI, SR_RXHF, SR_TXF = 0x040, 0x080, 0x100, 0x200
+# Final, one per line: compiled code then uses the value itself (a plain module global is a
+# dict look-up at every use; six of them per one-byte TxBUFR write)
+SR_RXNE: Final = 0x001
+SR_TXE: Final = 0x002
+SR_TXHE: Final = 0x004
+SR_PE: Final = 0x008
+SR_FE: Final = 0x010
+SR_OE: Final = 0x020
+SR_TONE: Final = 0x040
+SR_TOI: Final = 0x080
+SR_RXHF: Final = 0x100
+SR_TXF: Final = 0x200
 
-IER_MODELLED = SR_RXNE | SR_TXE | SR_TXHE | SR_PE | SR_FE | SR_OE
-CR_RUN, CR_RXEN, CR_LOOPBACK, CR_FIFO = 0x0080, 0x0100, 0x0040, 0x0400
+IER_MODELLED: Final = SR_RXNE | SR_TXE | SR_TXHE | SR_PE | SR_FE | SR_OE
+CR_RUN: Final = 0x0080
+CR_RXEN: Final = 0x0100
+CR_LOOPBACK: Final = 0x0040
+CR_FIFO: Final = 0x0400
 MODE_8D, MODE_7D_P, MODE_9D, MODE_8D_W, MODE_8D_P = 0b001, 0b011, 0b100, 0b101, 0b111
 # CR.Mode -> (data bits, extra bit: parity or wake-up, frame name for the sender/receiver check)
 MODES: dict[int, tuple[int, int, str]] = {MODE_8D: (8, 0, "8N"), MODE_7D_P: (7, 1, "7P"), MODE_9D: (9, 0, "9N"),
@@ -88,8 +101,8 @@ REGISTERS: tuple[Register, ...] = check_table("UART", (
     Register("RxRSTR", 0x20, 16, 0, "w", doc="any write empties the RX FIFO"),
 ), 0x24)
 
-RX_TOLERANCE = 0.045        # relative baud mismatch an 8N1 receiver survives (see docstring)
-FIFO_DEPTH = 16
+RX_TOLERANCE: Final = 0.045        # relative baud mismatch an 8N1 receiver survives (see docstring)
+FIFO_DEPTH: Final = 16
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
