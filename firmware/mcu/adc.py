@@ -31,13 +31,13 @@ CLR2, ADC_FlagClear, ADC_ConversionCmd), and its ISR reads the D registers at th
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Final
 
 from mypy_extensions import mypyc_attr
 
 from firmware.mcu.addresses import BASE
 from firmware.mcu.eic import Eic
-from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table
+from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table, slot
 from firmware.scheduler import Callback, Scheduler
 from firmware.trace import Trace
 from peripherals.bus import AnalogDevice
@@ -69,6 +69,13 @@ REGISTERS: tuple[Register, ...] = check_table("ADC", (
     Register("IMR", 0x4C, 16, 0, "rw", (Field("ECH", 0), Field("EOC", 1), Field("JECH", 2), Field("JEOC", 3),
                                          Field("AWD", 4, 8)), doc="interrupt mask, bits as PBR"),
 ) + tuple(Register(f"D{i}", 0x50 + 4 * i, 16, 0, "r", doc=f"channel {i} result") for i in range(16)), 0x90)
+# the registers' places in `slots`, resolved once from the table (the per-cycle accesses)
+_CLR0: Final = slot(REGISTERS, "CLR0")
+_CLR2: Final = slot(REGISTERS, "CLR2")
+_CLR4: Final = slot(REGISTERS, "CLR4")
+_IMR: Final = slot(REGISTERS, "IMR")
+_PBR: Final = slot(REGISTERS, "PBR")
+_D: Final = tuple(slot(REGISTERS, f"D{i}") for i in range(16))      # channel i's result
 
 ADC_BASE = BASE["ADC"]
 
@@ -84,8 +91,6 @@ def volts_to_code(v: float) -> int:
     c = int(v * (1024.0 / VREF_V))
     return 0 if c < 0 else (FULL_SCALE if c > FULL_SCALE else c)
 
-
-_D_NAMES = tuple(f"D{i}" for i in range(16))
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
@@ -144,9 +149,9 @@ class Adc:
         v &= ~CLR0_CAL                               # calibration: done at once (a choice)
         running = self._job is not None
         if v & CLR0_START and not running:
-            if self.regs.values["CLR4"] & CLR4_PD:
+            if self.regs.slots[_CLR4] & CLR4_PD:
                 raise McuFault("ADC: conversion started while powered down (CLR4.PD set: ADC_Cmd(ENABLE) first)")
-            clr2 = self.regs.values["CLR2"]
+            clr2 = self.regs.slots[_CLR2]
             first = clr2 & 0xF
             n = ((clr2 >> 6) & 0xF) + 1
             if first + n > 16:
@@ -179,28 +184,28 @@ class Adc:
         ch = job.first + i
         dev = self.pins.get(ch)
         code = volts_to_code(dev.voltage(t)) if dev is not None else 0
-        self.regs.values[_D_NAMES[ch]] = code      # written at the channel's end: held until then
+        self.regs.slots[_D[ch]] = code      # written at the channel's end: held until then
         job.i = i + 1
         self.sched.at(t + self.conv_cycles, self._convert_cb, gen)
 
     def _channel_end(self, t: int, ch: int) -> None:
-        self.regs.values["PBR"] |= PBR_EOC
-        if self.regs.values["IMR"] & PBR_EOC:
+        self.regs.slots[_PBR] |= PBR_EOC
+        if self.regs.slots[_IMR] & PBR_EOC:
             self._request(t)
 
     def _chain_end(self, t: int, job: AdcJob) -> None:
-        self.regs.values["PBR"] |= PBR_ECH
+        self.regs.slots[_PBR] |= PBR_ECH
         tr = self.trace
         if tr is not None:
             tr.add(t, "adc_eoc", self.cycle_of(), job.n)
-        if self.regs.values["CLR2"] & CLR2_SCAN:
+        if self.regs.slots[_CLR2] & CLR2_SCAN:
             job.i = 0                                # scan mode: the chain starts again
             self._convert(t, self._gen)
         else:
-            self.regs.values["CLR0"] &= ~CLR0_START
+            self.regs.slots[_CLR0] &= ~CLR0_START
             self._job = None
             self.busy = False
-        if self.regs.values["IMR"] & PBR_ECH:
+        if self.regs.slots[_IMR] & PBR_ECH:
             self._request(t)
 
     def _request(self, t: int) -> None:
@@ -220,23 +225,23 @@ class Adc:
         self.scans += 1
         self._done = done
         regs = self.regs
-        regs.write("CLR2", (regs.values["CLR2"] & 0xFFF0) | first)
-        regs.write("CLR2", (regs.values["CLR2"] & 0xFC3F) | ((n - 1) << 6))
+        regs.write("CLR2", (regs.slots[_CLR2] & 0xFFF0) | first)
+        regs.write("CLR2", (regs.slots[_CLR2] & 0xFC3F) | ((n - 1) << 6))
         regs.write("PBR", PBR_ECH | PBR_EOC)
         tr = self.trace
         if tr is not None:
             tr.add(t, "adc_start", self.cycle_of(), first)
         # the driver runs at t, its ISR's instant, which may lie ahead of the scheduler's now
         self._t_cmd = t
-        regs.write("CLR0", regs.values["CLR0"] | CLR0_START)
+        regs.write("CLR0", regs.slots[_CLR0] | CLR0_START)
         self._t_cmd = -1
         return t + n * self.conv_cycles
 
     def _done_after_isr(self, t: int, _arg: object = None) -> None:
-        if not self.regs.values["PBR"] & PBR_ECH:
+        if not self.regs.slots[_PBR] & PBR_ECH:
             return                                   # an EOC interrupt: the driver waits for ECH
         self.regs.write("PBR", PBR_ECH | PBR_EOC)
-        clr2 = self.regs.values["CLR2"]
+        clr2 = self.regs.slots[_CLR2]
         first = clr2 & 0xF
         n = ((clr2 >> 6) & 0xF) + 1
-        self._done(t, [self.regs.values[_D_NAMES[ch]] for ch in range(first, first + n)])
+        self._done(t, [self.regs.slots[_D[ch]] for ch in range(first, first + n)])

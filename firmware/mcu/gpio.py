@@ -14,12 +14,12 @@ start of the control law (firmware/pins.py).
 
 from __future__ import annotations
 
-from typing import Callable, Union, cast
+from typing import Callable, Final, Union, cast
 
 from mypy_extensions import mypyc_attr
 
 from firmware.mcu.addresses import BASE
-from firmware.mcu.registers import Register, RegisterFile, check_table
+from firmware.mcu.registers import Register, RegisterFile, check_table, slot
 from firmware.scheduler import Scheduler
 from peripherals.bus import PinSource
 
@@ -31,6 +31,8 @@ REGISTERS: tuple[Register, ...] = check_table("GPIO", (
     Register("PC2", 0x08, 16, 0x0000, "rw", doc="port configuration bit 2 of each pin"),
     Register("PD", 0x0C, 16, 0x0000, "rw", doc="port data: input levels on read, output latches on write"),
 ), 0x10)
+# the registers' places in `slots`, resolved once from the table (the per-cycle accesses)
+_PD: Final = slot(REGISTERS, "PD")
 
 
 
@@ -62,7 +64,7 @@ class Gpio:
 
     def read_pd(self, t: int, latches: int | None = None) -> int:
         """PD as read at t: attached inputs give their level, other pins read their latch."""
-        v = self.regs.values["PD"] if latches is None else latches
+        v = self.regs.slots[_PD] if latches is None else latches
         for pin, level_at in self._levels.items():
             v = (v | (1 << pin)) if level_at(t) else (v & ~(1 << pin))
         return v & 0xFFFF

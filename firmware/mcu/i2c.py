@@ -38,13 +38,13 @@ a slave stretching SCL or a short) past it aborts with "timeout". Both are count
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Final
 
 from mypy_extensions import mypyc_attr
 
 from firmware.mcu.eic import Eic
 from firmware.mcu.addresses import BASE
-from firmware.mcu.registers import Field, Register, RegisterFile, check_table
+from firmware.mcu.registers import Field, Register, RegisterFile, check_table, slot
 from firmware.scheduler import Callback, Scheduler
 from firmware.trace import Trace
 from peripherals.bus import I2cDevice
@@ -63,6 +63,14 @@ REGISTERS: tuple[Register, ...] = check_table("I2C", (
     Register("DR", 0x18, 8, 0, "rw", doc="data"),
     Register("ECCR", 0x1C, 8, 0, "rw", (Field("CC_HI", 0, 5),), doc="extended clock control, CC[11:7]"),
 ), 0x20)
+# the registers' places in `slots`, resolved once from the table (the per-cycle accesses)
+_CCR: Final = slot(REGISTERS, "CCR")
+_CR: Final = slot(REGISTERS, "CR")
+_DR: Final = slot(REGISTERS, "DR")
+_ECCR: Final = slot(REGISTERS, "ECCR")
+_OAR2: Final = slot(REGISTERS, "OAR2")
+_SR1: Final = slot(REGISTERS, "SR1")
+_SR2: Final = slot(REGISTERS, "SR2")
 
 Done = Callable[[int, bool, str, bytes], None]   # (t_stop_done, ok, reason, bytes read)
 
@@ -147,7 +155,7 @@ class I2c:
     # --- configuration: I2C_Init as 73x_i2c.c writes it, then I2C_ITConfig ---
     def configure(self, scl_hz: int = 100_000) -> None:
         regs = self.regs
-        regs.write("CR", regs.values["CR"] & 0x01)                 # I2C_CR_Mask
+        regs.write("CR", regs.slots[_CR] & 0x01)                 # I2C_CR_Mask
         regs.write("CCR", 0)
         regs.write("ECCR", 0)
         regs.write("OAR1", 0)
@@ -155,17 +163,17 @@ class I2c:
         regs.read("SR1")
         regs.read("SR2")
         regs.write("DR", 0)
-        regs.write("CR", regs.values["CR"] & ~CR_PE)               # I2C_Cmd(DISABLE)
+        regs.write("CR", regs.slots[_CR] & ~CR_PE)               # I2C_Cmd(DISABLE)
         fr = 0
         for i, top in enumerate((10_000_000, 16_670_000, 26_670_000, 40_000_000, 53_330_000, 66_000_000,
                                  80_000_000, 100_000_000)):
             if self.mclk_hz < top:
                 fr = i
                 break
-        regs.write("OAR2", (regs.values["OAR2"] & 0x1F) | (fr << 5))
-        regs.write("CR", regs.values["CR"] | CR_PE)                # I2C_Cmd(ENABLE): PE twice
-        regs.write("CR", regs.values["CR"] | CR_PE)
-        regs.write("CR", regs.values["CR"] | CR_ACK)
+        regs.write("OAR2", (regs.slots[_OAR2] & 0x1F) | (fr << 5))
+        regs.write("CR", regs.slots[_CR] | CR_PE)                # I2C_Cmd(ENABLE): PE twice
+        regs.write("CR", regs.slots[_CR] | CR_PE)
+        regs.write("CR", regs.slots[_CR] | CR_ACK)
         if scl_hz <= 100_000:
             cc = (self.mclk_hz // scl_hz - 7) // 2
             regs.write("CCR", cc & 0x7F)
@@ -173,13 +181,13 @@ class I2c:
             cc = (self.mclk_hz // scl_hz - 9) // 3
             regs.write("CCR", (cc & 0x7F) | 0x80)
         regs.write("ECCR", (cc >> 7) & 0x1F)
-        regs.write("CR", regs.values["CR"] | CR_ITE)               # I2C_ITConfig(ENABLE)
+        regs.write("CR", regs.slots[_CR] | CR_ITE)               # I2C_ITConfig(ENABLE)
 
     @property
     def scl_period(self) -> int:
         """One SCL period in MCLK cycles: 2 CC + 7 (standard mode), 3 CC + 9 (fast mode)."""
-        ccr = self.regs.values["CCR"]
-        cc = (ccr & 0x7F) | ((self.regs.values["ECCR"] & 0x1F) << 7)
+        ccr = self.regs.slots[_CCR]
+        cc = (ccr & 0x7F) | ((self.regs.slots[_ECCR] & 0x1F) << 7)
         return 3 * cc + 9 if ccr & 0x80 else 2 * cc + 7
 
     def attach(self, device: I2cDevice) -> None:
@@ -192,17 +200,17 @@ class I2c:
     def _write_cr(self, v: int) -> int:
         regs = self.regs
         if not v & CR_PE:
-            if regs.values["CR"] & CR_PE:       # PE clear: the block's state is reset
+            if regs.slots[_CR] & CR_PE:       # PE clear: the block's state is reset
                 self._gen += 1
                 self._piece = P_IDLE
                 self._stop_after = self._start_after = False
-                regs.values["SR1"] = 0
-                regs.values["SR2"] = 0
+                regs.slots[_SR1] = 0
+                regs.slots[_SR2] = 0
             return v & ~(CR_START | CR_STOP)
-        regs.values["CR"] = v
-        if regs.values["SR2"] & SR2_ENDAD:
+        regs.slots[_CR] = v
+        if regs.slots[_SR2] & SR2_ENDAD:
             self._clear_ev6()
-        sr1 = regs.values["SR1"]
+        sr1 = regs.slots[_SR1]
         # a byte under way, or a received byte not yet read (EV7): START and STOP wait for it
         held = self._piece != P_IDLE or (sr1 & SR1_BTF and not sr1 & SR1_TRA)
         if v & CR_START:
@@ -220,29 +228,29 @@ class I2c:
     def _clear_ev6(self) -> None:
         """EV6 cleared (SR2 read, then CR written): as a receiver the master clocks in a byte."""
         regs = self.regs
-        regs.values["SR2"] &= ~SR2_ENDAD
-        sr1 = regs.values["SR1"]
-        regs.values["SR1"] = sr1 & ~SR1_EVF
+        regs.slots[_SR2] &= ~SR2_ENDAD
+        sr1 = regs.slots[_SR1]
+        regs.slots[_SR1] = sr1 & ~SR1_EVF
         if not sr1 & SR1_TRA:
             self._begin(self._now(), P_READ)
 
     def _write_dr(self, v: int) -> int:
         regs = self.regs
-        sr1 = regs.values["SR1"]
+        sr1 = regs.slots[_SR1]
         if sr1 & SR1_SB:                        # EV5 cleared: the address byte goes out
-            regs.values["SR1"] = (sr1 & ~(SR1_SB | SR1_EVF | SR1_TRA)) | (0 if v & 1 else SR1_TRA)
+            regs.slots[_SR1] = (sr1 & ~(SR1_SB | SR1_EVF | SR1_TRA)) | (0 if v & 1 else SR1_TRA)
             self._dev = self.devices.get((v >> 1) & 0x7F)
             self._begin(self._now(), P_ADDR, v)
         elif sr1 & SR1_TRA and sr1 & SR1_MSL and self._piece == P_IDLE:   # after EV6 or EV8: a data byte
-            regs.values["SR1"] = sr1 & ~(SR1_BTF | SR1_EVF)
+            regs.slots[_SR1] = sr1 & ~(SR1_BTF | SR1_EVF)
             self._begin(self._now(), P_WRITE, v)
         return v
 
     def _read_dr(self, v: int) -> int:
         regs = self.regs
-        sr1 = regs.values["SR1"]
+        sr1 = regs.slots[_SR1]
         if sr1 & SR1_BTF and not sr1 & SR1_TRA:  # EV7 cleared: a stop, a restart or the next byte
-            regs.values["SR1"] = sr1 & ~(SR1_BTF | SR1_EVF)
+            regs.slots[_SR1] = sr1 & ~(SR1_BTF | SR1_EVF)
             if self._stop_after:
                 self._stop_after = False
                 self._begin(self._now(), P_STOP)
@@ -254,7 +262,7 @@ class I2c:
         return v
 
     def _read_sr2(self, v: int) -> int:
-        self.regs.values["SR2"] = v & SR2_ENDAD    # AF, STOPF, ARLO, BERR clear on read; ENDAD on CR write
+        self.regs.slots[_SR2] = v & SR2_ENDAD    # AF, STOPF, ARLO, BERR clear on read; ENDAD on CR write
         return v
 
     def _begin(self, t: int, piece: int, byte: int = 0) -> None:
@@ -283,35 +291,35 @@ class I2c:
         if piece == P_START:                    # every slave sees the start condition
             for d in self.devices.values():
                 d.i2c_start(t)
-            regs.values["SR1"] = SR1_BUSY | SR1_MSL | SR1_EVF | SR1_SB
+            regs.slots[_SR1] = SR1_BUSY | SR1_MSL | SR1_EVF | SR1_SB
             self._event(t, False)
         elif piece == P_ADDR:
             ok = dev is not None and bool(dev.i2c_address(t, byte))
-            regs.values["SR1"] |= SR1_EVF
-            regs.values["SR2"] |= SR2_ENDAD if ok else SR2_AF
+            regs.slots[_SR1] |= SR1_EVF
+            regs.slots[_SR2] |= SR2_ENDAD if ok else SR2_AF
             self._event(t, not ok)
         elif piece == P_WRITE:
             ok = dev is not None and bool(dev.i2c_write(t, byte))
-            regs.values["SR1"] |= SR1_EVF | SR1_BTF
+            regs.slots[_SR1] |= SR1_EVF | SR1_BTF
             if not ok:
-                regs.values["SR2"] |= SR2_AF
+                regs.slots[_SR2] |= SR2_AF
             self._event(t, not ok)
         elif piece == P_READ:
-            ack = bool(regs.values["CR"] & CR_ACK)
-            regs.values["DR"] = dev.i2c_read(t, ack) & 0xFF if dev is not None else 0xFF
-            regs.values["SR1"] |= SR1_EVF | SR1_BTF
+            ack = bool(regs.slots[_CR] & CR_ACK)
+            regs.slots[_DR] = dev.i2c_read(t, ack) & 0xFF if dev is not None else 0xFF
+            regs.slots[_SR1] |= SR1_EVF | SR1_BTF
             self._event(t, False)
         elif piece == P_STOP:                   # the bus is free, the block back in slave mode
             for d in self.devices.values():
                 d.i2c_stop(t)
             self._dev = None
-            regs.values["SR1"] = 0
+            regs.slots[_SR1] = 0
             self._stopped(t)
 
     def _event(self, t: int, error: bool) -> None:
         """An event flag is set: the interrupt, if CR.ITE, else the (polling) driver at once."""
         ch = self.err_channel if error and self.err_channel >= 0 else self.irq_channel
-        h = self.eic.irq_handle(t, ch, self.isr_cycles) if self.regs.values["CR"] & CR_ITE else None
+        h = self.eic.irq_handle(t, ch, self.isr_cycles) if self.regs.slots[_CR] & CR_ITE else None
         if h is None:
             self._isr(t)
         else:
@@ -340,16 +348,16 @@ class I2c:
             tr.add(t, "i2c_start", self.cycle_of(), addr0 & 0xFE)
         self._job = I2cJob(segs, done, t + self.timeout_cycles, t)
         self._t_cmd = t
-        self._cr(self.regs.values["CR"] | CR_ACK | CR_START)     # I2C_STARTGenerate
+        self._cr(self.regs.slots[_CR] | CR_ACK | CR_START)     # I2C_STARTGenerate
         self._t_cmd = -1
 
     # the driver's own register accesses: what RegisterFile.read/write do for these registers
     # (their hooks and the store), without the table lookups, once per bus piece
     def _cr(self, v: int) -> None:
-        self.regs.values["CR"] = self._write_cr(v)
+        self.regs.slots[_CR] = self._write_cr(v)
 
     def _dr(self, v: int) -> None:
-        self.regs.values["DR"] = self._write_dr(v)
+        self.regs.slots[_DR] = self._write_dr(v)
 
     def _isr(self, t: int) -> None:
         """The firmware's I2C ISR: read the event (I2C_GetLastEvent) and take the next step."""
@@ -401,9 +409,9 @@ class I2c:
         job.seg += 1
         job.pos = 0
         if job.seg < len(job.segs):
-            self._cr(self.regs.values["CR"] | CR_START)               # repeated start
+            self._cr(self.regs.slots[_CR] | CR_START)               # repeated start
         else:
-            self._cr(self.regs.values["CR"] | CR_STOP)
+            self._cr(self.regs.slots[_CR] | CR_STOP)
 
     def _stopped(self, t: int) -> None:
         job = self._job
@@ -422,8 +430,8 @@ class I2c:
         self._dev = None
         self._piece = P_IDLE
         self._gen += 1
-        self.regs.values["SR1"] = 0
-        self.regs.values["SR2"] = 0
+        self.regs.slots[_SR1] = 0
+        self.regs.slots[_SR2] = 0
         self._finish(t, False, "timeout")
 
     def _finish(self, t: int, ok: bool, reason: str) -> None:

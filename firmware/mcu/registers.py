@@ -25,7 +25,10 @@ CPU's load or store does: ST's structures pad each 8- or 16-bit register to a 32
 as 0 and writes its low half; a narrower access reads or merges the bytes it covers.
 
 The hot paths (a UART byte, a PWM update) never go through this machinery: blocks keep their
-state in plain attributes and the register file reads it on demand.
+state in plain attributes and the register file reads it on demand. The stored values are a list
+in table order (`RegisterFile.slots`); a block's per-cycle code reads and writes them through
+indices resolved from its declared table once at import (`slot(REGISTERS, "CR")`), not by name:
+the name's dict look-up was ~200 a cycle. `RegisterFile.values` is the same storage by name.
 """
 
 from __future__ import annotations
@@ -122,10 +125,38 @@ def check_table(block: str, table: tuple[Register, ...], span: int = 0) -> tuple
     return table
 
 
+def slot(table: tuple[Register, ...], name: str) -> int:
+    """The index of register `name` in `table`: its value in a RegisterFile built from the table
+    (or from `unmodelled(table)`, the same layout) is `slots[index]`."""
+    for i, r in enumerate(table):
+        if r.name == name:
+            return i
+    raise KeyError(f"no register {name} in the table of {', '.join(r.name for r in table)}")
+
+
 def unmodelled(table: tuple[Register, ...]) -> tuple[Register, ...]:
     """The same layout with every register declared but not modelled (a block the board does not
     use: its registers are where ST put them, and any access fails loudly)."""
     return tuple(Register(r.name, r.offset, r.width, r.reset, r.access, r.fields, False, r.doc) for r in table)
+
+
+@mypyc_attr(serializable=True)   # Emulation.snapshot deep-copies it
+class RegisterValues:
+    """A register file's stored values by register name (the same list as its `slots`): what
+    the blocks' setup code, the ports and the tests read and write."""
+
+    def __init__(self, index: dict[str, int], slots: list[int]) -> None:
+        self._index = index
+        self._slots = slots
+
+    def __getitem__(self, name: str) -> int:
+        return self._slots[self._index[name]]
+
+    def __setitem__(self, name: str, value: int) -> None:
+        self._slots[self._index[name]] = value
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._index
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
@@ -134,12 +165,12 @@ class RegisterFile:
     """Values of one block instance's registers, with read/write hooks.
 
     on_read[name](stored) -> value returned; on_write[name](value) -> value stored.
+    slots[i] is the stored value of table[i] (`slot`); values[name] the same by name.
     """
 
     block: str
     base: int
     table: tuple[Register, ...]
-    values: dict[str, int] = field(default_factory=dict)
     on_read: dict[str, Callable[[int], int]] = field(default_factory=dict)
     on_write: dict[str, Callable[[int], int]] = field(default_factory=dict)
 
@@ -148,8 +179,9 @@ class RegisterFile:
         self._by_offset: dict[int, Register] = {r.offset: r for r in self.table}
         if len(self._by_name) != len(self.table) or len(self._by_offset) != len(self.table):
             raise ValueError(f"{self.block}: duplicate register name or offset")
-        for r in self.table:
-            self.values.setdefault(r.name, r.reset)
+        self._index: dict[str, int] = {r.name: i for i, r in enumerate(self.table)}
+        self.slots: list[int] = [r.reset for r in self.table]
+        self.values = RegisterValues(self._index, self.slots)
 
     def reg(self, key: str | int) -> Register:
         r = self._by_name.get(key) if isinstance(key, str) else self._by_offset.get(key)
@@ -166,7 +198,7 @@ class RegisterFile:
             raise UnmodelledRegister(f"{self.block}.{r.name} (offset 0x{r.offset:02X}) is declared but not modelled: read refused")
         if r.access == "w":
             raise McuFault(f"{self.block}.{r.name} is write-only")
-        v = self.values[r.name]
+        v = self.slots[self._index[r.name]]
         hook = self.on_read.get(r.name)
         if hook is not None:
             v = hook(v)
@@ -182,14 +214,15 @@ class RegisterFile:
             raise McuFault(f"{self.block}.{r.name} is read-only")
         if value < 0 or value >> r.width:
             raise McuFault(f"{self.block}.{r.name}: 0x{value:X} does not fit {r.width} bits")
+        i = self._index[r.name]
         if r.access == "w1c":
-            value = self.values[r.name] & ~value
+            value = self.slots[i] & ~value
         elif r.access == "rc":
-            value = self.values[r.name] & value
+            value = self.slots[i] & value
         hook = self.on_write.get(r.name)
         if hook is not None:
             value = hook(value)
-        self.values[r.name] = value
+        self.slots[i] = value
 
     def _at(self, offset: int, size: int) -> tuple[Register, int]:
         """The register an access of `size` bytes at `offset` falls in, and the byte shift of the
@@ -219,7 +252,7 @@ class RegisterFile:
             self._write(r, value & ((1 << r.width) - 1))
             return
         mask = ((1 << (8 * size)) - 1) << (8 * shift)
-        self._write(r, (self.values[r.name] & ~mask) | (value << (8 * shift)))
+        self._write(r, (self.slots[self._index[r.name]] & ~mask) | (value << (8 * shift)))
 
     @property
     def span(self) -> int:

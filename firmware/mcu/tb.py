@@ -16,13 +16,13 @@ while the interrupt is enabled (MR.ECM).
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Final
 
 from mypy_extensions import mypyc_attr
 
 from firmware.mcu.addresses import BASE
 from firmware.mcu.eic import Eic
-from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table
+from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table, slot
 from firmware.scheduler import Callback, Scheduler
 
 CR_SC, CR_ECKEN, SR_EC, MR_ECM = 0x0002, 0x0004, 0x0001, 0x0001
@@ -35,6 +35,12 @@ REGISTERS: tuple[Register, ...] = check_table("TB", (
     Register("SR", 0x10, 16, 0, "rc", (Field("EC", 0),), doc="end of count flag, cleared by writing 0"),
     Register("MR", 0x14, 16, 0, "rw", (Field("ECM", 0),), doc="end of count interrupt enable"),
 ), 0x18)
+# the registers' places in `slots`, resolved once from the table (the per-cycle accesses)
+_CNT: Final = slot(REGISTERS, "CNT")
+_CR: Final = slot(REGISTERS, "CR")
+_MR: Final = slot(REGISTERS, "MR")
+_PR: Final = slot(REGISTERS, "PR")
+_VR: Final = slot(REGISTERS, "VR")
 
 
 def _nothing(t: int) -> None:
@@ -70,25 +76,25 @@ class Tb:
 
     @property
     def period_cycles(self) -> int:
-        return (self.regs.values["VR"] + 1) * ((self.regs.values["PR"] & 0xFF) + 1)
+        return (self.regs.slots[_VR] + 1) * ((self.regs.slots[_PR] & 0xFF) + 1)
 
     def _write_cr(self, v: int) -> int:
         if v & CR_ECKEN:
             raise McuFault(f"{self.name}: the external clock (CR.ECKEN) is not modelled")
-        was = self.regs.values["CR"] & CR_SC
+        was = self.regs.slots[_CR] & CR_SC
         now = self.sched.now
         if v & CR_SC and not was:
             self.t_start = now
             self._gen += 1
-            if self.regs.values["MR"] & MR_ECM:
+            if self.regs.slots[_MR] & MR_ECM:
                 self._arm(self.t_start + self.period_cycles)
         elif was and not v & CR_SC:
-            self.regs.values["CNT"] = self._count(now)
+            self.regs.slots[_CNT] = self._count(now)
             self._gen += 1
         return v
 
     def _write_mr(self, v: int) -> int:
-        if v & MR_ECM and not self.regs.values["MR"] & MR_ECM and self.regs.values["CR"] & CR_SC:
+        if v & MR_ECM and not self.regs.slots[_MR] & MR_ECM and self.regs.slots[_CR] & CR_SC:
             p = self.period_cycles
             k = (self.sched.now - self.t_start) // p + 1
             self._gen += 1
@@ -136,7 +142,7 @@ class Tb:
 
     def _read_sr(self, v: int) -> int:
         now = self.sched.now
-        if self.regs.values["CR"] & CR_SC:
+        if self.regs.slots[_CR] & CR_SC:
             p = self.period_cycles
             last = self.t_start + ((now - self.t_start) // p) * p     # the last end of count
             if last > self.t_start and last > self._ec_cleared:
@@ -147,10 +153,10 @@ class Tb:
         self.sched.at(t, self._eoc_cb, self._gen)
 
     def _count(self, t: int) -> int:
-        if not self.regs.values["CR"] & CR_SC:
-            return self.regs.values["CNT"]
-        div = (self.regs.values["PR"] & 0xFF) + 1
-        vr = self.regs.values["VR"]
+        if not self.regs.slots[_CR] & CR_SC:
+            return self.regs.slots[_CNT]
+        div = (self.regs.slots[_PR] & 0xFF) + 1
+        vr = self.regs.slots[_VR]
         return vr - ((t - self.t_start) // div) % (vr + 1)
 
     def _read_cnt(self, _v: int) -> int:
@@ -159,7 +165,7 @@ class Tb:
     def _end_of_count(self, t: int, gen: int) -> None:
         if gen != self._gen:
             return
-        if not self.regs.values["MR"] & MR_ECM:
+        if not self.regs.slots[_MR] & MR_ECM:
             return
         self.ends += 1
         self._arm(t + self.period_cycles)

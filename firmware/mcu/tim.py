@@ -31,12 +31,12 @@ Two modes are modelled, the two the flight firmware uses:
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Final, Sequence
 
 from mypy_extensions import mypyc_attr
 
 from firmware.mcu.addresses import BASE
-from firmware.mcu.registers import Field, Register, RegisterFile, check_table
+from firmware.mcu.registers import Field, Register, RegisterFile, check_table, slot
 from firmware.scheduler import Callback, Scheduler
 from peripherals.bus import PinSource, PwmSink
 
@@ -62,6 +62,15 @@ REGISTERS: tuple[Register, ...] = check_table("TIM", (
     Register("SR", 0x1C, 16, 0, "rc", (
         Field("OCFB", 11), Field("ICFB", 12), Field("TOF", 13), Field("OCFA", 14), Field("ICFA", 15))),
 ), 0x20)
+# the registers' places in `slots`, resolved once from the table (the per-cycle accesses)
+_CNTR: Final = slot(REGISTERS, "CNTR")
+_CR1: Final = slot(REGISTERS, "CR1")
+_CR2: Final = slot(REGISTERS, "CR2")
+_ICAR: Final = slot(REGISTERS, "ICAR")
+_ICBR: Final = slot(REGISTERS, "ICBR")
+_OCAR: Final = slot(REGISTERS, "OCAR")
+_OCBR: Final = slot(REGISTERS, "OCBR")
+_SR: Final = slot(REGISTERS, "SR")
 
 
 
@@ -106,28 +115,28 @@ class Tim:
 
     @property
     def div(self) -> int:
-        return (self.regs.values["CR2"] & 0xFF) + 1
+        return (self.regs.slots[_CR2] & 0xFF) + 1
 
     def _write_cr1(self, v: int) -> int:
-        if v & CR1_EN and not self.regs.values["CR1"] & CR1_EN:
+        if v & CR1_EN and not self.regs.slots[_CR1] & CR1_EN:
             self.t_start = self.sched.now
             self._edge_t = self.sched.now
         return v
 
     def counter(self, t: int) -> int:
-        if not self.regs.values["CR1"] & CR1_EN:
-            return self.regs.values["CNTR"]
+        if not self.regs.slots[_CR1] & CR1_EN:
+            return self.regs.slots[_CNTR]
         ticks = (t - self.t_start) // self.div
-        cr1 = self.regs.values["CR1"]
+        cr1 = self.regs.slots[_CR1]
         if cr1 & CR1_PWM:
-            return ticks % (self.regs.values["OCBR"] + PWM_OFFSET)
+            return ticks % (self.regs.slots[_OCBR] + PWM_OFFSET)
         if cr1 & CR1_PWMI and self._last_rise is not None:
             return (t // self.div - self._last_rise // self.div) & 0xFFFF
         return ticks & 0xFFFF
 
     def _read_sr(self, stored: int) -> int:
         self._capture()
-        return self.regs.values["SR"]
+        return self.regs.slots[_SR]
 
     # --- PWM output ---
     def setup_pwm(self, prescaler_cc: int, period_ticks: int, sink: PwmSink | None = None, pulse_ticks: int = 0) -> None:
@@ -135,31 +144,31 @@ class Tim:
         pulse level high on OLVLB, low after it on OLVLA, OCAE, PWM, OCAR = pulse - 4, OCBR =
         period - 4), then TIM_CounterCmd(TIM_START)."""
         regs = self.regs
-        regs.write("CR2", (regs.values["CR2"] & 0xFF00) | (prescaler_cc & 0xFF))
-        regs.write("CR1", regs.values["CR1"] | CR1_OLVLB)
-        regs.write("CR1", regs.values["CR1"] & ~CR1_OLVLA)
-        regs.write("CR1", regs.values["CR1"] | CR1_OCAE)
-        regs.write("CR1", regs.values["CR1"] | CR1_PWM)
+        regs.write("CR2", (regs.slots[_CR2] & 0xFF00) | (prescaler_cc & 0xFF))
+        regs.write("CR1", regs.slots[_CR1] | CR1_OLVLB)
+        regs.write("CR1", regs.slots[_CR1] & ~CR1_OLVLA)
+        regs.write("CR1", regs.slots[_CR1] | CR1_OCAE)
+        regs.write("CR1", regs.slots[_CR1] | CR1_PWM)
         regs.write("OCAR", max(pulse_ticks, PWM_OFFSET) - PWM_OFFSET)
         regs.write("OCBR", period_ticks - PWM_OFFSET)
         self.sink = sink
-        regs.write("CR1", regs.values["CR1"] | CR1_EN)
+        regs.write("CR1", regs.slots[_CR1] | CR1_EN)
 
     @property
     def period_ticks(self) -> int:
-        return self.regs.values["OCBR"] + PWM_OFFSET
+        return self.regs.slots[_OCBR] + PWM_OFFSET
 
     @property
     def period_cycles(self) -> int:
         """PWM period in MCLK cycles: (OCBR + 4) ticks of MCLK / (CC + 1)."""
-        return (self.regs.values["OCBR"] + PWM_OFFSET) * self.div
+        return (self.regs.slots[_OCBR] + PWM_OFFSET) * self.div
 
     def pulse_code(self, ocar: int) -> int:
         """The pulse that OCAR gives, in 255ths of the period (what a bus.PwmSink is told):
         0 with the output compare off (CR1.OCAE clear), else OCAR + 4 ticks, at most the period."""
-        if not self.regs.values["CR1"] & CR1_OCAE:
+        if not self.regs.slots[_CR1] & CR1_OCAE:
             return 0
-        period = self.regs.values["OCBR"] + PWM_OFFSET
+        period = self.regs.slots[_OCBR] + PWM_OFFSET
         pulse = ocar + PWM_OFFSET
         if pulse >= period:
             return 255
@@ -169,7 +178,7 @@ class Tim:
         """Firmware writes OCAR at t; returns the instant it takes effect (next period start)."""
         if not 0 <= ocar <= 0xFFFF:
             raise ValueError(f"{self.name}.OCAR: {ocar} does not fit 16 bits")
-        self.regs.values["OCAR"] = ocar          # hot path: no hook on OCAR
+        self.regs.slots[_OCAR] = ocar          # hot path: no hook on OCAR
         p = self.period_cycles
         k = -(-(t - self.t_start) // p)
         t_apply = self.t_start + k * p
@@ -188,31 +197,31 @@ class Tim:
 
     def duty(self) -> float:
         """The fraction of the period at the pulse level, from OCAR, OCBR and CR1.OCAE."""
-        if not self.regs.values["CR1"] & CR1_OCAE:
+        if not self.regs.slots[_CR1] & CR1_OCAE:
             return 0.0
-        period = self.regs.values["OCBR"] + PWM_OFFSET
-        return min(self.regs.values["OCAR"] + PWM_OFFSET, period) / period
+        period = self.regs.slots[_OCBR] + PWM_OFFSET
+        return min(self.regs.slots[_OCAR] + PWM_OFFSET, period) / period
 
     # --- PWM input ---
     def setup_pwm_input(self, prescaler_cc: int, pin: PinSource | None) -> None:
         """The firmware's driver: TIM_Init for TIM_PWMI as 73x_tim.c writes it (prescaler in CR2,
         PWMI, IEDGA for a rising first edge, IEDGB clear), then TIM_CounterCmd(TIM_START)."""
         regs = self.regs
-        regs.write("CR2", (regs.values["CR2"] & 0xFF00) | (prescaler_cc & 0xFF))
-        regs.write("CR1", regs.values["CR1"] | CR1_PWMI)
-        regs.write("CR1", regs.values["CR1"] | CR1_IEDGA)
-        regs.write("CR1", regs.values["CR1"] & ~CR1_IEDGB)
+        regs.write("CR2", (regs.slots[_CR2] & 0xFF00) | (prescaler_cc & 0xFF))
+        regs.write("CR1", regs.slots[_CR1] | CR1_PWMI)
+        regs.write("CR1", regs.slots[_CR1] | CR1_IEDGA)
+        regs.write("CR1", regs.slots[_CR1] & ~CR1_IEDGB)
         self.pin = pin
-        regs.write("CR1", regs.values["CR1"] | CR1_EN)
+        regs.write("CR1", regs.slots[_CR1] | CR1_EN)
 
     def _capture(self) -> tuple[int, int]:
         """Consume the pin's edges up to now; update ICAR/ICBR/flags as the hardware would have."""
         pin = self.pin
         if pin is None:
-            return self.regs.values["ICAR"], self.regs.values["ICBR"]
+            return self.regs.slots[_ICAR], self.regs.slots[_ICBR]
         now = self.sched.now
         div = self.div
-        sr = self.regs.values["SR"]
+        sr = self.regs.slots[_SR]
         if self._quiet_after != self._edge_t or now >= self._quiet:
             while True:
                 e = pin.next_edge(self._edge_t)
@@ -226,13 +235,13 @@ class Tim:
                         if period > 0xFFFF:
                             sr |= SR_TOF
                         self._period_ticks = period & 0xFFFF
-                        self.regs.values["ICAR"] = self._period_ticks
+                        self.regs.slots[_ICAR] = self._period_ticks
                         sr |= SR_ICFA
                     self._last_rise = te
                 elif self._last_rise is not None:
                     pulse = te // div - self._last_rise // div
                     self._pulse_ticks = pulse & 0xFFFF
-                    self.regs.values["ICBR"] = self._pulse_ticks
+                    self.regs.slots[_ICBR] = self._pulse_ticks
                     sr |= SR_ICFB
                     self.capture_t = te
                     self.captures += 1
@@ -243,11 +252,11 @@ class Tim:
         ref = self._last_rise if self._last_rise is not None else self.t_start
         if (now // div - ref // div) > 0xFFFF:
             sr |= SR_TOF                   # the counter wrapped with no rising edge to reset it
-        self.regs.values["SR"] = sr
-        return self.regs.values["ICAR"], self.regs.values["ICBR"]
+        self.regs.slots[_SR] = sr
+        return self.regs.slots[_ICAR], self.regs.slots[_ICBR]
 
     def clear_flags(self, mask: int) -> None:
-        self.regs.values["SR"] &= ~mask & 0xFFFF
+        self.regs.slots[_SR] &= ~mask & 0xFFFF
 
 
 def ocar_of_code(code: int) -> int:
@@ -262,7 +271,7 @@ def pwm_write_codes(timers: list[Tim], codes: Sequence[int], t: int) -> int:
     pulse, where OCAR = 0 would still give 4 ticks) and a code > 0 sets it again. Returns the
     instant the new values take effect (pwm_write_group)."""
     for tm, c in zip(timers, codes):
-        cr1 = tm.regs.values["CR1"]
+        cr1 = tm.regs.slots[_CR1]
         if (c > 0) != bool(cr1 & CR1_OCAE):
             tm.regs.write("CR1", cr1 ^ CR1_OCAE)
     return pwm_write_group(timers, [ocar_of_code(c) for c in codes], t)
@@ -282,7 +291,7 @@ def pwm_write_group(timers: list[Tim], values: Sequence[int], t: int) -> int:
     for tm, v in zip(timers, values):
         if not 0 <= v <= 0xFFFF:
             raise ValueError(f"{tm.name}.OCAR: {v} does not fit 16 bits")
-        tm.regs.values["OCAR"] = v
+        tm.regs.slots[_OCAR] = v
     t_apply = t0 - (-(t - t0) // p) * p
     with_sink: list[tuple[Tim, int]] = [(tm, v) for tm, v in zip(timers, values) if tm.sink is not None]
     for tm, v in zip(timers, values):
