@@ -42,11 +42,17 @@ from firmware.scheduler import Callback, Scheduler
 from firmware.trace import Trace
 from peripherals.bus import AnalogDevice
 
-VREF_V = 5.0
-FULL_SCALE = 1023
-PBR_ECH, PBR_EOC, PBR_JECH, PBR_JEOC = 0x1, 0x2, 0x4, 0x8
-CLR0_START, CLR0_CAL = 0x0001, 0x0002
-CLR2_SCAN, CLR3_JSTART, CLR4_PD = 0x8000, 0x8000, 0x8000
+VREF_V: Final = 5.0
+FULL_SCALE: Final = 1023
+PBR_ECH: Final = 0x1
+PBR_EOC: Final = 0x2
+PBR_JECH: Final = 0x4
+PBR_JEOC: Final = 0x8
+CLR0_START: Final = 0x0001
+CLR0_CAL: Final = 0x0002
+CLR2_SCAN: Final = 0x8000
+CLR3_JSTART: Final = 0x8000
+CLR4_PD: Final = 0x8000
 
 _CHAIN = (Field("FCH", 0, 4, "first channel"), Field("NCH", 6, 4, "number of channels - 1"))
 
@@ -77,7 +83,7 @@ _IMR: Final = slot(REGISTERS, "IMR")
 _PBR: Final = slot(REGISTERS, "PBR")
 _D: Final = tuple(slot(REGISTERS, f"D{i}") for i in range(16))      # channel i's result
 
-ADC_BASE = BASE["ADC"]
+ADC_BASE: Final = BASE["ADC"]
 
 Done = Callable[[int, list[int]], None]   # (t, codes of the scanned channels)
 

@@ -74,17 +74,32 @@ _SR2: Final = slot(REGISTERS, "SR2")
 
 Done = Callable[[int, bool, str, bytes], None]   # (t_stop_done, ok, reason, bytes read)
 
-CR_ITE, CR_STOP, CR_ACK, CR_START, CR_PE = 0x01, 0x02, 0x04, 0x08, 0x20
-SR1_SB, SR1_MSL, SR1_BTF, SR1_BUSY, SR1_TRA, SR1_EVF = 0x01, 0x02, 0x08, 0x10, 0x20, 0x80
-SR2_AF, SR2_ENDAD = 0x10, 0x20
+CR_ITE: Final = 0x01
+CR_STOP: Final = 0x02
+CR_ACK: Final = 0x04
+CR_START: Final = 0x08
+CR_PE: Final = 0x20
+SR1_SB: Final = 0x01
+SR1_MSL: Final = 0x02
+SR1_BTF: Final = 0x08
+SR1_BUSY: Final = 0x10
+SR1_TRA: Final = 0x20
+SR1_EVF: Final = 0x80
+SR2_AF: Final = 0x10
+SR2_ENDAD: Final = 0x20
 # 73x_i2c.h events, as I2C_GetLastEvent returns them (SR2 << 8 | SR1)
-EV5 = SR1_EVF | SR1_BUSY | SR1_MSL | SR1_SB
-EV6 = SR1_EVF | SR1_BUSY | SR1_MSL | (SR2_ENDAD << 8)
-EV7 = SR1_EVF | SR1_BUSY | SR1_MSL | SR1_BTF
-EV8 = SR1_EVF | SR1_BUSY | SR1_MSL | SR1_BTF | SR1_TRA
+EV5: Final = SR1_EVF | SR1_BUSY | SR1_MSL | SR1_SB
+EV6: Final = SR1_EVF | SR1_BUSY | SR1_MSL | (SR2_ENDAD << 8)
+EV7: Final = SR1_EVF | SR1_BUSY | SR1_MSL | SR1_BTF
+EV8: Final = SR1_EVF | SR1_BUSY | SR1_MSL | SR1_BTF | SR1_TRA
 
 # the bus piece under way (I2c._piece)
-P_IDLE, P_START, P_ADDR, P_WRITE, P_READ, P_STOP = 0, 1, 2, 3, 4, 5
+P_IDLE: Final = 0
+P_START: Final = 1
+P_ADDR: Final = 2
+P_WRITE: Final = 3
+P_READ: Final = 4
+P_STOP: Final = 5
 
 
 def _no_cycle() -> int:

@@ -25,7 +25,10 @@ from firmware.mcu.eic import Eic
 from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table, slot
 from firmware.scheduler import Callback, Scheduler
 
-CR_SC, CR_ECKEN, SR_EC, MR_ECM = 0x0002, 0x0004, 0x0001, 0x0001
+CR_SC: Final = 0x0002
+CR_ECKEN: Final = 0x0004
+SR_EC: Final = 0x0001
+MR_ECM: Final = 0x0001
 
 REGISTERS: tuple[Register, ...] = check_table("TB", (
     Register("CR", 0x00, 16, 0, "rw", (Field("SC", 1), Field("ECKEN", 2)), doc="control: SC runs the counter"),

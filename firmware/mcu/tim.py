@@ -40,10 +40,20 @@ from firmware.mcu.registers import Field, Register, RegisterFile, check_table, s
 from firmware.scheduler import Callback, Scheduler
 from peripherals.bus import PinSource, PwmSink
 
-CR1_EN, CR1_PWMI, CR1_PWM, CR1_OCAE, CR1_OLVLA, CR1_OLVLB = 0x8000, 0x4000, 0x0010, 0x0040, 0x0100, 0x0200
-CR1_IEDGA, CR1_IEDGB = 0x0004, 0x0008
-PWM_OFFSET = 4           # 73x_tim.c: OCAR = pulse - 4, OCBR = period - 4
-SR_ICFA, SR_OCFA, SR_TOF, SR_ICFB, SR_OCFB = 0x8000, 0x4000, 0x2000, 0x1000, 0x0800
+CR1_EN: Final = 0x8000
+CR1_PWMI: Final = 0x4000
+CR1_PWM: Final = 0x0010
+CR1_OCAE: Final = 0x0040
+CR1_OLVLA: Final = 0x0100
+CR1_OLVLB: Final = 0x0200
+CR1_IEDGA: Final = 0x0004
+CR1_IEDGB: Final = 0x0008
+PWM_OFFSET: Final = 4           # 73x_tim.c: OCAR = pulse - 4, OCBR = period - 4
+SR_ICFA: Final = 0x8000
+SR_OCFA: Final = 0x4000
+SR_TOF: Final = 0x2000
+SR_ICFB: Final = 0x1000
+SR_OCFB: Final = 0x0800
 
 REGISTERS: tuple[Register, ...] = check_table("TIM", (
     Register("ICAR", 0x00, 16, 0, "r", doc="input capture A (PWM-input: the period)"),
