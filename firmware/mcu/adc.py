@@ -98,7 +98,6 @@ def volts_to_code(v: float) -> int:
     return 0 if c < 0 else (FULL_SCALE if c > FULL_SCALE else c)
 
 
-
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class AdcJob:
     """One chain under way: channels first..first+n-1, the next one i."""
