@@ -131,8 +131,7 @@ class UartPort:
         self._sr_model = uart.regs.on_read["SR"]
         uart.regs.on_read["SR"] = self._read_sr
         uart.regs.on_read["RxBUFR"] = self._read_rx
-        self._write_tx = uart.regs.on_write["TxBUFR"]
-        uart.regs.on_write["TxBUFR"] = self._tx
+        uart.regs.on_write["TxBUFR"] = self._tx        # the block's own write (write_byte), then the flag watch
         uart.regs.on_write["IER"] = self._ier
         uart.regs.on_write["RxRSTR"] = self._rx_reset
         uart.rx_handler = self._rx_byte
@@ -190,7 +189,7 @@ class UartPort:
         return bool(self._sr_model(0) & own)
 
     def _tx(self, v: int) -> int:
-        self._write_tx(v)
+        self.u.write_byte(self.sched.now, v & 0xFF)
         self._watch()
         return v
 

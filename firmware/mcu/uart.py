@@ -495,8 +495,50 @@ class Uart:
 
     # --- transmit ---
     def _write_txbufr(self, v: int) -> int:
-        self.write(self.sched.now, bytes([v & 0xFF]))
+        self.write_byte(self.sched.now, v & 0xFF)
         return v
+
+    def _tx_cr(self) -> int:
+        """CR, checked for a transmission (Run set, a mode of 73x_uart.h)."""
+        cr = self.regs.values["CR"]
+        if not cr & CR_RUN:
+            raise McuFault(f"{self.name}: TxBUFR written while CR.Run is clear (UART_Cmd(ENABLE) first)")
+        if (cr & 0x7) not in MODES:
+            raise McuFault(f"{self.name}: TxBUFR written with CR.Mode = 0b{cr & 0x7:03b}, not a mode of 73x_uart.h")
+        return cr
+
+    def write_byte(self, t: int, b: int) -> int:
+        """write() of the one byte `b` (a CPU's TxBUFR write: 15k a simulated second in the
+        binary mode), without a bytes object or the loops over it."""
+        cr = self._tx_cr()
+        bc = self._byte_cycles
+        tk = (t if t > self.tx_busy_until else self.tx_busy_until) + bc
+        log = self.log
+        dev: Any = self._loop if cr & CR_LOOPBACK else self.device
+        log.tx_t.append(tk)
+        if self.chunk_taps:
+            for ctap in self.chunk_taps:
+                ctap([tk], self.name, "tx", bytes([b]))
+        if dev is not None:
+            dev.rx(tk, b)
+        for tap in self.taps:
+            tap(tk, self.name, "tx", b)
+        tr = self.trace
+        if tr is not None and tr.bytes:
+            tr.add(tk, "uart_tx", -1, (self.index << 8) | b)
+        log.tx_bytes.append(b)
+        self._queued(1, tk, dev is not None)
+        return tk
+
+    def _queued(self, n: int, tk: int, attached: bool) -> None:
+        """The end of a write of n bytes whose last completes at tk: the count, the line busy
+        until then, the TX-empty ISR armed if enabled, and the device's reply looked for."""
+        self.tx_count += n
+        self.tx_busy_until = tk
+        if self.regs.values["IER"] & SR_TXE:
+            self._arm_tx_empty(tk)
+        if attached:
+            self.poll()
 
     def write(self, t: int, data: bytes) -> int:
         """Queue `data` for transmission from t (the TX ISR keeps the 16-byte FIFO fed, one ISR
@@ -505,11 +547,9 @@ class Uart:
         its own completion time, which may lie up to a frame ahead of now."""
         if not data:
             return max(t, self.tx_busy_until)
-        cr = self.regs.values["CR"]
-        if not cr & CR_RUN:
-            raise McuFault(f"{self.name}: TxBUFR written while CR.Run is clear (UART_Cmd(ENABLE) first)")
-        if (cr & 0x7) not in MODES:
-            raise McuFault(f"{self.name}: TxBUFR written with CR.Mode = 0b{cr & 0x7:03b}, not a mode of 73x_uart.h")
+        if len(data) == 1:
+            return self.write_byte(t, data[0])
+        cr = self._tx_cr()
         bc = self._byte_cycles
         start = t if t > self.tx_busy_until else self.tx_busy_until
         log = self.log
@@ -522,11 +562,8 @@ class Uart:
         n = len(data)
         tk = start + n * bc
         # the n completion times start + bc, ..., tk as int64 in one call (array.extend(range)
-        # converts item by item); one byte (a CPU's TxBUFR write) is one append
-        if n == 1:
-            log.tx_t.append(tk)
-        else:
-            log.tx_t.frombytes(np.arange(start + bc, tk + 1, bc, dtype=np.int64).tobytes())
+        # converts item by item)
+        log.tx_t.frombytes(np.arange(start + bc, tk + 1, bc, dtype=np.int64).tobytes())
         if self.chunk_taps:
             times = list(range(start + bc, tk + 1, bc))
             for ctap in self.chunk_taps:
@@ -545,10 +582,5 @@ class Uart:
                 if trace is not None:
                     trace.add(tb, "uart_tx", -1, (self.index << 8) | b)
         log.tx_bytes.extend(data)
-        self.tx_count += n
-        self.tx_busy_until = tk
-        if self.regs.values["IER"] & SR_TXE:
-            self._arm_tx_empty(tk)
-        if dev is not None:
-            self.poll()
+        self._queued(n, tk, dev is not None)
         return tk
