@@ -441,10 +441,20 @@ class TimeBasePort:
         self.eic = eic
         tb.on_end_of_count = self._end
         self._sr: Callable[[int], int] = tb.regs.on_read["SR"]     # the block's SR (EC from the count)
+        self._mr_model: Callable[[int], int] = tb.regs.on_write["MR"]
+        tb.regs.on_write["MR"] = self._mr
         eic.lines[tb.irq_channel] = self.line
 
     def _end(self, _t: int) -> None:
         self.eic.update(self.tb.irq_channel, self.line)
+
+    def _mr(self, v: int) -> int:
+        """MR through the block's own write, then the line asked: ECM set while EC is already
+        up raises the request at once, as the level-sensitive EIC input sees it."""
+        out = self._mr_model(v)
+        self.tb.regs.values["MR"] = out
+        self.eic.update(self.tb.irq_channel, self.line)
+        return out
 
     def line(self) -> bool:
         v = self.tb.regs.values
