@@ -29,12 +29,11 @@ Event = tuple[Any, ...]
 T = TypeVar("T")
 
 
-def heap_push(heap: list[Event], item: Event) -> None:
-    """heapq.heappush (its _siftdown), comparing (t, seq)."""
-    heap.append(item)
+def _sift_down(heap: list[Event], pos: int, item: Event) -> None:
+    """heapq's _siftdown: `item` moves from `pos` towards the root past every larger parent,
+    comparing (t, seq)."""
     t: int = item[0]
     seq: int = item[1]
-    pos = len(heap) - 1
     while pos > 0:
         parentpos = (pos - 1) >> 1
         parent = heap[parentpos]
@@ -46,6 +45,12 @@ def heap_push(heap: list[Event], item: Event) -> None:
             continue
         break
     heap[pos] = item
+
+
+def heap_push(heap: list[Event], item: Event) -> None:
+    """heapq.heappush, comparing (t, seq)."""
+    heap.append(item)
+    _sift_down(heap, len(heap) - 1, item)
 
 
 def heap_pop(heap: list[Event]) -> Event:
@@ -71,19 +76,7 @@ def heap_pop(heap: list[Event]) -> Event:
         heap[pos] = heap[child]
         pos = child
         child = 2 * pos + 1
-    t: int = last[0]
-    seq: int = last[1]
-    while pos > 0:
-        parentpos = (pos - 1) >> 1
-        parent = heap[parentpos]
-        pt: int = parent[0]
-        ps: int = parent[1]
-        if t < pt or (t == pt and seq < ps):
-            heap[pos] = parent
-            pos = parentpos
-            continue
-        break
-    heap[pos] = last
+    _sift_down(heap, pos, last)
     return ret
 
 

@@ -6,19 +6,22 @@ from firmware.mcu.tb import Tb
 from firmware.scheduler import Scheduler
 
 
+def _tb0():
+    """TB0 behind its ARM port, counting 100 cycles a period from CR.SC, and the EIC's port."""
+    s = Scheduler()
+    port = EicPort(Eic(), lambda: None)
+    tb = Tb("TB0", s, None, IRQ_CHANNELS["TB0"])
+    TimeBasePort(tb, port)
+    tb.regs.write("PR", 0)
+    tb.regs.write("VR", 99)
+    return s, port, tb.regs, IRQ_CHANNELS["TB0"]
+
+
 def test_tb0_interrupt_enabled_after_its_flag_is_up_requests_at_once():
     """ECM set while SR.EC is already up: the EIC's input is the level EC & ECM, so the request is
     pending the instant MR is written, not at the next end of count (the firmware may enable
     the interrupt late, after the flag rose)."""
-    s = Scheduler()
-    eic = Eic()
-    port = EicPort(eic, lambda: None)
-    tb = Tb("TB0", s, None, IRQ_CHANNELS["TB0"])
-    TimeBasePort(tb, port)
-    ch = IRQ_CHANNELS["TB0"]
-    r = tb.regs
-    r.write("PR", 0)
-    r.write("VR", 99)
+    s, port, r, ch = _tb0()
     r.write("CR", r.read("CR") | 0x0002)                    # TB_Cmd(ENABLE), interrupt off
     s.run_until(150)
     assert r.read("SR") & 1                                 # EC up, nothing requested
@@ -29,15 +32,7 @@ def test_tb0_interrupt_enabled_after_its_flag_is_up_requests_at_once():
 
 
 def test_tb0_interrupt_enabled_with_no_flag_waits_for_the_end_of_count():
-    s = Scheduler()
-    eic = Eic()
-    port = EicPort(eic, lambda: None)
-    tb = Tb("TB0", s, None, IRQ_CHANNELS["TB0"])
-    TimeBasePort(tb, port)
-    ch = IRQ_CHANNELS["TB0"]
-    r = tb.regs
-    r.write("PR", 0)
-    r.write("VR", 99)
+    s, port, r, ch = _tb0()
     r.write("MR", 0x0001)
     r.write("CR", r.read("CR") | 0x0002)
     s.run_until(50)
