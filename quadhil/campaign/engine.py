@@ -158,6 +158,11 @@ class Cluster:
                     n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0,
                     dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
+            from quadhil.campaign.pinning import PinToCore, usable_cores
+
+            cores = usable_cores()
+            if cores:
+                self.client.register_plugin(PinToCore(cores))
 
     @property
     def dashboard(self) -> str | None:
