@@ -44,8 +44,8 @@ from typing import Any, Callable
 
 from unicorn import (UC_ARCH_ARM, UC_ERR_FETCH_PROT, UC_ERR_FETCH_UNMAPPED, UC_ERR_INSN_INVALID,
                      UC_ERR_READ_UNMAPPED, UC_ERR_WRITE_PROT, UC_ERR_WRITE_UNMAPPED, UC_HOOK_BLOCK,
-                     UC_HOOK_CODE, UC_HOOK_MEM_INVALID, UC_MODE_ARM, UC_PROT_ALL, UC_PROT_EXEC, UC_PROT_READ, UC_PROT_WRITE, Uc,
-                     UcError)
+                     UC_HOOK_CODE, UC_HOOK_MEM_INVALID, UC_HOOK_TLB_FILL, UC_MEM_FETCH, UC_MEM_READ, UC_MEM_WRITE,
+                     UC_MODE_ARM, UC_PROT_ALL, UC_PROT_EXEC, UC_PROT_READ, UC_PROT_WRITE, UC_TLB_VIRTUAL, Uc, UcError)
 from unicorn import arm_const as A
 from unicorn.unicorn_py3.unicorn import uclib
 
@@ -154,7 +154,16 @@ class ClockState(ctypes.Structure):
                 ("ram_size", ctypes.c_int64), ("cache", ctypes.c_void_p), ("emu_stop", ctypes.c_void_p),
                 ("reg_read", ctypes.c_void_p), ("mem_read", ctypes.c_void_p), ("irq_enter", ctypes.c_int64),
                 ("irqs", ctypes.c_int64), ("unmasked_at", ctypes.c_int64), ("spsr_reg", ctypes.c_int64),
-                ("lr_reg", ctypes.c_int64), ("pc_reg", ctypes.c_int64), ("reg_write", ctypes.c_void_p)]
+                ("lr_reg", ctypes.c_int64), ("pc_reg", ctypes.c_int64), ("reg_write", ctypes.c_void_p),
+                ("ram_exec", ctypes.c_int64), ("block_pc", ctypes.c_int64)]
+
+
+def tlb_perms(vaddr: int, access: int, ram_exec: bool) -> int:
+    """cpu_clock.c's qclk_tlb_perms: the unicorn permissions of the virtual-TLB entry an access
+    (UC_MEM_READ, UC_MEM_WRITE, UC_MEM_FETCH) of the page at vaddr fills; the page maps to itself."""
+    if access != UC_MEM_FETCH and not ram_exec and RAM_BASE <= vaddr < RAM_BASE + RAM_SIZE:
+        return UC_PROT_READ | UC_PROT_WRITE
+    return UC_PROT_ALL
 
 
 def _block_code(words: list[int], wait_states: int) -> int:
@@ -190,6 +199,16 @@ def _check_clock(lib: ctypes.CDLL) -> str | None:
     arr[0] = B_SELF
     if lib.qclk_block_code(arr, 1, 0) != _block_code([B_SELF], 0):
         return "the idle loop's code differs"
+    st = ClockState()
+    st.ram_base, st.ram_size = RAM_BASE, RAM_SIZE
+    for ram_exec in (False, True):
+        st.ram_exec = int(ram_exec)
+        for a in (0, 0x400, FLASH_BASE, RAM_BASE - 1024, RAM_BASE, RAM_BASE + RAM_SIZE - 1024, RAM_BASE + RAM_SIZE,
+                  0xFFFF8000, 0xFFFFFC00):
+            for access in (UC_MEM_READ, UC_MEM_WRITE, UC_MEM_FETCH):
+                c = lib.qclk_tlb_perms(ctypes.byref(st), a, access)
+                if c != tlb_perms(a, access, ram_exec):
+                    return f"TLB permissions of 0x{a:08X} ({access}, ram_exec {ram_exec}): C {c}, Python {tlb_perms(a, access, ram_exec)}"
     return None
 
 
@@ -199,6 +218,8 @@ def _open_clock(path: str | Path) -> ctypes.CDLL:
     lib.qclk_cost_of.restype = ctypes.c_int
     lib.qclk_block_code.argtypes = [ctypes.POINTER(ctypes.c_uint32), ctypes.c_int64, ctypes.c_int64]
     lib.qclk_block_code.restype = ctypes.c_int64
+    lib.qclk_tlb_perms.argtypes = [ctypes.c_void_p, ctypes.c_uint64, ctypes.c_int]
+    lib.qclk_tlb_perms.restype = ctypes.c_int
     return lib
 
 
@@ -403,6 +424,13 @@ class Arm7tdmi:
                                     ctypes.c_void_p(ctypes.addressof(st)), ctypes.c_uint64(1), ctypes.c_uint64(0))
             if err:
                 raise UcError(err)
+            # the virtual TLB (cpu_clock.c qclk_tlb_fill): the SRAM's stores on unicorn's fast path
+            self.uc.ctl_set_tlb_mode(UC_TLB_VIRTUAL)
+            fn = ctypes.cast(self.clock_lib.qclk_tlb_fill, ctypes.c_void_p)
+            err = uclib.uc_hook_add(self.uc._uch, ctypes.byref(h), UC_HOOK_TLB_FILL, fn,
+                                    ctypes.c_void_p(ctypes.addressof(st)), ctypes.c_uint64(1), ctypes.c_uint64(0))
+            if err:
+                raise UcError(err)
         else:
             self.uc.hook_add(UC_HOOK_BLOCK, self._on_block_py)
         self.bad_address: int = -1       # the address of the last invalid access (for the fault report)
@@ -428,6 +456,7 @@ class Arm7tdmi:
         self.symbol = elf.symbol_at
         if elf.ram_code:
             self.uc.mem_protect(RAM_BASE, RAM_SIZE, UC_PROT_ALL)    # functions run from the SRAM
+            self.clock.ram_exec = 1
         for addr, data in elf.segments:
             if FLASH_BASE <= addr and addr + len(data) <= FLASH_BASE + FLASH_SIZE:
                 ctypes.memmove(ctypes.addressof(self._flash) + addr - FLASH_BASE, data, len(data))
@@ -647,6 +676,7 @@ class Arm7tdmi:
             uc.emu_stop()
             return
         st.t += code >> 2
+        st.block_pc = addr
         st.prev_end = addr + size
         st.prev_refund = 2 if code & 3 else 0
         st.blocks += 1
@@ -745,8 +775,10 @@ class Arm7tdmi:
         return " ".join(f"{REG_NAMES[i]}=0x{r[i]:08X}" for i in (0, 1, 2, 3, 13, 14)) + f" cpsr=0x{r[16]:08X}"
 
     def fail(self, kind: str, detail: str) -> None:
-        """A block refused an access: the run ends with this fault before the next block."""
+        """A block refused an access: the run ends with this fault before the next block. It
+        names the basic block holding the access: inside a run unicorn's PC is that block's start
+        unless a TLB fill synced it to the instruction filling (an earlier one, maybe)."""
         if self.fault is None:
-            pc = self.pc
+            pc = self.clock.block_pc
             self.fault = CpuFault(kind, pc, self.symbol(pc), detail)
         self.request_stop("fault")

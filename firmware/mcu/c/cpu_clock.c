@@ -11,6 +11,9 @@
  * there, as the ARM7TDMI does between two instructions (arm7tdmi.py enter_irq), or, when the
  * state's irq_enter is 0, ends the run for Python to take it.
  *
+ * The same state serves unicorn's virtual-TLB fill hook (qclk_tlb_fill): each page maps to
+ * itself, the SRAM's data pages readable and writable but not executable (see there).
+ *
  * libunicorn's functions come as pointers in the state (the Python binding's loaded library),
  * so this file needs neither unicorn's headers nor linking against it.
  */
@@ -46,6 +49,8 @@ typedef struct {
     int64_t unmasked_at;   /* t just after the last one taken (CPSR.I was clear) */
     int64_t spsr_reg, lr_reg, pc_reg;
     reg_write_fn reg_write;
+    int64_t ram_exec;      /* the SRAM holds code (an ELF segment executes there) */
+    int64_t block_pc;      /* the address of the block running (a fault inside it names it) */
 } clock_state;
 
 #define B_SELF 0xEAFFFFFEu
@@ -203,7 +208,39 @@ void qclk_on_block(void *uc, uint64_t addr, uint32_t size, void *user_data)
         return;
     }
     s->t += code >> 2;
+    s->block_pc = (int64_t)addr;
     s->prev_end = (int64_t)(addr + size);
     s->prev_refund = (code & 3) ? 2 : 0;
     s->blocks += 1;
+}
+
+/* unicorn.h's uc_tlb_entry, and its uc_mem_type and uc_prot values */
+typedef struct {
+    uint64_t paddr;
+    int perms;
+} tlb_entry;
+enum { MEM_FETCH = 18, PROT_READ_WRITE = 3, PROT_ALL = 7 };
+
+/* The permissions of the TLB entry for a `type` access of the page at vaddr (arm7tdmi.py
+ * tlb_perms): every page maps to itself with all permissions, so the memory's own protection
+ * decides every fault as the CPU's MMU-off fill did (a write to the flash, a fetch from the
+ * SRAM, an access to nothing), except that a data access to the SRAM makes the page readable
+ * and writable only. unicorn 2.1 sends every store to a RAM page whose TLB entry is
+ * executable down its slow path (cputlb.c notdirty_write: two memory-region look-ups per
+ * store), and the ARM's MMU-off fill makes every page executable. */
+int qclk_tlb_perms(const clock_state *s, uint64_t vaddr, int type)
+{
+    if (type != MEM_FETCH && !s->ram_exec && vaddr >= (uint64_t)s->ram_base &&
+        vaddr - (uint64_t)s->ram_base < (uint64_t)s->ram_size)
+        return PROT_READ_WRITE;
+    return PROT_ALL;
+}
+
+/* unicorn's UC_HOOK_TLB_FILL callback (UC_TLB_VIRTUAL mode), the clock state as user data */
+_Bool qclk_tlb_fill(void *uc, uint64_t vaddr, int type, tlb_entry *result, void *user_data)
+{
+    (void)uc;
+    result->paddr = vaddr;
+    result->perms = qclk_tlb_perms((const clock_state *)user_data, vaddr, type);
+    return 1;
 }
