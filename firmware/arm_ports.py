@@ -19,10 +19,12 @@ output, TB0's counter, GPIO levels), and add what the CPU needs that the block d
 from __future__ import annotations
 
 from collections import deque
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Final
 
+from firmware.mcu import adc as adc_block, eic as eic_block, i2c as i2c_block, tb as tb_block, tim as tim_block
+from firmware.mcu import uart as uart_block
 from firmware.mcu.addresses import APB, BLOCKS
-from firmware.mcu.registers import RegisterFile
+from firmware.mcu.registers import RegisterFile, slot
 
 if TYPE_CHECKING:
     from firmware.str730_board import Board
@@ -34,10 +36,27 @@ if TYPE_CHECKING:
 
 # 73x_map.h (firmware/mcu/addresses.py): every APB block's offset from APB, PRCCU and CFG
 ST_APB_BLOCKS: dict[str, int] = {name: base - APB for name, (base, _span, _t) in BLOCKS.items() if base >= APB}
-PRCCU_BASE = BLOCKS["PRCCU"][0]
-CFG_BASE = BLOCKS["CFG"][0]
+PRCCU_BASE: Final = BLOCKS["PRCCU"][0]
+CFG_BASE: Final = BLOCKS["CFG"][0]
 
 Line = Callable[[], bool]
+
+# the registers' places in their blocks' `slots` (firmware/mcu/registers.py `slot`): the ports
+# read them at every access and line check, an index instead of a look-up by name
+_EIC_CICR: Final = slot(eic_block.REGISTERS, "CICR")
+_EIC_CIPR: Final = slot(eic_block.REGISTERS, "CIPR")
+_EIC_IPR0: Final = slot(eic_block.REGISTERS, "IPR0")
+_EIC_IPR1: Final = slot(eic_block.REGISTERS, "IPR1")
+_UART_CR: Final = slot(uart_block.REGISTERS, "CR")
+_UART_IER: Final = slot(uart_block.REGISTERS, "IER")
+_I2C_CCR: Final = slot(i2c_block.REGISTERS, "CCR")
+_I2C_ECCR: Final = slot(i2c_block.REGISTERS, "ECCR")
+_I2C_CR: Final = slot(i2c_block.REGISTERS, "CR")
+_ADC_CLR2: Final = slot(adc_block.REGISTERS, "CLR2")
+_ADC_PBR: Final = slot(adc_block.REGISTERS, "PBR")
+_TIM_CR1: Final = slot(tim_block.REGISTERS, "CR1")
+_TB_MR: Final = slot(tb_block.REGISTERS, "MR")
+_TB_SR: Final = slot(tb_block.REGISTERS, "SR")
 
 
 class EicPort:
@@ -69,8 +88,8 @@ class EicPort:
 
     @property
     def pending(self) -> int:
-        v = self.regs.values
-        return v["IPR0"] | v["IPR1"] << 32
+        v = self.regs.slots
+        return v[_EIC_IPR0] | v[_EIC_IPR1] << 32
 
     def update(self, ch: int, line: Line) -> None:
         """A block's line may have risen: if it is high, it requests its channel (a request
@@ -79,8 +98,7 @@ class EicPort:
         IER, CR or IMR write, a conversion chain's or a count's end) calls this for its own
         line, and a line that rises while its channel is pending is asked again at the end of
         its interrupt (_ipr)."""
-        reg = "IPR0" if ch < 32 else "IPR1"
-        if not self.regs.values[reg] >> (ch & 31) & 1 and line():
+        if not self.regs.slots[_EIC_IPR0 if ch < 32 else _EIC_IPR1] >> (ch & 31) & 1 and line():
             self.eic.request(ch)
             self.raised_at[ch] = self.now()
             self.wake()
@@ -90,11 +108,11 @@ class EicPort:
         return 0 if self.eic.irq_line() else -1
 
     def _read_ivr(self, stored: int) -> int:
-        v = self.regs.values
-        before = (v["CIPR"], v["CICR"], self.eic.irq_line())
+        v = self.regs.slots
+        took = self.eic.irq_line()
         out = self._ivr_model(stored)
-        if before[2]:                                    # the read took a channel: a level begins
-            ch = v["CICR"]
+        if took:                                         # the read took a channel: a level begins
+            ch = v[_EIC_CICR]
             t = self.now()
             self._entered.append((ch, t))
             self.entries += 1
@@ -105,8 +123,7 @@ class EicPort:
         return out
 
     def _ipr(self, remaining: int, first: int) -> int:
-        v = self.regs.values
-        cur = v["CICR"]
+        cur = self.regs.slots[_EIC_CICR]
         out = self._ipr_model[first // 32](remaining)
         if self._entered and self._entered[-1][0] == cur and first <= cur < first + 32 and not out >> (cur - first) & 1:
             _ch, t0 = self._entered.pop()
@@ -143,7 +160,7 @@ class UartPort:
         eic.lines[uart.irq_channel] = self.line
 
     def _rx_byte(self, t: int, _entry: int, _exit: int, b: int) -> bool:
-        cr = self.u.regs.values["CR"]
+        cr = self.u.regs.slots[_UART_CR]
         if not cr & 0x100 or not cr & 0x80:       # RxEnable and Run
             return False
         if len(self.fifo) >= 16:
@@ -177,7 +194,7 @@ class UartPort:
     def line(self) -> bool:
         """SR & IER (the bits _read_sr gives), the FIFO's bits first: the block's own SR is
         computed only when IER enables one of its flags (the line is asked at every EIC update)."""
-        ier = self.u.regs.values["IER"] & 0x3FF
+        ier = self.u.regs.slots[_UART_IER] & 0x3FF
         n = len(self.fifo)
         if (ier & 0x001 and n) or (ier & 0x100 and n >= 8) or (ier & 0x020 and self.overruns):
             return True
@@ -194,7 +211,7 @@ class UartPort:
         return v
 
     def _ier(self, v: int) -> int:
-        self.u.regs.values["IER"] = v
+        self.u.regs.slots[_UART_IER] = v
         self._watch()
         self.eic.update(self.u.irq_channel, self.line)
         return v
@@ -205,7 +222,7 @@ class UartPort:
         (_due) later, and the event, when it comes, posts itself again at _due if that is still
         ahead; a due instant moved earlier (an IER change) posts afresh and the older event is
         dropped."""
-        ier = self.u.regs.values["IER"]
+        ier = self.u.regs.slots[_UART_IER]
         busy = self.u.tx_busy_until
         now = self.sched.now
         t = -1
@@ -271,12 +288,12 @@ class I2cPort:
 
     @property
     def period(self) -> int:
-        r = self.i2c.regs.values
-        cc = (r["CCR"] & 0x7F) | (r["ECCR"] & 0x1F) << 7
+        r = self.i2c.regs.slots
+        cc = (r[_I2C_CCR] & 0x7F) | (r[_I2C_ECCR] & 0x1F) << 7
         return 2 * cc + 7
 
     def line(self) -> bool:
-        return bool(self.i2c.regs.values["CR"] & 0x01) and bool(self.sr1 & self.EVF)
+        return bool(self.i2c.regs.slots[_I2C_CR] & 0x01) and bool(self.sr1 & self.EVF)
 
     def _flags(self) -> None:
         ev = self.sr1 & (self.SB | self.BTF) or self.sr2 & (self.AF | self.ENDAD)
@@ -361,7 +378,7 @@ class I2cPort:
         self._flags()
 
     def _recv(self, t: int, _a: Any = None) -> None:
-        ack = bool(self.i2c.regs.values["CR"] & 0x04)
+        ack = bool(self.i2c.regs.slots[_I2C_CR] & 0x04)
         self.dr = self.dev.i2c_read(t, ack) & 0xFF if self.dev is not None else 0xFF
         self.last_acked = ack
         self.sr1 = (self.sr1 | self.BTF) & ~self.TRA
@@ -404,7 +421,7 @@ class AdcPort:
         was = self.adc.busy
         out = self._clr0_model(v) if self._clr0_model is not None else v
         if self.adc.busy and not was:
-            n = ((self.adc.regs.values["CLR2"] >> 6) & 0xF) + 1
+            n = ((self.adc.regs.slots[_ADC_CLR2] >> 6) & 0xF) + 1
             sched = self.adc.sched
             sched.at(sched.now + n * self.adc.conv_cycles + 1, self._look)   # just after the chain's end
         return out
@@ -413,7 +430,7 @@ class AdcPort:
         self.eic.update(self.adc.irq_channel, self.line)
 
     def line(self) -> bool:
-        return bool(self.adc.regs.values["PBR"] & self.imr & 0xF)
+        return bool(self.adc.regs.slots[_ADC_PBR] & self.imr & 0xF)
 
 
 class PwmPort:
@@ -427,7 +444,7 @@ class PwmPort:
         r.on_write["OCAR"] = self._ocar
 
     def _ocar(self, v: int) -> int:
-        code = v + 4 if self.t.regs.values["CR1"] & 0x0040 else 0
+        code = v + 4 if self.t.regs.slots[_TIM_CR1] & 0x0040 else 0
         self.t.pwm_write(self.t.sched.now, code)
         return code
 
@@ -452,13 +469,13 @@ class TimeBasePort:
         """MR through the block's own write, then the line asked: ECM set while EC is already
         up raises the request at once, as the level-sensitive EIC input sees it."""
         out = self._mr_model(v)
-        self.tb.regs.values["MR"] = out
+        self.tb.regs.slots[_TB_MR] = out
         self.eic.update(self.tb.irq_channel, self.line)
         return out
 
     def line(self) -> bool:
-        v = self.tb.regs.values
-        return bool(v["MR"] & 1) and bool(self._sr(v["SR"]) & 1)
+        v = self.tb.regs.slots
+        return bool(v[_TB_MR] & 1) and bool(self._sr(v[_TB_SR]) & 1)
 
 
 def block_table(board: Board) -> dict[str, RegisterFile]:

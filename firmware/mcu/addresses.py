@@ -14,7 +14,9 @@ flash) are the STR730's; docs/mcu.md lists them as choices.
 
 from __future__ import annotations
 
-APB = 0xFFFF8000
+from typing import Final
+
+APB: Final = 0xFFFF8000
 
 # block instance -> (base address, span in bytes, ST type), in 73x_map.h's order
 BLOCKS: dict[str, tuple[int, int, str]] = {

@@ -32,12 +32,12 @@ Thread-level code (the control law) asks `busy_between(a, b)` for the ISR time s
 from __future__ import annotations
 
 from functools import partial
-from typing import Any
+from typing import Any, Final
 
 from mypy_extensions import mypyc_attr
 
 from firmware.mcu.addresses import BASE
-from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table
+from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table, slot
 from firmware.scheduler import Callback, Scheduler
 
 # IRQ channel numbers of the STR73x (73x_eic.h). TIM0 exists only as an FIQ source.
@@ -72,6 +72,13 @@ REGISTERS: tuple[Register, ...] = check_table("EIC", (
 ), 0x160)
 
 EIC_BASE = BASE["EIC"]
+# the registers' places in `slots`, resolved once from the table (each IRQ reads them several times)
+_ICR: Final = slot(REGISTERS, "ICR")
+_CICR: Final = slot(REGISTERS, "CICR")
+_CIPR: Final = slot(REGISTERS, "CIPR")
+_IPR0: Final = slot(REGISTERS, "IPR0")
+_IPR1: Final = slot(REGISTERS, "IPR1")
+_SIR0: Final = slot(REGISTERS, "SIR0")     # SIRn is slots[_SIR0 + n]
 ARM7TDMI_IRQ_LATENCY = 29      # worst-case cycles to the IRQ vector (ARM7TDMI TRM)
 IVR_AND_PROLOGUE = 13          # the IVR read through the EIC and the ISR prologue: a choice
 DEFAULT_LATENCY = ARM7TDMI_IRQ_LATENCY + IVR_AND_PROLOGUE
@@ -154,23 +161,24 @@ class Eic:
     def _end_of_interrupt(self, first: int, remaining: int) -> int:
         """IPRn after a write of 1s (the register file has applied write-1-to-clear): if the
         channel being serviced was cleared, its level ends and the preempted one comes back."""
-        cur = self.regs.values["CICR"]
+        v = self.regs.slots
+        cur = v[_CICR]
         if self._stack and first <= cur < first + 32 and not remaining >> (cur - first) & 1:
             cipr, cicr = self._stack.pop()
-            self.regs.values["CIPR"] = cipr
-            self.regs.values["CICR"] = cicr
+            v[_CIPR] = cipr
+            v[_CICR] = cicr
         return remaining
 
     # --- ST's vector scheme (register level, for a CPU emulator) ---
     def request(self, channel: int) -> None:
         """A block raises its interrupt line: the channel's IPRn bit is set."""
-        reg = "IPR0" if channel < 32 else "IPR1"
-        self.regs.values[reg] |= 1 << (channel & 31)
+        self.regs.slots[_IPR0 if channel < 32 else _IPR1] |= 1 << (channel & 31)
         self.changes += 1
 
     def _best_pending(self) -> int:
         """The enabled pending channel of the highest priority (ties: the lowest number), -1 if none."""
-        pend = self.regs.values["IPR0"] | (self.regs.values["IPR1"] << 32)
+        v = self.regs.slots
+        pend = v[_IPR0] | (v[_IPR1] << 32)
         best, best_p = -1, 0
         while pend:                      # the set bits only, lowest channel first
             low = pend & -pend
@@ -182,19 +190,21 @@ class Eic:
 
     def irq_line(self) -> bool:
         """The EIC's IRQ output to the CPU: an enabled pending channel above the current priority."""
-        if not self.regs.values["ICR"] & 1:
+        v = self.regs.slots
+        if not v[_ICR] & 1:
             return False
         ch = self._best_pending()
-        return ch >= 0 and self._prio[ch] > self.regs.values["CIPR"]
+        return ch >= 0 and self._prio[ch] > v[_CIPR]
 
     def _read_ivr(self, stored: int) -> int:
         ch = self._best_pending()
-        if ch < 0 or not self.regs.values["ICR"] & 1 or self._prio[ch] <= self.regs.values["CIPR"]:
+        v = self.regs.slots
+        if ch < 0 or not v[_ICR] & 1 or self._prio[ch] <= v[_CIPR]:
             return stored & 0xFFFF0000
-        self._stack.append((self.regs.values["CIPR"], self.regs.values["CICR"]))
-        self.regs.values["CIPR"] = self._prio[ch]
-        self.regs.values["CICR"] = ch
-        return (stored & 0xFFFF0000) | (self.regs.values[f"SIR{ch}"] >> 16)
+        self._stack.append((v[_CIPR], v[_CICR]))
+        v[_CIPR] = self._prio[ch]
+        v[_CICR] = ch
+        return (stored & 0xFFFF0000) | (v[_SIR0 + ch] >> 16)
 
     # --- configuration, as the firmware's init does it (EIC_IRQChannelConfig & co.) ---
     def configure(self, channel: int, priority: int, enable: bool = True) -> None:

@@ -58,7 +58,7 @@ import numpy as np
 
 from firmware.mcu.eic import Eic
 from firmware.mcu.addresses import BASE
-from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table
+from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, check_table, slot
 from firmware.scheduler import Callback, Scheduler
 from firmware.trace import Trace
 from peripherals.bus import UartDevice
@@ -100,6 +100,12 @@ REGISTERS: tuple[Register, ...] = check_table("UART", (
     Register("TxRSTR", 0x1C, 16, 0, "w", doc="any write empties the TX FIFO"),
     Register("RxRSTR", 0x20, 16, 0, "w", doc="any write empties the RX FIFO"),
 ), 0x24)
+
+# the registers' places in `slots` (a TxBUFR write reads CR and IER), resolved once from the table
+_CR: Final = slot(REGISTERS, "CR")
+_IER: Final = slot(REGISTERS, "IER")
+# the CR.Mode values of MODES as a bit mask: a TxBUFR write checks its mode without a dict
+_MODES_OK: Final = (1 << MODE_8D) | (1 << MODE_7D_P) | (1 << MODE_9D) | (1 << MODE_8D_W) | (1 << MODE_8D_P)
 
 RX_TOLERANCE: Final = 0.045        # relative baud mismatch an 8N1 receiver survives (see docstring)
 FIFO_DEPTH: Final = 16
@@ -500,10 +506,10 @@ class Uart:
 
     def _tx_cr(self) -> int:
         """CR, checked for a transmission (Run set, a mode of 73x_uart.h)."""
-        cr = self.regs.values["CR"]
+        cr = self.regs.slots[_CR]
         if not cr & CR_RUN:
             raise McuFault(f"{self.name}: TxBUFR written while CR.Run is clear (UART_Cmd(ENABLE) first)")
-        if (cr & 0x7) not in MODES:
+        if not _MODES_OK >> (cr & 0x7) & 1:
             raise McuFault(f"{self.name}: TxBUFR written with CR.Mode = 0b{cr & 0x7:03b}, not a mode of 73x_uart.h")
         return cr
 
@@ -535,7 +541,7 @@ class Uart:
         until then, the TX-empty ISR armed if enabled, and the device's reply looked for."""
         self.tx_count += n
         self.tx_busy_until = tk
-        if self.regs.values["IER"] & SR_TXE:
+        if self.regs.slots[_IER] & SR_TXE:
             self._arm_tx_empty(tk)
         if attached:
             self.poll()
