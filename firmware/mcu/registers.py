@@ -33,8 +33,8 @@ the name's dict look-up was ~200 a cycle. `RegisterFile.values` is the same stor
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable
+from dataclasses import dataclass
+from typing import Any, Callable, Final
 
 from mypy_extensions import mypyc_attr
 
@@ -84,6 +84,13 @@ class Register:
 
 
 ACCESS = ("rw", "r", "w", "rc", "w1c")
+# a register's access as RegisterFile keeps it per slot (UNMODELLED: declared, not modelled)
+_RW: Final = 0
+_R: Final = 1
+_W: Final = 2
+_RC: Final = 3
+_W1C: Final = 4
+_UNMODELLED: Final = -1
 
 
 class TableError(ValueError):
@@ -159,6 +166,39 @@ class RegisterValues:
         return name in self._index
 
 
+Hook = Callable[[int], int]
+
+
+@mypyc_attr(serializable=True)   # Emulation.snapshot deep-copies it
+class Hooks:
+    """A register file's read or write hooks by register name (`on_read`, `on_write`), kept by
+    slot as well (`by_slot`): an access finds its register's hook by index, not by name."""
+
+    def __init__(self, index: dict[str, int]) -> None:
+        self._index = index
+        self._by_name: dict[str, Hook] = {}
+        self.by_slot: list[Hook | None] = [None] * len(index)
+
+    def __setitem__(self, name: str, fn: Hook) -> None:
+        self._by_name[name] = fn
+        i = self._index.get(name)
+        if i is not None:
+            self.by_slot[i] = fn
+
+    def __getitem__(self, name: str) -> Hook:
+        return self._by_name[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._by_name
+
+    def get(self, name: str) -> Hook | None:
+        return self._by_name.get(name)
+
+    def update(self, hooks: dict[str, Hook]) -> None:
+        for name, fn in hooks.items():
+            self[name] = fn
+
+
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 @dataclass
 class RegisterFile:
@@ -171,8 +211,6 @@ class RegisterFile:
     block: str
     base: int
     table: tuple[Register, ...]
-    on_read: dict[str, Callable[[int], int]] = field(default_factory=dict)
-    on_write: dict[str, Callable[[int], int]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._by_name: dict[str, Register] = {r.name: r for r in self.table}
@@ -182,6 +220,19 @@ class RegisterFile:
         self._index: dict[str, int] = {r.name: i for i, r in enumerate(self.table)}
         self.slots: list[int] = [r.reset for r in self.table]
         self.values = RegisterValues(self._index, self.slots)
+        self.on_read = Hooks(self._index)
+        self.on_write = Hooks(self._index)
+        # the access path's view of the table, by slot: access kind, width mask, offset; and the
+        # slot each byte offset of the block falls in (-1: none), so that read_at / write_at
+        # find a register, its rules and its hook by index
+        self._kind: list[int] = [ACCESS.index(r.access) if r.modelled else _UNMODELLED for r in self.table]
+        self._width: list[int] = [r.width for r in self.table]
+        self._mask: list[int] = [(1 << r.width) - 1 for r in self.table]
+        self._offset: list[int] = [r.offset for r in self.table]
+        self._at_byte: list[int] = [-1] * self.span
+        for i, r in enumerate(self.table):
+            for b in range(r.offset, r.offset + r.width // 8):
+                self._at_byte[b] = i
 
     def reg(self, key: str | int) -> Register:
         r = self._by_name.get(key) if isinstance(key, str) else self._by_offset.get(key)
@@ -199,7 +250,7 @@ class RegisterFile:
         if r.access == "w":
             raise McuFault(f"{self.block}.{r.name} is write-only")
         v = self.slots[self._index[r.name]]
-        hook = self.on_read.get(r.name)
+        hook = self.on_read.by_slot[self._index[r.name]]
         if hook is not None:
             v = hook(v)
         return v & ((1 << r.width) - 1)
@@ -219,7 +270,7 @@ class RegisterFile:
             value = self.slots[i] & ~value
         elif r.access == "rc":
             value = self.slots[i] & value
-        hook = self.on_write.get(r.name)
+        hook = self.on_write.by_slot[i]
         if hook is not None:
             value = hook(value)
         self.slots[i] = value
@@ -237,22 +288,56 @@ class RegisterFile:
                 return r, offset - r.offset
         raise McuFault(f"{self.block}: no register at offset 0x{offset:02X}")
 
+    def _slot_at(self, offset: int, size: int) -> int:
+        """The slot of the register an access of `size` bytes at `offset` falls in (as _at; the
+        faults are _at's)."""
+        at = self._at_byte
+        i = at[offset] if 0 <= offset < len(at) else -1
+        if i < 0 or (size != 1 and size != 2 and size != 4) or offset & (size - 1):
+            self._at(offset, size)          # raises the fault
+            raise McuFault(f"{self.block}: no register at offset 0x{offset:02X}")
+        return i
+
     def read_at(self, offset: int, size: int = 4) -> int:
-        """A CPU load of `size` bytes at byte `offset` of the block (little-endian)."""
-        r, shift = self._at(offset, size)
-        return (self._read(r) >> (8 * shift)) & ((1 << (8 * size)) - 1)
+        """A CPU load of `size` bytes at byte `offset` of the block (little-endian): `_read` of
+        the register, by slot."""
+        i = self._slot_at(offset, size)
+        kind = self._kind[i]
+        shift = offset - self._offset[i]
+        if kind == _W or kind == _UNMODELLED:     # refused: _read says why
+            return (self._read(self.table[i]) >> (8 * shift)) & ((1 << (8 * size)) - 1)
+        v = self.slots[i]
+        hook = self.on_read.by_slot[i]
+        if hook is not None:
+            v = hook(v)
+        v &= self._mask[i]
+        return (v >> (8 * shift)) & ((1 << (8 * size)) - 1) if shift or size < 4 else v
 
     def write_at(self, offset: int, value: int, size: int = 4) -> None:
         """A CPU store of `size` bytes at byte `offset`: the register's covered bytes take the
-        value, its other bytes keep their stored value; padding bytes are ignored."""
-        r, shift = self._at(offset, size)
-        nbytes = r.width // 8
+        value, its other bytes keep their stored value; padding bytes are ignored. `_write` of
+        the register, by slot."""
+        i = self._slot_at(offset, size)
         value &= (1 << (8 * size)) - 1
-        if shift == 0 and size >= nbytes:
-            self._write(r, value & ((1 << r.width) - 1))
+        shift = offset - self._offset[i]
+        width = self._width[i]
+        if shift == 0 and 8 * size >= width:
+            value &= self._mask[i]
+        else:
+            covered = ((1 << (8 * size)) - 1) << (8 * shift)
+            value = (self.slots[i] & ~covered) | (value << (8 * shift))
+        kind = self._kind[i]
+        if kind == _R or kind == _UNMODELLED or value >> width:     # refused: _write says why
+            self._write(self.table[i], value)
             return
-        mask = ((1 << (8 * size)) - 1) << (8 * shift)
-        self._write(r, (self.slots[self._index[r.name]] & ~mask) | (value << (8 * shift)))
+        if kind == _W1C:
+            value = self.slots[i] & ~value
+        elif kind == _RC:
+            value = self.slots[i] & value
+        hook = self.on_write.by_slot[i]
+        if hook is not None:
+            value = hook(value)
+        self.slots[i] = value
 
     @property
     def span(self) -> int:
