@@ -156,6 +156,133 @@ def _child_phases(out: str) -> None:
     print(json.dumps(res))
 
 
+def _child_timeline(log: str, t_launch: float) -> None:
+    """In a fresh process started at monotonic time t_launch: `quadhil run` as `python -m
+    quadhil run` makes it, with a stamp (monotonic time, this process's CPU) at each event of
+    the main process and of the two drawers it forks, appended as JSON lines to `log`."""
+    fd = os.open(log, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+
+    def stamp(event: str) -> None:
+        os.write(fd, (json.dumps([os.getpid(), time.monotonic() - t_launch, time.process_time(), event])
+                      + "\n").encode())
+
+    import atexit
+
+    stamp("interpreter up (this script's first line)")
+    atexit.register(stamp, "last atexit handler done (interpreter teardown next)")   # runs last
+    import quadhil.cli
+    import quadhil.run as run
+    import quadhil.plot_workers as pw
+    from quadhil.journal import RunJournal
+
+    stamp("imported quadhil.cli, quadhil.run")
+
+    def around(owner, name: str, before: str | None, after: str | None) -> None:
+        f = getattr(owner, name, None)
+        if f is None:
+            return
+
+        def wrapper(*a, **k):
+            if before:
+                stamp(before)
+            try:
+                return f(*a, **k)
+            finally:
+                if after:
+                    stamp(after)
+        setattr(owner, name, wrapper)
+
+    def serve(*a, **k):
+        stamp("drawer server forked")
+        import quadhil.plots as plots
+
+        stamp("drawer server: matplotlib and quadhil.plots imported")
+        around(plots, "warm_up", None, "drawer server: warm-up figure done")
+        return serve0(*a, **k)
+
+    def second(*a, **k):
+        stamp("second drawer forked")
+        return second0(*a, **k)
+
+    def frames(names, prepare):
+        out = frames0(names, prepare)
+        stamp(f"frames made: {', '.join(names)}")
+        return out
+
+    def draw(columns, scenario, names, out_dir, frames=None):
+        stamp(f"columns received, drawing {', '.join(names)}")
+        sys.modules["quadhil.plots"].write_plot = _named_plot_stamp(stamp)
+        return draw0(columns, scenario, names, out_dir, frames)
+
+    serve0, second0, frames0, draw0 = pw._serve, pw._second_drawer, pw._frames, pw._draw
+    pw._serve, pw._second_drawer, pw._frames, pw._draw = serve, second, frames, draw
+    exit0 = os._exit
+
+    def os_exit(code):
+        stamp("os._exit")
+        exit0(code)
+    os._exit = os_exit
+    around(pw.PlotWorkers, "__init__", "starting the drawer server", "drawer server started")
+    around(run, "make_emulation", "making the emulation", "emulation made")
+    around(RunJournal, "__init__", None, "journal open; the flight starts")
+    around(run, "collect_flight", "flight done; collecting it", "flight collected")
+    around(run, "write_run", None, "write_run done (plots waited for)")
+    around(pw.PlotWorkers, "submit", "columns to the drawers", "columns sent")
+    around(RunJournal, "finish_flight_csv", None, "flight.csv written")
+    around(run, "write_capture", None, "capture.qcap written")
+    around(pw.PlotWorkers, "wait", "files written; waiting for the drawers", "the drawers are done")
+    around(pw.PlotWorkers, "close", None, "drawers closed")
+    rc = quadhil.cli.main(["run", "--quiet", "--out", str(Path(log).with_suffix(".run"))])
+    stamp(f"cli.main returned {rc}")
+    sys.exit(rc)
+
+
+def _named_plot_stamp(stamp):
+    import quadhil.plots as plots
+
+    write = getattr(plots, "_timeline_write_plot", plots.write_plot)
+    plots._timeline_write_plot = write
+
+    def wrapper(flight, scenario, name, out_dir, frame=None):
+        try:
+            return write(flight, scenario, name, out_dir, frame)
+        finally:
+            stamp(f"{name}.png written")
+    return wrapper
+
+
+def timeline(conf: tuple[str, str]) -> None:
+    """One run with the events of each process on one clock (from the launch): where the
+    critical path goes."""
+    where = conf[1]
+    exe, env = _interpreter(conf)
+    with tempfile.TemporaryDirectory() as tmp:
+        log = str(Path(tmp) / "timeline.jsonl")
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.monotonic()
+        r = subprocess.run([exe, str(Path(__file__).resolve()), "--child-timeline", log, repr(t0)],
+                           cwd=tmp, env=env, capture_output=True, text=True)
+        end = time.monotonic() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if r.returncode != 0:
+            raise SystemExit(f"bench_cli_run: the timeline run failed ({where}): {r.stderr.strip()[-300:]}")
+        events = [json.loads(line) for line in Path(log).read_text().splitlines()]
+    names: dict[int, str] = {}
+    for pid, _, _, ev in events:
+        if pid not in names:
+            names[pid] = ("main" if not names else "drawer 1" if ev.startswith("drawer server")
+                          else "drawer 2")
+    print(f"{where}: one run's timeline (s from the launch; CPU s of that process; load "
+          f"{os.getloadavg()[0]:.2f})")
+    for pid, t, cpu, ev in sorted(events, key=lambda e: e[1]):
+        print(f"  {t:7.3f}  {names[pid]:<9} {cpu:6.3f} CPU  {ev}")
+    print(f"  {end:7.3f}  main                  the process has exited (seen by its parent)")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    last = {pid: c for pid, _, c, _ in events}
+    print(f"  CPU of the three processes {cpu:.3f} s, of which before their first stamp or after their "
+          f"last (start-up, the exits) {cpu - sum(last.values()):.3f} s")
+
+
 def phases(conf: tuple[str, str]) -> None:
     where = conf[1]
     exe, env = _interpreter(conf)
@@ -228,10 +355,16 @@ def main() -> int:
     ap.add_argument("--phases", action="store_true", help="then where the time goes, per configuration")
     ap.add_argument("--view", type=int, default=0, metavar="N",
                     help="then `quadhil view` of a default run N times, per configuration")
+    ap.add_argument("--timeline", action="store_true",
+                    help="then one run per configuration with every process's events on one clock")
     ap.add_argument("--child-phases", help=argparse.SUPPRESS)
+    ap.add_argument("--child-timeline", nargs=2, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child_phases:
         _child_phases(a.child_phases)
+        return 0
+    if a.child_timeline:
+        _child_timeline(a.child_timeline[0], float(a.child_timeline[1]))
         return 0
     trees = [("tree", str(Path(t).resolve())) for t in a.tree] + [("python", p) for p in a.python]
     trees = trees or [("tree", str(ROOT))]
@@ -245,7 +378,7 @@ def main() -> int:
             res[t].append(one(t, extra))
     load1 = os.getloadavg()
     print(f"load average {load0[0]:.2f} before, {load1[0]:.2f} after; {a.repeat} runs each, interleaved")
-    for t, rs in res.items():
+    for t, rs in res.items() if a.repeat else ():
         walls = [r["wall"] for r in rs]
         dur = rs[0]["duration"]
         med = statistics.median(walls)
@@ -257,6 +390,8 @@ def main() -> int:
     if a.phases:
         for t in trees:
             phases(t)
+    for t in trees if a.timeline else ():
+        timeline(t)
     for t in trees if a.view else ():
         view_bench(t, a.view)
     return 0

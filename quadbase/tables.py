@@ -262,9 +262,24 @@ def write_table(path: str | Path, columns: dict[str, Sequence[float]], *, fmt: s
         fh.writelines(table_lines(arrays, fmt=fmt))
 
 
+_G_FORMAT = re.compile(r"%\.([1-9][0-9]?)g")
+
+
 def table_lines(arrays: Sequence[np.ndarray], *, fmt: str = "%.9g") -> Iterator[str]:
     """The CSV lines of equal-length columns, no header (write_table's rows)."""
     # rows of Python floats (tolist): formatting them is ~3x faster than indexing numpy scalars,
     # and "%.9g" of a float64 and of its Python float are the same text
     lists = [a.tolist() for a in arrays]
-    return (",".join("" if x != x else fmt % x for x in row) + "\n" for row in zip(*lists))
+    g = _G_FORMAT.fullmatch(fmt)
+    if g is None or not all(a.dtype.kind in "fiub" for a in arrays):
+        return (",".join("" if x != x else fmt % x for x in row) + "\n" for row in zip(*lists))
+    # a %.Ng format: one template per row (one % for the whole line, ~1.5x faster); an integer
+    # column below 10**N prints its digits as %.Ng of its float does, and "%d" of an int is ~4x
+    # faster than "%.Ng" of it; NaN, which %g spells "nan" and no number's text contains, is
+    # the empty cell
+    bound = 10 ** int(g.group(1))
+    row = ",".join(["%d" if a.dtype.kind in "iub" and (a.size == 0 or int(np.abs(a).max()) < bound) else fmt
+                    for a in arrays]) + "\n"
+    if any(a.dtype.kind == "f" and np.isnan(a).any() for a in arrays):
+        return ((row % r).replace("nan", "") for r in zip(*lists))
+    return (row % r for r in zip(*lists))

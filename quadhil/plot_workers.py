@@ -67,9 +67,11 @@ def _stop(signum, frame) -> None:
 
 
 def _second_drawer(conn, prepare: tuple | None) -> None:
-    """The forked drawer: its share's frames, then the job the server passes on; exits."""
+    """The forked drawer: its share's frames, then the job the server passes on; says how it
+    went (b"" done, else why not) before it exits, so that the server need not wait for the exit
+    (the kernel's freeing a drawer's memory: tens of ms)."""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    code = 0
+    code, why = 0, b""
     try:
         frames = _frames(SHARES[1], prepare)
         job = conn.recv_bytes()
@@ -80,7 +82,11 @@ def _second_drawer(conn, prepare: tuple | None) -> None:
         code = 1
     except BaseException:
         traceback.print_exc()
-        code = 1
+        code, why = 1, b"failed"
+    try:
+        conn.send_bytes(why)
+    except OSError:                                # the server is gone
+        pass
     os._exit(code)
 
 
@@ -113,9 +119,13 @@ def _serve(conn, prepare: tuple | None) -> None:
             return
         columns, scenario, out_dir = pickle.loads(job)
         _draw(columns, scenario, SHARES[0], out_dir, frames)
-        _, status = os.waitpid(pid, 0)
+        try:
+            failed = mine.recv_bytes() != b""
+        except EOFError:                           # it died before it could say
+            failed = True
+        conn.send("the second plot drawer failed (its traceback is above)" if failed else None)
+        os.waitpid(pid, 0)
         _child = 0
-        conn.send(None if status == 0 else "the second plot drawer failed (its traceback is above)")
     except EOFError:                               # the main process is gone
         pass
     except BaseException as exc:

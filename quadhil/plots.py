@@ -312,8 +312,43 @@ def plot_figure(flight: Mapping[str, np.ndarray], scenario: Scenario | None, nam
     return motors_figure(flight, frame) if name == "motors" else axis_figure(flight, name, scenario, frame)
 
 
-# zlib level 1: the same pixels as the default level 6, a quarter less time per plot, ~10 % larger files
-PNG_KW = {"dpi": 100, "pil_kwargs": {"compress_level": 1}}
+PNG_DPI = 100
+
+
+def save_png(fig: Figure, path: str | Path | None = None) -> bytes:
+    """fig drawn on its Agg canvas and written (to path, and returned) as fig.savefig(path,
+    dpi=PNG_DPI) writes it: the same pixels and the same metadata (8-bit RGBA, matplotlib's
+    Software text, the dpi as pHYs), encoded here as zlib level 1 of the unfiltered rows, ~11 ms
+    for motors.png against Pillow's ~29 ms at the same level (level 6: 46 ms; the files ~160 kB
+    either way)."""
+    import struct
+    import zlib
+
+    import matplotlib
+
+    fig.set_dpi(PNG_DPI)
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    h, w, _ = rgba.shape
+    rows = np.zeros((h, 1 + 4 * w), dtype=np.uint8)       # each row: filter type 0 (none), its pixels
+    rows[:, 1:] = rgba.reshape(h, 4 * w)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ppm = int(PNG_DPI / 0.0254 + 0.5)                     # pixels per metre, as Pillow writes a dpi
+    png = b"".join((
+        b"\x89PNG\r\n\x1a\n",
+        chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)),
+        chunk(b"tEXt", b"Software\0" + f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/".encode()),
+        chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1)),
+        chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)),
+        chunk(b"IEND", b""),
+    ))
+    if path is not None:
+        with open(path, "wb") as fh:
+            fh.write(png)
+    return png
 
 
 def warm_up() -> None:
@@ -322,7 +357,7 @@ def warm_up() -> None:
     caches and the PNG encoder are loaded before the flight's columns arrive. The plot worker
     does it while the flight runs, on the core the flight leaves free; the first plot then costs
     what the others do."""
-    import io
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     fig = Figure(figsize=(3, 2))
     a1, a2 = fig.subplots(2, 1, sharex=True)
@@ -339,13 +374,14 @@ def warm_up() -> None:
     a2.set_xlabel("time [s]")
     fig.text(PANEL_RIGHT + 0.01, 0.76, "SONAR 0.8 m", fontsize=6.5, va="top")
     fig.suptitle("warm-up: static green, tracking orange", fontsize=10)
-    fig.savefig(io.BytesIO(), format="png", **PNG_KW)
+    FigureCanvasAgg(fig)
+    save_png(fig)
 
 
 def write_plot(flight: Mapping[str, np.ndarray], scenario: Scenario | None, name: str, out_dir: str | Path,
                frame: Figure | None = None) -> Path:
     path = Path(out_dir) / f"{name}.png"
-    plot_figure(flight, scenario, name, frame).savefig(path, **PNG_KW)
+    save_png(plot_figure(flight, scenario, name, frame), path)
     return path
 
 

@@ -114,3 +114,28 @@ def test_a_bad_header_is_named_by_the_bulk_reader_as_cell_by_cell(tmp_path, head
     p.write_text(header + "0,1,2\n", encoding="utf-8")
     with pytest.raises(InputError, match=re.escape(error)):
         tables._read_plain(p, ["t_s", "code"], set(), ())
+
+
+def _cell_by_cell_lines(arrays, fmt):
+    return [",".join("" if x != x else fmt % x for x in row) + "\n" for row in zip(*[a.tolist() for a in arrays])]
+
+
+@pytest.mark.parametrize("fmt", ["%.9g", "%.10g", "%.2g", "%.3f"])
+def test_table_lines_write_each_cell_as_the_format_of_its_value_does(fmt):
+    # the lines are made a row template at a time, integer columns by %d: the same text as each
+    # cell formatted alone, NaN as the empty cell, -0.0, infinities and integers past 10**N kept
+    arrays = [np.array([0.0, -0.0, np.nan, np.inf, -np.inf, 1e9, 999999999.0, 1e-320, -1.5e300, 0.1]),
+              np.array([0, -1, 99, 999999999, 1000000000, -1000000000, 5, 2**62, -7, 3], dtype=np.int64),
+              np.array([True, False] * 5), np.arange(10, dtype=np.uint8)]
+    assert list(tables.table_lines(arrays, fmt=fmt)) == _cell_by_cell_lines(arrays, fmt)
+    small = [a[2:9:3] for a in arrays[1:]]            # integer columns all below 10**N, no NaN
+    assert list(tables.table_lines(small, fmt=fmt)) == _cell_by_cell_lines(small, fmt)
+    assert list(tables.table_lines([a[:0] for a in arrays], fmt=fmt)) == []
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**10, 10**10)),
+                min_size=1, max_size=20))
+def test_table_lines_of_any_values_are_the_cell_by_cell_text(rows):
+    arrays = [np.array([f for f, _ in rows], dtype=np.float64), np.array([i for _, i in rows], dtype=np.int64)]
+    assert list(tables.table_lines(arrays)) == _cell_by_cell_lines(arrays, "%.9g")

@@ -150,3 +150,37 @@ def test_workers_told_of_a_flight_that_never_comes_exit_cleanly():
     proc = w.proc
     w.close()
     assert proc is None or proc.exitcode == 0
+
+
+@pytest.mark.parametrize("name", ["yaw", "motors"])
+def test_a_plot_file_holds_what_savefig_writes_pixel_for_pixel_with_its_metadata(tmp_path, name):
+    """write_plot encodes the PNG itself (quadhil.plots.save_png): the pixels, the mode and the
+    metadata (matplotlib's Software text, the dpi) of fig.savefig(path, dpi=100)."""
+    from PIL import Image
+
+    from quadhil.plots import PNG_DPI, plot_figure, write_plot
+
+    sc, f = _flight("yaw-tracking" if name == "yaw" else "steps", noise_deg=0.1)
+    mine = Image.open(write_plot(f, sc, name, tmp_path))
+    plot_figure(f, sc, name).savefig(tmp_path / "savefig.png", dpi=PNG_DPI)
+    theirs = Image.open(tmp_path / "savefig.png")
+    assert mine.mode == theirs.mode == "RGBA" and mine.info == theirs.info
+    assert np.array_equal(np.asarray(mine), np.asarray(theirs))
+
+
+def test_a_drawer_that_fails_is_said_by_wait(tmp_path):
+    from quadhil.plot_workers import SHARES, PlotWorkers
+
+    sc, f = _flight("hover")
+    assert "pitch" in SHARES[1] and "pitch" not in SHARES[0]
+    (tmp_path / "pitch.png").mkdir()                  # the second drawer cannot write its first plot
+    w = PlotWorkers(workers=2)
+    try:
+        if w.proc is None:
+            pytest.skip("no second core or no fork: the plots are drawn inline")
+        w.submit(f, sc, tmp_path)
+        with pytest.raises(RuntimeError, match="the second plot drawer failed"):
+            w.wait()
+    finally:
+        w.close()
+    assert (tmp_path / "motors.png").is_file() and (tmp_path / "roll.png").is_file()
