@@ -302,6 +302,7 @@ class _Frames:
         for axis in self.axes:
             _remember_ticks(axis)
         _one_coord_box(self.ax)
+        self.lean = _Lean()
         self.backgrounds: dict = {}
         self.whole = bool(self.ax.collections or self.ax.patches) or not hasattr(self.ax.xaxis, "draw_grid")
 
@@ -344,22 +345,23 @@ class _Frames:
         return self.canvas.copy_from_bbox(ax.get_figure(root=True).bbox)
 
     def _moving(self, static: tuple[int, ...]) -> None:
-        from matplotlib.axes import Axes
+        """The frame's moving part on its background, in Axes3D.draw's order: the grids, each
+        axis (edge line, ticks, tick labels), the lines and the title; each artist drawn by
+        `_Lean` (the renderer calls its own draw makes, without its bookkeeping)."""
         from mpl_toolkits.mplot3d import proj3d
 
-        renderer, ax = self.canvas.get_renderer(), self.ax
+        renderer, ax, lean = self.canvas.get_renderer(), self.ax, self.lean
         self.canvas.restore_region(self.backgrounds[static])
         ax.apply_aspect()
         ax.M = ax.get_proj()
         ax.invM = np.linalg.inv(ax.M)
+        lean.frame()
         for axis in self.axes:
-            axis.draw_grid(renderer)
+            lean.grid(renderer, axis)
         for k, axis in enumerate(self.axes):
-            with _for_the_draw([axis.label] + ([t.label1 for t in axis.majorTicks] if k in static else []),
-                               "visible", False):
-                axis.draw(renderer)
+            lean.axis(renderer, axis, tick_labels=k not in static)
         box = ax.bbox
-        far = []
+        far = set()
         for line in self.scene.at_origin:
             verts = [np.asarray(v, dtype=np.float64) for v in line.get_data_3d()]
             x, y, _ = proj3d.proj_transform(*verts, ax.M)
@@ -367,10 +369,281 @@ class _Frames:
             lo, hi = xy.min(axis=0) - CLIP_MARGIN_PX, xy.max(axis=0) + CLIP_MARGIN_PX
             # written so that a NaN keeps the line (drawn, as it would be)
             if hi[0] < box.x0 or lo[0] > box.x1 or hi[1] < box.y0 or lo[1] > box.y1:
-                far.append(line)
-        # (an animated artist is left out of the axes' draw, its projection too)
-        with _for_the_draw(far, "animated", True):
-            Axes.draw(ax, renderer)       # the lines and the title (Axes3D.draw's last step)
+                far.add(id(line))
+        # Axes.draw's artists (the axes' own and the spines are left out of a 3D axes' draw,
+        # as is an animated artist), by zorder
+        left_out = {id(a) for a in (ax.patch, *ax.spines.values(), *ax._axis_map.values())}
+        ax._update_title_position(renderer)
+        for art in sorted((a for a in ax.get_children() if id(a) not in left_out and not a.get_animated()),
+                          key=lambda a: a.zorder):
+            lean.draw(renderer, art, far)
+
+
+class _Lean:
+    """Draws the frame's moving artists with the renderer calls their own draw() makes, the
+    same arguments in the same order, without the bookkeeping on the way: the artists' draw
+    wrappers and cached, invalidated paths; the text layouts matplotlib works out again in
+    every frame (kept here per string and style); the ticks' artists Axis3D updates twice a
+    frame (their places are worked out here and drawn directly). What it does not know
+    (markers, dashes with a gap colour, path effects, TeX, a text box, minor ticks, another
+    scale or tick position, another artist) it leaves to matplotlib's own draw. The frame
+    drawer's first frame on each background is drawn by matplotlib too and compared."""
+
+    def __init__(self):
+        from matplotlib import axis, colors, lines, path, rcParams, text, ticker, transforms
+        from mpl_toolkits.mplot3d import art3d, axis3d, proj3d
+
+        self.to_rgba, self.Path, self.Line2D, self.Text, self.Tick = (
+            colors.to_rgba, path.Path, lines.Line2D, text.Text, axis.Tick)
+        self.Line3D, self.project_clip = art3d.Line3D, proj3d._scale_proj_transform_clip
+        self.project_points, self.move_from_centre = proj3d._proj_trans_points, axis3d._move_from_center
+        self.layouts: dict = {}
+        self.affines: dict = {}
+        self.tick_lists: dict = {}
+        self.grid_styles: dict = {}
+        self.NullLocator, self.contains_close = ticker.NullLocator, transforms._interval_contains_close
+        self.automargin = bool(rcParams["axes3d.automargin"])
+
+    def frame(self) -> None:
+        """A new frame: the axes' limits, and so their transforms, may have moved."""
+        self.affines.clear()
+
+    def _affine(self, art):
+        """The artist's transform, frozen, as its draw() passes it (worked out once a frame)."""
+        t = art.get_transform()
+        aff = self.affines.get(id(t))
+        if aff is None:
+            aff = self.affines[id(t)] = (t, t.get_affine().frozen())
+        return aff[1]
+
+    def axis(self, renderer, axis, tick_labels: bool) -> None:
+        """Axis3D.draw without its label (drawn in the background), and without its tick labels
+        unless `tick_labels`: its edge line, then each tick's line and label, placed as
+        Axis3D._update_all_positions places them (at the axis' default position)."""
+        ax = axis.axes
+        if axis._tick_position != "default" or not self.own_ticks(axis) or axis.major.formatter.get_offset() != "":
+            skip = {id(axis.label)} | (set() if tick_labels else {id(t.label1) for t in axis.majorTicks})
+            for updated in axis._update_all_positions():
+                for art in updated:
+                    self.draw(renderer, art, skip)
+            return
+        M = ax.M
+        index = axis._axinfo["i"]
+        mins, maxs, _, highs = axis._get_coord_info()
+        centers, deltas = axis._calc_centers_deltas(maxs, mins)
+        inches = axis.get_figure(root=False).dpi_scale_trans.inverted().transform(ax.bbox.size)
+        deltas_per_point = 48 / sum(72. * inches)
+        minmax = np.where(highs, maxs, mins)
+        maxmin = np.where(~highs, maxs, mins)
+        edgep1, edgep2 = axis._get_axis_line_edge_points(minmax, maxmin)
+        if axis.line.get_visible():
+            pep = np.asarray(self.project_points([edgep1, edgep2], M))
+            self._line(renderer, axis.line, pep[0], pep[1])
+        ticks = self.ticks(axis)
+        tickdir = axis._get_tickdir("default")
+        tickdelta = deltas[tickdir] if highs[tickdir] else -deltas[tickdir]
+        tick_info = axis._axinfo["tick"]
+        out_tickdir = edgep1[tickdir] + tick_info["outward_factor"] * tickdelta
+        in_tickdir = edgep1[tickdir] - tick_info["inward_factor"] * tickdelta
+        points = deltas_per_point * deltas
+        axmask = axis._axmask()
+        to_axis = axis.get_transform()
+        for loc, label, tick in ticks:
+            if not tick.get_visible():
+                continue
+            line = tick.tick1line
+            if line.get_linestyle() != "-" or line.get_marker() != "":
+                line.set_linestyle("-")     # as Axis3D makes every tick's line (a 2D tick is a marker)
+                line.set_marker("")
+            pos = edgep1.copy()
+            pos[index] = to_axis.transform([loc])[0]
+            pos[tickdir] = out_tickdir
+            x1, y1, _ = self.project(pos, M)
+            pos[tickdir] = in_tickdir
+            x2, y2, _ = self.project(pos, M)
+            self._line(renderer, line, (x1, x2), (y1, y2), lw=tick_info["linewidth"][tick._major])
+            labels = [t for t in (tick.label1, tick.label2) if t.get_visible()] if tick_labels else []
+            if labels:
+                pos[tickdir] = edgep1[tickdir]
+                pos = self.move_from_centre(pos, centers, (tick.get_pad() + 8.) * points, axmask)
+                lx, ly, _ = self.project(pos, M)
+                for text in labels:
+                    self._text(renderer, text, xy=(lx, ly), s=label)
+
+    def own_ticks(self, axis) -> bool:
+        """Whether `ticks` works the axis' ticks out itself: major ticks only, on a linear scale."""
+        return (isinstance(axis.get_minor_locator(), self.NullLocator) and axis.get_scale() == "linear"
+                and axis._tick_group_visible(axis._major_tick_kw)
+                and not isinstance(axis.get_major_locator(), self.NullLocator))
+
+    def ticks(self, axis) -> list:
+        """Axis._update_ticks' answer, (location, label, the tick's artists) for each tick
+        drawn (inside the view interval), without placing the ticks' artists (Axis3D places
+        them anew before each draw); the same again while the view interval stays."""
+        key = tuple(axis.get_view_interval())
+        hit = self.tick_lists.get(id(axis))
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        if not self.own_ticks(axis):
+            out = [(t.get_loc(), t.label1.get_text(), t) for t in axis._update_ticks()]
+        else:
+            locs = axis.get_majorticklocs()
+            labels = axis.major.formatter.format_ticks(locs)
+            if len(axis.majorTicks) < len(locs):
+                axis.get_major_ticks(len(locs))       # the ticks' artists, made as matplotlib makes them
+            low, high = sorted(key)
+            if self.automargin:     # as Axis._update_ticks narrows a 3D axis' interval
+                margin = 0.019965277777777776
+                delta = high - low
+                high, low = high - delta * margin, low + delta * margin
+            to_axis = axis.get_transform()
+            interval = to_axis.transform([low, high])
+            out = [(loc, label, tick) for loc, label, tick in zip(locs, labels, axis.majorTicks)
+                   if self.contains_close(interval, to_axis.transform(loc))]
+        self.tick_lists[id(axis)] = (key, out)
+        return out
+
+    def grid(self, renderer, axis) -> None:
+        """Axis3D.draw_grid with the ticks of `ticks`."""
+        ax = axis.axes
+        if not ax._draw_grid:
+            return
+        ticks = self.ticks(axis)
+        if not ticks:
+            return
+        index = axis._axinfo["i"]
+        _, _, _, highs = axis._get_coord_info()
+        (x0, x1), (y0, y1), (z0, z1) = ax.get_xbound(), ax.get_ybound(), ax.get_zbound()
+        data_mins, data_maxs = np.array([x0, y0, z0]), np.array([x1, y1, z1])
+        minmax = np.where(highs, data_maxs, data_mins)
+        maxmin = np.where(~highs, data_maxs, data_mins)
+        xyz0 = np.tile(minmax, (len(ticks), 1))
+        xyz0[:, index] = [loc for loc, _, _ in ticks]
+        lines = np.stack([xyz0, xyz0, xyz0], axis=1)
+        lines[:, 0, index - 2] = maxmin[index - 2]
+        lines[:, 2, index - 1] = maxmin[index - 1]
+        gl = axis.gridlines
+        gl.set_segments(lines)
+        info = axis._axinfo["grid"]
+        style = (info["color"], info["linewidth"], info["linestyle"])
+        if self.grid_styles.get(id(axis)) != style:
+            gl.set_color(info["color"])
+            gl.set_linewidth(info["linewidth"])
+            gl.set_linestyle(info["linestyle"])
+            self.grid_styles[id(axis)] = style
+        gl.do_3d_projection()
+        gl.draw(renderer)
+
+    @staticmethod
+    def project(pos, M):
+        """proj3d.proj_transform of one point (the same product, without its wrapping)."""
+        w = np.dot(M, np.array([pos[0], pos[1], pos[2], 1.0]))
+        t = w[0:3] / w[3]
+        return t[0], t[1], t[2]
+
+    def draw(self, renderer, art, skip: set) -> None:
+        if id(art) in skip or not art.get_visible():
+            return
+        kind = type(art)
+        if isinstance(art, self.Tick):
+            for child in (art.gridline, art.tick1line, art.tick2line, art.label1, art.label2):
+                self.draw(renderer, child, skip)
+        elif kind is self.Line3D and not art._axlim_clip and self._plain_line(art):
+            xs, ys, _, _ = self.project_clip(*art.get_data_3d(), art.axes)
+            self._line(renderer, art, xs, ys)
+        elif kind is self.Line2D and self._plain_line(art):
+            self._line(renderer, art, art.get_xdata(orig=True), art.get_ydata(orig=True))
+        elif kind is self.Text and self._plain_text(art):
+            self._text(renderer, art)
+        else:
+            art.draw(renderer)
+
+    @staticmethod
+    def _plain_line(line) -> bool:
+        return (not (line._marker and line._markersize > 0) and not line.get_path_effects()
+                and line.get_sketch_params() is None and line._gapcolor is None
+                and line._drawstyle == "default" and not line.get_rasterized()
+                and line.get_agg_filter() is None and line.get_transform().is_affine)
+
+    def _line(self, renderer, line, x, y, lw: float | None = None) -> None:
+        """Line2D.draw's path for data (x, y): one draw_path with the line's style (and width
+        `lw`, if given)."""
+        if line._lineStyles[line._linestyle] == "_draw_nothing":
+            return
+        x = np.ma.asanyarray(x, float).filled(np.nan) if hasattr(x, "mask") else np.asanyarray(x, float)
+        y = np.ma.asanyarray(y, float).filled(np.nan) if hasattr(y, "mask") else np.asanyarray(y, float)
+        xy = np.column_stack(np.broadcast_arrays(x.ravel(), y.ravel())).astype(float)
+        if not len(xy):
+            return
+        gc = renderer.new_gc()
+        line._set_gc_clip(gc)
+        gc.set_url(line.get_url())
+        gc.set_antialiased(line._antialiased)
+        lw = line._linewidth if lw is None else lw
+        gc.set_linewidth(lw)
+        if line.is_dashed():
+            gc.set_joinstyle(line._dashjoinstyle)
+            gc.set_capstyle(line._dashcapstyle)
+        else:
+            gc.set_joinstyle(line._solidjoinstyle)
+            gc.set_capstyle(line._solidcapstyle)
+        gc.set_snap(line.get_snap())
+        gc.set_foreground(self.to_rgba(line._color, line._alpha), isRGBA=True)
+        if lw > 0:
+            gc.set_dashes(*line._dash_pattern)
+        else:
+            gc.set_dashes(0, None)
+        renderer.draw_path(gc, self.Path(xy, _interpolation_steps=1), self._affine(line))
+        gc.restore()
+
+    @staticmethod
+    def _plain_text(text) -> bool:
+        return (text._bbox_patch is None and not text.get_path_effects() and not text.get_usetex()
+                and not text.get_transform_rotates_text() and not text.get_wrap()
+                and not text.get_rasterized() and text.get_agg_filter() is None
+                and text.get_transform().is_affine)
+
+    def _text(self, renderer, text, xy=None, s: str | None = None) -> None:
+        """Text.draw: its lines placed by its layout (kept per string, font, rotation and
+        alignment: it is relative to the text's position), drawn at its position (or at `xy`,
+        its string `s`)."""
+        s = text.get_text() if s is None else s
+        if s == "":
+            return
+        key = (s, text._fontproperties, text._rotation, text._horizontalalignment, text._verticalalignment,
+               text.get_rotation_mode(), text._multialignment, text._linespacing, text.get_parse_math(),
+               text.get_figure(root=True).dpi)
+        info = self.layouts.get(key)
+        if info is None:
+            if text.get_text() != s:
+                text.set_text(s)
+            info = text._get_layout(renderer)[1]
+            self.layouts[(s, text._fontproperties.copy(), *key[2:])] = info
+        x, y = (text._x, text._y) if xy is None else xy
+        if np.ma.is_masked(x):
+            x = np.nan
+        if np.ma.is_masked(y):
+            y = np.nan
+        posx, posy = self._affine(text).transform((float(text.convert_xunits(x)), float(text.convert_yunits(y))))
+        if not (np.isfinite(posx) and np.isfinite(posy)):
+            return
+        canvash = renderer.get_canvas_width_height()[1]
+        gc = renderer.new_gc()
+        gc.set_foreground(self.to_rgba(text.get_color()), isRGBA=True)
+        gc.set_alpha(text.get_alpha())
+        gc.set_url(text._url)
+        gc.set_antialiased(text._antialiased)
+        gc.set_snap(text.get_snap())
+        text._set_gc_clip(gc)
+        angle = text.get_rotation()
+        for line, _, (dx, dy) in info:
+            clean, ismath = text._preprocess_math(line)
+            y = dy + posy
+            if renderer.flipy():
+                y = canvash - y
+            renderer.draw_text(gc, dx + posx, y, clean, text._fontproperties, angle, ismath=ismath,
+                               mtext=text if len(info) == 1 else None)
+        gc.restore()
 
 
 def _one_coord_box(ax) -> None:
