@@ -75,6 +75,7 @@ class ArmMachine:
         self.elf = Elf(data, str(path))
         self.cpu = Arm7tdmi()
         self.clock: ClockState = self.cpu.clock   # the CPU's time, limit and stop (read per MMIO access)
+        self._core: Any = self.cpu.core           # the same fields and the slice's libunicorn calls, in C
         self.clock.irq_enter = 1             # a due IRQ is taken by the block hook, within the slice
         self.cpu.load(self.elf)
         self.apb_wait_states = apb_wait_states
@@ -218,8 +219,7 @@ class ArmMachine:
             self.cpu.fail("clock set-up", f"PRCCU gives MCLK = {hz} Hz; the board runs at {self.mclk_hz} Hz")
 
     def _wfi(self) -> None:
-        if not self.clock.stop:
-            self.clock.stop = self._wfi_stop
+        self._core.request_stop(self._wfi_stop)
 
     # ---------------------------------------------------------------- phase marks
     def _mark_raw(self, _h: Any, _addr: int, _size: int, _ud: Any) -> None:
@@ -261,11 +261,11 @@ class ArmMachine:
         if self.fault is not None or self.halted:
             return
         cpu = self.cpu
-        clock = self.clock
-        ct = clock.t
+        core = self._core
+        ct: int = core.t
         if ct < t:
-            clock.t = ct = t                   # caught up with an idle stretch
-        unmasked = clock.unmasked_at
+            core.t = ct = t                    # caught up with an idle stretch
+        unmasked: int = core.unmasked_at
         if unmasked > self._masked_since:
             self._masked_since = unmasked      # the hook took an IRQ with CPSR.I clear then
         # the EIC's IRQ output, asked once: nothing below changes it before the run
@@ -276,15 +276,14 @@ class ArmMachine:
             self.sleeping = False
         self.slices += 1
         sched = self.sched
-        pc, cpsr = cpu.pc_cpsr()
+        cpsr: int = core.cpsr()
         masked = bool(cpsr & I_BIT)
         if not masked:
             if due:
                 cpu.enter_irq()                # IRQ mode: CPSR.I set
                 masked = True
                 self.irqs_taken += 1
-                ct = clock.t
-                pc = -1
+                ct = core.t
             self._masked_since = ct
         elif ct - self._masked_since > MASKED_LIMIT_MS * self.mclk_hz // 1000:
             self._fail(CpuFault("interrupts off", cpu.pc, cpu.symbol(cpu.pc),
@@ -294,15 +293,21 @@ class ArmMachine:
         if masked:                             # look again when the masked stretch gets too long
             limit = min(limit, self._masked_since + MASKED_LIMIT_MS * self.mclk_hz // 1000 + 1)
         self._irq_due = 1 if due else 0
-        clock.irq_due = self._irq_due          # taken as soon as the firmware unmasks IRQs
+        core.irq_due = self._irq_due           # taken as soon as the firmware unmasks IRQs
         self._eic_changes = self._eic_block.changes
         self._limit = limit
-        try:
-            reason = cpu.run(limit, pc)
-        except CpuFault as f:
-            self._fail(f)
-            return
-        ct = clock.t
+        code: int = core.run(limit, -1)        # from the PC
+        if code == 0:
+            reason = "limit"
+        elif code == self._wfi_stop:
+            reason = "wfi"
+        else:
+            try:
+                reason = cpu.finish(code)      # a fault raised, an exception, or another stop
+            except CpuFault as f:
+                self._fail(f)
+                return
+        ct = core.t
         now = ct if ct > sched.now else sched.now
         if reason in ("break", "watch"):
             self.halted = True                 # held: nothing reposts the CPU until resume()

@@ -35,6 +35,7 @@ straight to libunicorn) and per run (a slice).
 from __future__ import annotations
 
 import ctypes
+import os
 import random
 import struct
 import sys
@@ -294,6 +295,79 @@ def _build_mmio() -> ctypes.PyDLL:
 MMIO = cbuild.Loader("C MMIO callbacks", _build_mmio)
 
 
+# ---------------------------------------------------------------- the slice's C calls (core_module.c)
+CORE_SOURCE = Path(__file__).resolve().parent / "c" / "core_module.c"
+CLOCK_HEADER = C_SOURCE.with_suffix(".h")
+HOOK_RAISED = -(1 << 16)          # core_module.c's run(): a hook registered through the binding raised
+_EMU_START_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint64, ctypes.c_uint64,
+                                 ctypes.c_size_t)
+_REG_READ_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p)
+
+
+def _check_core(mod: Any) -> str | None:
+    """None when a Core over a stand-in engine (Python functions in place of uc_emu_start and
+    uc_reg_read) runs as _PyCore does: the limit set and the stop cleared, uc_emu_start from the
+    given PC or the PC register, its error as -err, the stop code, HOOK_RAISED for a binding
+    hook's exception; CPSR read; request_stop keeping a stop already set; the fields."""
+    st = ClockState()
+    st.pc_reg, st.cpsr_reg = A.UC_ARM_REG_PC, A.UC_ARM_REG_CPSR
+    calls: list[tuple[int, int]] = []
+    plan = {"err": 0, "stop": 5}
+
+    class Owner:
+        _hook_exception: Any = None
+
+    def emu_start(_uc: int, begin: int, until: int, _timeout: int, _count: int) -> int:
+        calls.append((begin, until))
+        st.stop = plan["stop"]
+        return plan["err"]
+
+    def reg_read(_uc: int, regid: int, out: int) -> int:
+        ctypes.c_uint32.from_address(out).value = 0x8000_0100 if regid == A.UC_ARM_REG_PC else 0x6000_00D3
+        return 0
+
+    fs, fr = _EMU_START_FN(emu_start), _REG_READ_FN(reg_read)
+    st.reg_read = ctypes.cast(fr, ctypes.c_void_p).value
+    owner = Owner()
+    core = mod.Core(1, ctypes.addressof(st), ctypes.cast(fs, ctypes.c_void_p).value, owner)
+    st.stop = 9
+    got = [core.run(1000, -1), st.limit, core.run(1 << 40, 0x44), st.limit]
+    plan["err"] = 7
+    got.append(core.run(5, -1))
+    plan["err"] = 0
+    owner._hook_exception = ValueError("raised in a hook")
+    got.append(core.run(6, -1))
+    got.append(core.cpsr())
+    st.stop = 0
+    core.request_stop(4)
+    core.request_stop(8)
+    got.append(st.stop)
+    core.t, core.limit, core.irq_due, core.unmasked_at = 11, 12, 1, 14
+    got += [st.t, st.limit, st.irq_due, st.unmasked_at, core.t, core.stop]
+    want = [5, 1000, 5, 1 << 40, -7, HOOK_RAISED, 0x6000_00D3, 4, 11, 12, 1, 14, 11, 4]
+    want_calls = [(0x8000_0100, 0xFFFFFFFF), (0x44, 0xFFFFFFFF), (0x8000_0100, 0xFFFFFFFF), (0x8000_0100, 0xFFFFFFFF)]
+    if got != want or calls != want_calls:
+        return f"gave {got}, called {calls}"
+    return None
+
+
+def _build_core() -> Any:
+    if os.environ.get("QUADHIL_FASTPATH") == "ctypes":
+        raise OSError("not tried: QUADHIL_FASTPATH=ctypes")
+
+    def check(p: str) -> str | None:
+        why = _check_core(cbuild.load_extension("_qcore", p))
+        return None if why is None else f"C slice calls differ from the Python: {why}"
+
+    flags = CFLAGS + cbuild.extension_flags()
+    path = cbuild.build_verified("_qcore", [CORE_SOURCE], [CORE_SOURCE, CLOCK_HEADER, Path(__file__).resolve()],
+                                 flags, check, salt=f"python {sys.version}", suffix=cbuild.extension_suffix())
+    return cbuild.load_extension("_qcore", path)
+
+
+CORE = cbuild.Loader("C slice calls", _build_core)
+
+
 def _clock_field(name: str, doc: str) -> Any:
     """An Arm7tdmi attribute that is the field `name` of its ClockState."""
     return property(lambda self: getattr(self.clock, name), lambda self, v: setattr(self.clock, name, int(v)), doc=doc)
@@ -310,6 +384,47 @@ _NO_COUNT = ctypes.c_size_t(0)
 _CODE_HOOK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint32, ctypes.c_void_p)
 _MMIO_READ = ctypes.CFUNCTYPE(ctypes.c_uint64, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint, ctypes.c_void_p)
 _MMIO_WRITE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint, ctypes.c_uint64, ctypes.c_void_p)
+
+
+class _PyCore:
+    """core_module.c's Core in Python (ctypes), for an install without the extension: the same
+    run(limit, pc) -> stop code (-err, HOOK_RAISED), cpsr(), request_stop(code) and fields."""
+
+    def __init__(self, uc: Uc, clock: ClockState) -> None:
+        self._uc = uc
+        self._uch = uc._uch
+        self.clock = clock
+        self._buf = ctypes.c_uint64()
+        self._ref = ctypes.byref(self._buf)
+
+    def _reg(self, regid: int) -> int:
+        self._buf.value = 0
+        _UC.uc_reg_read(self._uch, regid, self._ref)
+        return self._buf.value & 0xFFFFFFFF
+
+    def run(self, limit: int, pc: int) -> int:
+        st = self.clock
+        st.limit = limit
+        st.stop = 0
+        if pc < 0:
+            pc = self._reg(A.UC_ARM_REG_PC)
+        err = _UC.uc_emu_start(self._uch, ctypes.c_uint64(pc), _UNTIL, _NO_TIMEOUT, _NO_COUNT)
+        if err:
+            return -err
+        return HOOK_RAISED if self._uc._hook_exception is not None else st.stop
+
+    def cpsr(self) -> int:
+        return self._reg(A.UC_ARM_REG_CPSR)
+
+    def request_stop(self, code: int) -> None:
+        if not self.clock.stop:
+            self.clock.stop = code
+
+    t = _clock_field("t", "ClockState.t")
+    limit = _clock_field("limit", "ClockState.limit")
+    irq_due = _clock_field("irq_due", "ClockState.irq_due")
+    stop = _clock_field("stop", "ClockState.stop")
+    unmasked_at = _clock_field("unmasked_at", "ClockState.unmasked_at")
 
 
 class Elf:
@@ -413,7 +528,6 @@ class Arm7tdmi:
         self._rbuf = ctypes.c_uint64()
         self._rref = ctypes.byref(self._rbuf)
         self._args_ids = (ctypes.c_int * 3)(A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2)
-        self._pc_cpsr_ids = (ctypes.c_int * 2)(A.UC_ARM_REG_PC, A.UC_ARM_REG_CPSR)
         self._args_buf = (ctypes.c_uint64 * 3)()
         self._args_ptrs = (ctypes.c_void_p * 3)(*(ctypes.addressof(self._args_buf) + 8 * i for i in range(3)))
         self.clock_lib = CLOCK.get()
@@ -433,6 +547,11 @@ class Arm7tdmi:
                 raise UcError(err)
         else:
             self.uc.hook_add(UC_HOOK_BLOCK, self._on_block_py)
+        # a slice's calls into libunicorn: the C extension (core_module.c), else the same in ctypes
+        core = CORE.get()
+        self.core: Any = (core.Core(self._uch.value, ctypes.addressof(st), ctypes.cast(uclib.uc_emu_start, ctypes.c_void_p).value,
+                                    self.uc) if core is not None else _PyCore(self.uc, st))
+        self._fault_stop = self.stop_code("fault")      # a refused access (fail) or a callback's exception
         self.bad_address: int = -1       # the address of the last invalid access (for the fault report)
         # an invalid access anywhere but the SRAM, which is all mapped (a write to the flash is
         # one): a memory hook over the SRAM would keep its stores on unicorn's slow path too
@@ -513,9 +632,11 @@ class Arm7tdmi:
             raise UcError(err)
 
     def hook_failed(self, e: BaseException) -> None:
-        """An exception inside a callback from libunicorn: stop the run; run() raises it."""
+        """An exception inside a callback from libunicorn: stop the run; run() raises it (the
+        stop code says so whatever stop was asked before, so a slice's quick look at it sees)."""
         if self._hook_exc is None:
             self._hook_exc = e
+        self.clock.stop = self._fault_stop
         self.uc.emu_stop()
 
     def reset(self) -> None:
@@ -603,12 +724,6 @@ class Arm7tdmi:
         b = self._args_buf
         return b[0] & 0xFFFFFFFF, b[1] & 0xFFFFFFFF, b[2] & 0xFFFFFFFF
 
-    def pc_cpsr(self) -> tuple[int, int]:
-        """PC and CPSR in one call into libunicorn (a slice's look before it runs)."""
-        _UC.uc_reg_read_batch(self._uch, self._pc_cpsr_ids, self._args_ptrs, 2)
-        b = self._args_buf
-        return b[0] & 0xFFFFFFFF, b[1] & 0xFFFFFFFF
-
     def add_halt(self, addr: int) -> None:
         """A breakpoint: the run stops before the instruction at addr ("break"), except when
         that instruction is the first one of the run (resuming from the breakpoint itself)."""
@@ -688,18 +803,19 @@ class Arm7tdmi:
     def run(self, limit: int, pc: int = -1) -> str:
         """Run from `pc` (else the PC) until the CPU's time reaches `limit` ("limit"), a branch
         to itself ("idle"), or a request_stop(reason) (reason). A fault raises CpuFault."""
+        return self.finish(self.core.run(limit, pc))
+
+    def finish(self, code: int) -> str:
+        """The reason a run ended with `code` (core.run's), or its fault or exception raised. A
+        run that stopped at its limit (0) or at a plain request_stop raised nothing: a fault or a
+        callback's exception sets the "fault" code (fail, hook_failed)."""
         st = self.clock
-        st.limit = limit
-        st.stop = 0
         uc = self.uc
-        uc._hook_exception = None            # what the binding's hook wrappers (add_break) catch
-        if pc < 0:
-            pc = self._rd(A.UC_ARM_REG_PC)
-        err = _UC.uc_emu_start(self._uch, ctypes.c_uint64(pc), _UNTIL, _NO_TIMEOUT, _NO_COUNT)
-        if err:
+        if code < 0 and code != HOOK_RAISED:
             st.prev_end = -1
-            raise self._fault_of(UcError(err)) from None
-        if uc._hook_exception is not None:
+            uc._hook_exception = None
+            raise self._fault_of(UcError(-code)) from None
+        if uc._hook_exception is not None:   # what the binding's hook wrappers (add_break) catch
             e, uc._hook_exception = uc._hook_exception, None
             raise e
         if self._hook_exc is not None:
@@ -708,11 +824,11 @@ class Arm7tdmi:
         if self.fault is not None:
             f, self.fault = self.fault, None
             raise f
-        if st.stop == 3:
+        if code == 3:
             st.prev_end = -1
             pc = self.pc
             raise CpuFault("prefetch abort", pc, self.symbol(pc), f"a block at 0x{pc:08X} could not be read")
-        return self._reasons[st.stop] if st.stop else "limit"
+        return self._reasons[code] if code else "limit"
 
     def step(self) -> None:
         """Execute one instruction (a debugger's single step): its own cycles, not its block's."""
@@ -781,4 +897,4 @@ class Arm7tdmi:
         if self.fault is None:
             pc = self.clock.block_pc
             self.fault = CpuFault(kind, pc, self.symbol(pc), detail)
-        self.request_stop("fault")
+        self.clock.stop = self._fault_stop          # whatever stop was asked before (hook_failed)

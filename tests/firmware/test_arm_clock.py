@@ -1,7 +1,8 @@
 """The CPU's clock (firmware/mcu/arm7tdmi.py, firmware/mcu/c/cpu_clock.c): the C block hook counts
 the same cycles as its Python twin, to the cycle, on hand-encoded programs and on the shipped
-firmware flying the default scenario (with the C MMIO callbacks of firmware/mcu/c/mmio.c against
-the machine's Python ones); an MMIO callback's exception ends the run and is raised."""
+firmware flying the default scenario (with the C MMIO callbacks of firmware/mcu/c/mmio.c and the
+slice's C calls of firmware/mcu/c/core_module.c against the Python ones); an MMIO callback's
+exception ends the run and is raised."""
 
 from __future__ import annotations
 
@@ -89,6 +90,28 @@ def test_the_c_mmio_callbacks_pass_their_check_and_an_exception_ends_the_run():
     assert seen == [(MMIO, 4, None, seen[0][3])] and cpu.t >= seen[0][3] > 0
 
 
+def test_the_c_slice_calls_pass_their_check_and_a_callbacks_exception_still_ends_the_run(monkeypatch):
+    mod = arm7tdmi.CORE.get()
+    if mod is None:
+        pytest.skip(f"no C slice calls: {arm7tdmi.CORE.why_not}")
+    assert arm7tdmi._check_core(mod) is None
+    for core in ("C", "Python"):
+        if core == "Python":
+            monkeypatch.setattr(arm7tdmi, "CORE", _NoC())
+        cpu = cpu_with([MOV_R2_APB, LDR_R1_R2, B_SELF])
+        assert isinstance(cpu.core, arm7tdmi._PyCore) == (core == "Python")
+
+        def access(addr: int, size: int, value: int | None, t: int) -> int:
+            cpu.request_stop("wfi")                       # a stop asked before the exception
+            raise ValueError(f"refused 0x{addr:08X}")
+
+        cpu.add_mmio(MMIO, 0x1000, access)
+        code = cpu.core.run(10_000, -1)
+        assert code == cpu.stop_code("fault")              # not "wfi": the slice's quick look sees it
+        with pytest.raises(ValueError, match="0xFF000000"):
+            cpu.finish(code)
+
+
 def test_the_c_and_python_clocks_fly_the_shipped_firmware_to_the_same_cycle(monkeypatch):
     from quadhil.arm_emulation import ArmEmulation
     from quadhil.run import ReferenceSchedule
@@ -99,11 +122,13 @@ def test_the_c_and_python_clocks_fly_the_shipped_firmware_to_the_same_cycle(monk
     sc = load_scenario("default")
     out = []
     for python in (False, True):
-        if python:                      # the clock and the MMIO callbacks, both Python
+        if python:                      # the clock, the MMIO callbacks and the slice's calls, all Python
             monkeypatch.setattr(arm7tdmi, "CLOCK", _NoC())
             monkeypatch.setattr(arm7tdmi, "MMIO", _NoC())
+            monkeypatch.setattr(arm7tdmi, "CORE", _NoC())
         emu = ArmEmulation(references=ReferenceSchedule(sc), initial=sc.initial, seed=0)
         assert (emu.machine.cpu.clock_lib is None) == python
+        assert isinstance(emu.machine.cpu.core, arm7tdmi._PyCore) == (python or arm7tdmi.CORE.get() is None)
         rows = emu.run(0.5)
         out.append((emu.machine.counters(), list(emu.board.trace), emu.machine.pwm_codes, repr(rows)))
     assert out[0][0]["cpu_blocks"] > 10_000 and out[0][0]["irqs_taken"] > 100
