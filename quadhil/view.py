@@ -8,7 +8,7 @@ square centered in the xy plane is placed in the 3D structure."
 
 Reads DIR/flight.csv (docs/flight-csv.md; the truth columns x_m, y_m, z_m and the true angles
 when present, else the IMU angles at the origin) and writes DIR/view.gif (matplotlib's frames,
-one palette, Pillow's GIF writer) and DIR/view.png (the still: the last instant with the whole
+one palette, each frame the box that changed, LZW-encoded by Pillow) and DIR/view.png (the still: the last instant with the whole
 path).
 """
 
@@ -761,10 +761,8 @@ class Palette:
         self.table = np.full(1 << 24, -1, dtype=np.int16)     # packed colour -> palette entry
         self.table[self.packed] = np.arange(len(self.packed))
 
-    def image(self, packed: np.ndarray):
-        """The frame as a palette ("P") image."""
-        from PIL import Image
-
+    def indices(self, packed: np.ndarray) -> np.ndarray:
+        """The frame's (h, w) uint8 palette entries."""
         idx = self.table[packed]
         new = idx < 0
         if new.any():
@@ -772,15 +770,67 @@ class Palette:
             rgb = unpack(c).astype(np.int64)
             self.table[c] = np.argmin(((rgb[:, None, :] - self.rgb[None, :, :]) ** 2).sum(axis=2), axis=1)
             idx = self.table[packed]
-        h, w = packed.shape
-        im = Image.frombytes("P", (w, h), idx.astype(np.uint8).tobytes())
-        im.putpalette(self.rgb.astype(np.uint8).ravel().tolist())
-        return im
+        return idx.astype(np.uint8)
+
+
+class GifWriter:
+    """A GIF89a animation of palette-index frames on one global palette, as Pillow's writer
+    (optimize on) writes them, the same decoded frames: after the first, each frame holds only
+    the box around the pixels that changed from the frame before, the unchanged ones in it
+    transparent (an entry none of the changed ones uses); a frame the same as the one before
+    adds its time to that one's. Each frame is LZW-encoded by Pillow's GIF encoder as it comes
+    (Pillow's writer compares each frame with the one before through several whole-frame
+    image operations, then encodes them all at the end)."""
+
+    def __init__(self, palette_rgb: np.ndarray, duration_ms: int, loop: int = 0):
+        self.palette = np.zeros((256, 3), dtype=np.uint8)
+        self.palette[:len(palette_rgb)] = palette_rgb
+        self.duration_ms, self.loop = duration_ms, loop
+        self.frames: list[list] = []      # [duration ms, transparent entry or None, image descriptor and data]
+        self.last: np.ndarray | None = None
+
+    def add(self, idx: np.ndarray) -> None:
+        from PIL import GifImagePlugin, Image
+
+        h, w = idx.shape
+        if self.last is None:
+            x0, y0, box, transparent = 0, 0, idx, None
+        else:
+            changed = idx != self.last
+            rows = np.flatnonzero(changed.any(axis=1))
+            if not len(rows):
+                self.frames[-1][0] += self.duration_ms
+                return
+            cols = np.flatnonzero(changed.any(axis=0))
+            y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+            box, changed = idx[y0:y1, x0:x1], changed[y0:y1, x0:x1]
+            free = np.flatnonzero(np.bincount(box[changed], minlength=256) == 0)
+            transparent = int(free[0]) if len(free) else None
+            if transparent is not None:
+                box = np.where(changed, box, np.uint8(transparent))
+        im = Image.frombytes("P", (box.shape[1], box.shape[0]), np.ascontiguousarray(box).tobytes())
+        self.frames.append([self.duration_ms, transparent, b"".join(GifImagePlugin.getdata(im, (x0, y0)))])
+        self.last = idx
+        self.size = (w, h)
+
+    def write(self, path: Path) -> None:
+        import struct
+
+        w, h = self.size
+        out = [b"GIF89a", struct.pack("<HHBBB", w, h, 0xF7, 0, 0), self.palette.tobytes(),   # 256-entry table
+               b"!\xff\x0bNETSCAPE2.0\x03\x01" + struct.pack("<H", self.loop) + b"\x00"]
+        for duration, transparent, data in self.frames:
+            # graphic control: no disposal, the delay in 1/100 s, the transparent entry if any
+            out.append(struct.pack("<3sBHBB", b"!\xf9\x04", transparent is not None, duration // 10,
+                                   transparent or 0, 0))
+            out.append(data)
+        out.append(b";")
+        path.write_bytes(b"".join(out))
 
 
 def _frames(indices: list[int]) -> list:
     """The GIF frames at these rows, drawn and mapped onto the GIF's palette in this process."""
-    return [_WORKER["palette"].image(_frame_rgb(i)) for i in indices]
+    return [_WORKER["palette"].indices(_frame_rgb(i)) for i in indices]
 
 
 def frame_rows(t: np.ndarray, fps: float, speed: float, max_frames: int) -> np.ndarray:
@@ -802,28 +852,27 @@ def write_gif(track: dict[str, np.ndarray], gif: Path, *, fps: float, speed: flo
     This process sets the figure up once and draws PALETTE_SAMPLES frames spread over the
     animation (they are frames of the GIF too) for its palette; then `workers` processes
     (default: the cores, at most 4), forked with the figure, the scene and the palette already
-    made, draw the rest in chunks of CHUNK_FRAMES, in order, while this process hands each
-    frame to Pillow's GIF writer as it comes (the writer compares each frame with the one before
-    it as it takes it: ~3/4 of its work; it encodes them all at the end). `still`: the PNG
-    still is drawn too, by the first drawer free (by this process at the end with workers=1).
-    The same bytes with workers=1."""
+    made, draw the rest in chunks of CHUNK_FRAMES, in order, each frame as its palette entries,
+    while this process hands each frame to the GIF writer as it comes (which encodes it then).
+    `still`: the PNG still is drawn too, by the first drawer free (by this process at the end
+    with workers=1). The same bytes with workers=1."""
     idx = [int(i) for i in frame_rows(track["t"], fps, speed, max_frames)]
     n = len(idx)
     _frame_setup(track)
     picks = sorted({round(k * (n - 1) / max(PALETTE_SAMPLES - 1, 1)) for k in range(min(PALETTE_SAMPLES, n))})
     sampled = {k: _frame_rgb(idx[k]) for k in picks}
     pal = _WORKER["palette"] = Palette([sampled[k] for k in picks])
-    ready = {k: pal.image(im) for k, im in sampled.items()}
+    ready = {k: pal.indices(im) for k, im in sampled.items()}
     rest = [k for k in range(n) if k not in ready]
     chunks = [rest[j:j + CHUNK_FRAMES] for j in range(0, len(rest), CHUNK_FRAMES)]
     if progress is not None:
         progress(len(picks), n)
 
     def in_order(parts) -> Iterator:
-        """Frames 1..n-1: the sampled ones and the drawers' chunks (in the order of `rest`)."""
+        """Frames 0..n-1: the sampled ones and the drawers' chunks (in the order of `rest`)."""
         done = len(picks)
         drawn = iter(())
-        for k in range(1, n):
+        for k in range(n):
             if k in ready:
                 yield ready.pop(k)
                 continue
@@ -842,14 +891,10 @@ def write_gif(track: dict[str, np.ndarray], gif: Path, *, fps: float, speed: flo
     workers = max(1, min(workers, len(chunks)))
     import multiprocessing
 
-    # Pillow's optimize (on by default) makes the pixels a frame shares with the one before it
-    # transparent: ~0.5 s more for the default run's 300 frames, and a third smaller a file
-    # (4.2 MB against 6.1; per-frame adaptive palettes, PillowWriter's way, ~4.4 MB judged on
-    # every fifth frame)
-    first = ready.pop(0)
-    save = dict(save_all=True, duration=int(1000 / fps), loop=0)
+    writer = GifWriter(pal.rgb.astype(np.uint8), duration_ms=int(1000 / fps))
     if workers == 1 or "fork" not in multiprocessing.get_all_start_methods():
-        first.save(gif, append_images=in_order(_frames([idx[k] for k in ks]) for ks in chunks), **save)
+        for frame in in_order(_frames([idx[k] for k in ks]) for ks in chunks):
+            writer.add(frame)
         if still is not None:
             _write_still(still)
     else:
@@ -857,10 +902,11 @@ def write_gif(track: dict[str, np.ndarray], gif: Path, *, fps: float, speed: flo
 
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
             drawn = pool.submit(_write_still, still) if still is not None else None
-            parts = pool.map(_frames, [[idx[k] for k in ks] for ks in chunks])
-            first.save(gif, append_images=in_order(parts), **save)
+            for frame in in_order(pool.map(_frames, [[idx[k] for k in ks] for ks in chunks])):
+                writer.add(frame)
             if drawn is not None:
                 drawn.result()
+    writer.write(gif)
     return n
 
 

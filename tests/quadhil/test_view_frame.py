@@ -205,3 +205,47 @@ def test_the_progress_counts_every_frame_in_order_up_to_the_last(tmp_path):
                   progress=lambda done, total: calls.append((done, total)))
     assert calls[0] == (PALETTE_SAMPLES, n) and calls[-1] == (n, n)
     assert all(a[0] < b[0] for a, b in zip(calls, calls[1:]))
+
+
+def test_the_gif_writer_decodes_to_what_pillows_own_writer_decodes_to(tmp_path):
+    # palette frames as the drawers deliver them: changes in a box, a frame the same as the one
+    # before (its time goes to that one), a change that uses every entry of a full palette (no
+    # transparent one left), and of a palette of fewer than 256 colours
+    from quadhil.view import GifWriter
+
+    for colours in (256, 200):
+        _same_decoded_gif(tmp_path, colours, GifWriter)
+
+
+def _same_decoded_gif(tmp_path, colours, GifWriter):
+    rng = np.random.default_rng(colours)
+    palette = rng.integers(0, 256, size=(colours, 3), dtype=np.uint8)
+    frames = [rng.integers(0, colours, size=(40, 60), dtype=np.uint8)]
+    for k in range(6):
+        f = frames[-1].copy()
+        if k == 2:
+            frames.append(f)
+            continue
+        y, x = rng.integers(0, 30), rng.integers(0, 50)
+        f[y:y + 8, x:x + 9] = rng.integers(0, colours, size=(8, 9))
+        if k == 4:
+            f[:5] = (np.arange(300) % colours).reshape(5, 60)[:, ::-1]
+        frames.append(f)
+    writer = GifWriter(palette, duration_ms=100)
+    for f in frames:
+        writer.add(f)
+    writer.write(tmp_path / "ours.gif")
+    ims = []
+    for f in frames:
+        im = Image.frombytes("P", (60, 40), f.tobytes())
+        im.putpalette(palette.ravel().tolist())
+        ims.append(im)
+    ims[0].save(tmp_path / "pillow.gif", save_all=True, append_images=ims[1:], duration=100, loop=0)
+    ours, pillows = Image.open(tmp_path / "ours.gif"), Image.open(tmp_path / "pillow.gif")
+    assert ours.n_frames == pillows.n_frames == len(frames) - 1
+    for k in range(ours.n_frames):
+        ours.seek(k)
+        pillows.seek(k)
+        assert ours.info["duration"] == pillows.info["duration"]
+        assert ours.info["loop"] == pillows.info["loop"] == 0
+        assert np.array_equal(np.asarray(ours.convert("RGB")), np.asarray(pillows.convert("RGB"))), k
