@@ -155,6 +155,9 @@ class FlightFirmware:
                 ports.append(port)
         self._oc_ports: list[Gpio] = [board.gpio[port] for port in ports]
         self._oc_where: list[tuple[int, int]] = [(ports.index(port), pin) for port, pin in pins.OC_PINS]
+        # the IMU line's byte time (Uart.line_byte_cycles), for the baud rate it was computed at
+        self._lb_baud = -1
+        self._lb_cycles = 0
         # the parts of the cycle
         self.acq: Acquisition = Acquisition(self._acq_end)
         self.sonar: SonarAcquisition = SonarAcquisition(board.i2c, self.acq, c.sonar_address, c.sonar_command)
@@ -228,7 +231,7 @@ class FlightFirmware:
         """A preamble on the IMU line: open the cycle's acquisition (SONAR, IR launched now)."""
         if self.acq.waiting_for_imu():
             return False            # a frame started before the last one completed: keep its acquisition
-        t_start = t - self.imu_uart.line_byte_cycles
+        t_start = t - self._imu_byte_cycles()
         last = self._last_pre
         if last is not None:
             gap = t_start - last
@@ -240,6 +243,14 @@ class FlightFirmware:
         self._arm_wdg(t)
         self._open_acq(t_start, exit_)
         return True
+
+    def _imu_byte_cycles(self) -> int:
+        """The IMU line's byte time, recomputed only when its baud rate changed (a float round)."""
+        u = self.imu_uart
+        if u.nominal_baud != self._lb_baud:
+            self._lb_cycles = u.line_byte_cycles
+            self._lb_baud = u.nominal_baud
+        return self._lb_cycles
 
     def _wdg(self, t: int) -> None:
         """TB0's end-of-count ISR (at its return): no preamble for a window: run the cycle."""
@@ -288,7 +299,7 @@ class FlightFirmware:
                     acq.yaw_q20 = yaw
                     self.imu_frames += 1
                 return
-            self._open_acq(t_pre - self.imu_uart.line_byte_cycles, t)
+            self._open_acq(t_pre - self._imu_byte_cycles(), t)
         self._imu_part_done(t, st, roll, pitch, yaw)
 
     def _imu_part_done(self, t: int, st: int, roll: int, pitch: int, yaw: int) -> None:

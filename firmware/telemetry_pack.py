@@ -10,8 +10,9 @@ held to (tests/firmware/test_pclink_fast.py).
 from __future__ import annotations
 
 import binascii
+import operator
 import struct
-from typing import Any
+from typing import Any, Callable
 
 from mypy_extensions import mypyc_attr
 
@@ -26,6 +27,9 @@ class TelemetryPacker:
     def __init__(self, payload: Any, plan: tuple[int, ...], n_out: int, head: bytes, body0: bytes) -> None:
         self.payload: Any = payload          # struct.Struct of the TELEMETRY payload
         self.plan: list[int] = list(plan)    # wire field i comes from source index plan[i]
+        # the plan as one C call (sources -> the wire-order tuple pack takes), and pack bound once
+        self._wire: Callable[[list[Any]], tuple[Any, ...]] = operator.itemgetter(*plan)
+        self._pack: Callable[..., bytes] = payload.pack
         self.n_out = n_out                   # ControllerOutput values at the head of the sources
         self.head = head                     # SYNC, TYPE, LEN
         self.body0 = body0                   # TYPE, LEN: the CRC's start
@@ -51,9 +55,9 @@ class TelemetryPacker:
                     | (rec.rc_status & 3) << 6,
                     rec.oc_alarm & 0xFF, t_acq, t_ctrl,
                     last_pc_cycles * 1_000_000 // mclk, overruns, missed_frames, cmd_ok, cmd_refused))
-        vals: list[Any] = [src[i] for i in self.plan]
+        vals = self._wire(src)
         try:
-            payload: bytes = self.payload.pack(*vals)
+            payload: bytes = self._pack(*vals)
         except struct.error:
             return None
         crc: int = binascii.crc_hqx(self.body0 + payload, 0xFFFF)   # CRC-16/CCITT-FALSE (pclink.crc16)

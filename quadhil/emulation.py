@@ -67,6 +67,11 @@ HISTORY: Final = 64               # grid points LazyPlant keeps for instants alr
 # objects alive (rows, trace records) but allocates many short-lived containers (docs/speed.md)
 RUN_GC_GEN0: Final = 50_000
 _NEW: Final[int] = ST_NEW
+# plant.model's bounds as this module's constants (compiled: a C constant, not a look-up in
+# another module's globals at each grid point)
+_DIV_RATE: Final[float] = DIVERGED_RATE_RAD_S
+_DIV_ROTOR: Final[float] = DIVERGED_ROTOR_RAD_S
+_DIV_POS: Final[float] = DIVERGED_POSITION_M
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
@@ -170,15 +175,14 @@ class LazyPlant:
         t_next = self._target()
         s = self.ahead_s if self.ahead_t == t_next else self._step_to(t_next)
         self.ahead_t = -1
-        if not (abs(s[9]) < DIVERGED_RATE_RAD_S and abs(s[12]) < DIVERGED_ROTOR_RAD_S
-                and abs(s[2]) < DIVERGED_POSITION_M):
+        if not (abs(s[9]) < _DIV_RATE and abs(s[12]) < _DIV_ROTOR and abs(s[2]) < _DIV_POS):
             why = diverged(s) or "non-finite state"
             raise Diverged(t_next / self.hz, why)
         self.s = s
         self.t_c = t_next
         hist = self.history
-        if len(hist) >= HISTORY:
-            del hist[0]
+        if len(hist) >= 2 * HISTORY:
+            del hist[:HISTORY]        # in blocks: _past reads the last HISTORY only
         hist.append((t_next, s, self.v))
         changes = self.changes
         while changes and changes[0][0] <= t_next:
@@ -206,10 +210,12 @@ class LazyPlant:
 
     def _past(self, t: int) -> list[float]:
         hist = self.history
-        prev = hist[0]
+        first = len(hist) - HISTORY if len(hist) > HISTORY else 0     # the last HISTORY grid points
+        prev = hist[first]
         if t <= prev[0]:
             return list(prev[1])
-        for item in hist:
+        for j in range(first, len(hist)):
+            item = hist[j]
             if item[0] >= t:
                 t0, s0 = prev[0], prev[1]
                 t1, s1, v = item

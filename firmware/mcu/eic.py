@@ -102,18 +102,32 @@ class Isr:
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
+class Span:
+    """One CPU interval [start, end) spent in an ISR (latency included)."""
+
+    __slots__ = ("start", "end")
+
+    def __init__(self, start: int, end: int) -> None:
+        self.start: int = start
+        self.end: int = end
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
 class Eic:
     """Interrupt arbitration, nesting and latency; books ISR CPU time."""
 
-    __slots__ = ("regs", "latency_cycles", "_active", "_busy", "requests", "preemptions",
+    __slots__ = ("regs", "latency_cycles", "_active", "_busy", "_n_busy", "requests", "preemptions",
                  "max_nesting", "_prio", "free_at", "_en", "_isr_fixed", "_periodic", "_sched_of_exit",
-                 "_exit_cb", "vectored", "_stack", "changes")
+                 "_exit_cb", "vectored", "_stack", "changes", "_idle", "_idle_active")
 
     def __init__(self, latency_cycles: int = DEFAULT_LATENCY) -> None:
         self.regs = RegisterFile("EIC", EIC_BASE, REGISTERS)
         self.latency_cycles: int = latency_cycles
         self._active: list[Isr] = []            # booked ISRs (those returned may linger)
-        self._busy: list[tuple[int, int]] = []   # (start, exit) CPU intervals in ISRs, see window_start
+        # the CPU intervals in ISRs, see window_start: _busy[:_n_busy] (the spans past it are
+        # spare, reused: no objects made or freed per ISR)
+        self._busy: list[Span] = []
+        self._n_busy: int = 0
         self._prio: list[int] = [0] * 64
         self._en: list[bool] = [False] * 64     # enabled(channel), cached
         self.free_at: int = 0                   # every booked ISR has returned by then
@@ -129,6 +143,10 @@ class Eic:
         # counts the changes to what irq_line() depends on that come from outside a register
         # access (a request, an enable refreshed): a CPU need not re-ask it when this stands still
         self.changes: int = 0
+        # the booking of book_idle / book_idle_run, reused: such an ISR is never handed out, and
+        # when the next one is booked every booked ISR has returned (no list or Isr per RX byte)
+        self._idle: Isr = Isr(0, 0, 0, 0)
+        self._idle_active: list[Isr] = [self._idle]
         # partials of a bound method, not closures: a deep copy (Emulation.snapshot) rebinds them
         self.regs.on_write.update({f"SIR{n}": partial(self._write_sir, n) for n in range(64)})
         self.regs.on_write.update({n: partial(self._write_enables, n) for n in ("ICR", "IER0", "IER1")})
@@ -272,7 +290,7 @@ class Eic:
             exit_ = entry + cost
             h = Isr(self._prio[channel], t, entry, exit_)
             self._active = [h]
-            self._busy.append((t, exit_))
+            self._add_busy(t, exit_)
             self.free_at = exit_
             if self.max_nesting == 0:
                 self.max_nesting = 1
@@ -310,7 +328,7 @@ class Eic:
         depth = 1 + preempted
         if depth > self.max_nesting:
             self.max_nesting = depth
-        self._busy.append((start, exit_))
+        self._add_busy(start, exit_)
         return h
 
     def idle_at(self, t: int, channel: int) -> bool:
@@ -323,8 +341,8 @@ class Eic:
         it enters after the latency and returns `cost` cycles later. Returns its exit."""
         entry = t + self.latency_cycles
         exit_ = entry + cost
-        self._active = [Isr(self._prio[channel], t, entry, exit_)]
-        self._busy.append((t, exit_))
+        self._book_idle_isr(self._prio[channel], t, entry, exit_)
+        self._add_busy(t, exit_)
         self.free_at = exit_
         self.requests += 1
         if self.max_nesting == 0:
@@ -337,17 +355,25 @@ class Eic:
         if not times:
             return
         lat = self.latency_cycles
-        busy = self._busy
         exit_ = 0
         for t in times:
             exit_ = t + lat + cost
-            busy.append((t, exit_))
+            self._add_busy(t, exit_)
         self.free_at = exit_
         self.requests += len(times)
         last = times[-1]
-        self._active = [Isr(self._prio[channel], last, last + lat, exit_)]
+        self._book_idle_isr(self._prio[channel], last, last + lat, exit_)
         if self.max_nesting == 0:
             self.max_nesting = 1
+
+    def _book_idle_isr(self, prio: int, start: int, entry: int, exit_: int) -> None:
+        """The only active ISR is now this idle booking (what `Isr(...)` in a new list would be)."""
+        h = self._idle
+        h.prio = prio
+        h.start = start
+        h.entry = entry
+        h.exit_ = exit_
+        self._active = self._idle_active
 
     def account_train(self, t_first: int, spacing: int, count: int, cycles: int) -> None:
         """`count` ISRs of `cycles` (+ latency) at t_first + k * spacing, accounted as account()
@@ -358,21 +384,36 @@ class Eic:
     def account(self, t: int, cycles: int) -> None:
         """CPU time of a short low-priority ISR booked for thread-time accounting only (the
         UART TX refill), without entering the nesting model: it may lie in the future."""
-        self._busy.append((t, t + self.latency_cycles + cycles))
+        self._add_busy(t, t + self.latency_cycles + cycles)
+
+    def _add_busy(self, start: int, end: int) -> None:
+        busy = self._busy
+        n = self._n_busy
+        if n < len(busy):
+            sp = busy[n]
+            sp.start = start
+            sp.end = end
+        else:
+            busy.append(Span(start, end))
+        self._n_busy = n + 1
 
     def window_start(self, t0: int) -> None:
         """A thread-level task starts at t0: forget the ISR intervals that ended before it
         (busy_between is only asked about windows starting at or after t0 from now on)."""
         busy = self._busy
-        keep: list[tuple[int, int]] = []
         gone = 0
-        for iv in busy:
-            if iv[1] > t0:
-                keep.append(iv)
+        kept = 0
+        for i in range(self._n_busy):
+            iv = busy[i]
+            if iv.end > t0:
+                if i != kept:              # keep the order; the forgotten span becomes spare
+                    busy[i] = busy[kept]
+                    busy[kept] = iv
+                kept += 1
             else:
-                gone += iv[1] - iv[0]
+                gone += iv.end - iv.start
         self._isr_fixed += gone
-        busy[:] = keep          # in place: the UART holds a reference
+        self._n_busy = kept
         if self._periodic:
             trains: list[tuple[int, int, int, int]] = []
             for tr in self._periodic:
@@ -386,7 +427,8 @@ class Eic:
     @property
     def isr_cycles_total(self) -> int:
         """CPU cycles booked in ISRs so far (latency included; ISRs booked ahead of now counted)."""
-        return (self._isr_fixed + sum(e - s for s, e in self._busy)
+        busy = self._busy
+        return (self._isr_fixed + sum(busy[i].end - busy[i].start for i in range(self._n_busy))
                 + sum(n * d for _, _, n, d in self._periodic))
 
     def busy_between(self, a: int, b: int) -> int:
@@ -399,7 +441,11 @@ class Eic:
             for k in range(k0, k1 + 1):
                 s0 = t1 + k * sp
                 total += min(s0 + d, b) - max(s0, a)
-        for s, e in self._busy:
+        busy = self._busy
+        for i in range(self._n_busy):
+            iv = busy[i]
+            s = iv.start
+            e = iv.end
             if e <= a or s >= b:
                 continue
             total += (e if e < b else b) - (s if s > a else a)

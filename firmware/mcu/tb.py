@@ -125,17 +125,17 @@ class Tb:
                     break
             pr_vr = (best[1], best[2])
             self._pr_vr[cycles] = pr_vr
-        vals = regs.values
-        if vals["CR"] & CR_SC:                       # TB_Cmd(DISABLE)
-            vals["CR"] &= ~CR_SC
-        if vals["PR"] != pr_vr[0] or vals["VR"] != pr_vr[1]:
-            regs.write("CR", vals["CR"] & 0xFFFB)    # TB_Init
+        v = regs.slots
+        if v[_CR] & CR_SC:                           # TB_Cmd(DISABLE)
+            v[_CR] &= ~CR_SC
+        if v[_PR] != pr_vr[0] or v[_VR] != pr_vr[1]:
+            regs.write("CR", v[_CR] & 0xFFFB)        # TB_Init
             regs.write("PR", pr_vr[0])
             regs.write("VR", pr_vr[1])
-        vals["CR"] |= CR_SC                          # TB_Cmd(ENABLE): the count starts at t
+        v[_CR] |= CR_SC                              # TB_Cmd(ENABLE): the count starts at t
         self.t_start = t
         self._gen += 1
-        if vals["MR"] & MR_ECM:
+        if v[_MR] & MR_ECM:
             self._arm(t + self.period_cycles)
 
     def _write_sr(self, v: int) -> int:

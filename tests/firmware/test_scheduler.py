@@ -85,19 +85,25 @@ def test_a_deep_copy_of_a_machine_calls_its_own_objects():
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.one_of(st.integers(0, 50), st.none()), max_size=200))
 def test_the_typed_heap_keeps_heapqs_layout_push_for_push_and_pop_for_pop(ops):
-    """The compiled scheduler's own sift (firmware/scheduler.py heap_push, heap_pop) against
-    heapq on the same events: the same list after every step and the same item popped (a
-    number pushes an event at that time, None pops one), ties on t broken by seq."""
+    """The compiled scheduler's own sift (firmware/scheduler.py heap_push, heap_pop, on Events)
+    against heapq on the same events as tuples: the same layout after every step and the same
+    event popped (a number pushes an event at that time, None pops one), ties on t broken by seq."""
     from firmware import scheduler as sch
+
+    def keys(heap):
+        return [(e.t, e.seq) if isinstance(e, sch.Event) else (e[0], e[1]) for e in heap]
 
     ours: list = []
     theirs: list = []
     for seq, op in enumerate(ops):
         if op is None:
             if theirs:
-                assert sch.heap_pop(ours) == heapq.heappop(theirs)
+                assert keys([sch.heap_pop(ours)]) == keys([heapq.heappop(theirs)])
         else:
-            item = (op, seq, None, None)
-            sch.heap_push(ours, item)
-            heapq.heappush(theirs, item)
-        assert ours == theirs
+            sch.heap_push(ours, sch.Event(op, seq, _nothing, None))
+            heapq.heappush(theirs, (op, seq, None, None))
+        assert keys(ours) == keys(theirs)
+
+
+def _nothing(t, arg):
+    pass
