@@ -21,7 +21,8 @@ __all__ = ["VehicleTruth", "TruthSource", "UartDevice", "I2cDevice", "AnalogDevi
 
 @runtime_checkable
 class TruthSource(Protocol):
-    """Gives the plant's true state at time t (the integration layer advances the plant)."""
+    """Gives the plant's true state at time t (the integration layer advances the plant). One
+    that derives from peripherals.truth.TruthBase too is called natively by the devices."""
 
     def at(self, t: int) -> VehicleTruth: ...
 
@@ -32,7 +33,8 @@ class UartDevice(Protocol):
 
     Byte times are the instant the byte is complete on the line (end of its stop bit), which is
     when the MCU's receiver would raise RX-not-empty. The device paces its own bytes at its own
-    baud rate (10 bit times per byte at 8N1) and its own output schedule.
+    baud rate (10 bit times per byte at 8N1) and its own output schedule. One that derives from
+    quadbase.ports.ByteSource too is read natively by its UART (next_tx_at, pop_tx).
     """
 
     def next_tx_time(self) -> int | None:

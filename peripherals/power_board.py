@@ -39,6 +39,7 @@ from typing import Any, Final
 from mypy_extensions import mypyc_attr
 
 from peripherals.bus import MotorLoad, TruthSource
+from peripherals.truth import TruthBase, native_truth
 from quadbase.timebase import DEFAULT_TIMEBASE, TimeBase
 
 SHUNT_OHM: Final = 0.1             # thesis ch. 8
@@ -151,6 +152,7 @@ class PowerBoard:
 
             params = load_params()
         self.truth = truth
+        self._truth: TruthBase = native_truth(truth)     # called natively when it is the plant
         self.motor = motor
         self._mi = motor - 1                  # index into VehicleTruth.omega_rad_s
         self.tb = timebase
@@ -226,7 +228,7 @@ class PowerBoard:
         """Motor and shunt currents at t, held until the next call; the trip comparator."""
         v = 0.0 if self.tripped_at is not None else self.vdd_v * self.code / CODE_MAX
         if omega is None:
-            omega = self.truth.at(t).omega(self._mi)
+            omega = self._truth.at(t).omega(self._mi)
         i = max(0.0, (v - self.ke_prop * omega) / self.R)
         self._i = i
         duty = self.code / CODE_MAX if self.tripped_at is None else 0.0

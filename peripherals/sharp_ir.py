@@ -28,6 +28,7 @@ from mypy_extensions import mypyc_attr
 
 from peripherals.bus import TruthSource
 from peripherals.ground import axis_range_m
+from peripherals.truth import TruthBase, native_truth
 from quadbase.timebase import DEFAULT_TIMEBASE, TimeBase
 
 # (mV, cm), facts.md: the GP2D12 characteristic the firmware's 34-point table is built from
@@ -115,6 +116,7 @@ class SharpGP2D12:
         noise_mv: float = NOISE_MV,
     ) -> None:
         self.truth = truth
+        self._truth: TruthBase = native_truth(truth)     # called natively when it is the plant
         self.rng = rng
         self.tb = timebase
         if period_s is None:
@@ -161,7 +163,7 @@ class SharpGP2D12:
             return
         # updates missed between calls are not observable: only the latest one is computed
         self._k = k
-        d_cm = axis_range_m(self.truth.at(t)) * 100.0
+        d_cm = axis_range_m(self._truth.at(t)) * 100.0
         self.last_distance_cm = d_cm
         mv = voltage_for_distance_mv(d_cm) + self._noise()
         self._v = max(mv, 0.0) / 1000.0

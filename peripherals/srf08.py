@@ -41,6 +41,7 @@ from mypy_extensions import mypyc_attr
 
 from peripherals.bus import TruthSource
 from peripherals.ground import beam_range_m
+from peripherals.truth import TruthBase, native_truth
 from quadbase.timebase import DEFAULT_TIMEBASE, TimeBase
 
 # --- register map, declared once (datasheet "Registers") ---
@@ -117,6 +118,7 @@ class SRF08:
         light_level: int = LIGHT_LEVEL,
     ) -> None:
         self.truth = truth
+        self._truth: TruthBase = native_truth(truth)     # called natively when it is the plant
         self.rng = rng
         self.address = address
         self.tb = timebase
@@ -203,7 +205,7 @@ class SRF08:
         self._range(t, unit)
 
     def _range(self, t: int, unit: str) -> None:
-        tr = self.truth.at(t)
+        tr = self._truth.at(t)
         d = beam_range_m(tr, math.radians(BEAM_WIDTH_DEG / 2))
         self.last_distance_m = d
         reach = min(max_range_m(self.range_register), hearing_range_m(self.gain))

@@ -13,7 +13,9 @@ read-only at run time too. Equality, hash and repr are the dataclass's (the fiel
 
 from __future__ import annotations
 
-from typing import Final
+from typing import Any, Final
+
+from mypy_extensions import mypyc_attr
 
 # COPYABLE: why the compiled classes carry @mypyc_attr(serializable=True,
 # allow_interpreted_subclasses=True): docs/design.md, "Compiled Python".
@@ -85,3 +87,30 @@ class VehicleTruth:
 
     def __reduce__(self) -> tuple[object, tuple[object, ...]]:
         return (VehicleTruth, self._fields())
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # COPYABLE
+class TruthBase:
+    """A bus.TruthSource as a compiled class: a device calls `at` on it natively (a call through
+    the Protocol is a generic Python call). The emulation's plant derives from it
+    (quadhil/emulation.py LazyPlant); `native_truth` wraps any other TruthSource."""
+
+    def at(self, t: int) -> VehicleTruth:
+        raise NotImplementedError
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # COPYABLE
+class _TruthAdapter(TruthBase):
+    __slots__ = ("source",)
+
+    def __init__(self, source: Any) -> None:
+        self.source: Any = source
+
+    def at(self, t: int) -> VehicleTruth:
+        tr: VehicleTruth = self.source.at(t)
+        return tr
+
+
+def native_truth(source: Any) -> TruthBase:
+    """`source` (a bus.TruthSource) as a TruthBase: itself, or wrapped."""
+    return source if isinstance(source, TruthBase) else _TruthAdapter(source)

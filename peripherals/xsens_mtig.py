@@ -69,7 +69,7 @@ import numpy as np
 from mypy_extensions import mypyc_attr
 
 from peripherals.bus import TruthSource
-from peripherals.truth import VehicleTruth
+from peripherals.truth import TruthBase, VehicleTruth, native_truth
 from peripherals.xsens_protocol import (
     BID_MASTER,
     ERROR_CODE,
@@ -89,6 +89,7 @@ from peripherals.xsens_protocol import (
     mtdata_length,
     output_config_error,
 )
+from quadbase.ports import ByteSource
 from quadbase.timebase import CONTROL_PERIOD_S, DEFAULT_TIMEBASE, TimeBase
 
 # --- datasheet values and our choices, as data (MTi-G leaflet / MT0101P; thesis ch. 7.3) ---
@@ -155,8 +156,9 @@ def euler_ranges(roll: float, pitch: float, yaw: float) -> tuple[float, float, f
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
-class MTiG:
-    """The MTi-G on a UART (bus.UartDevice): MTData every 10 ms plus config-message answers."""
+class MTiG(ByteSource):
+    """The MTi-G on a UART (bus.UartDevice; a ByteSource: its UART calls it natively): MTData
+    every 10 ms plus config-message answers."""
 
     def __init__(
         self,
@@ -174,6 +176,7 @@ class MTiG:
         keep_log: bool = False,
     ) -> None:
         self.truth = truth
+        self._truth: TruthBase = native_truth(truth)     # called natively when it is the plant
         self.rng = rng
         self.tb = timebase
         self.t_byte: int = timebase.cycles(BITS_PER_BYTE / BAUD)
@@ -245,12 +248,16 @@ class MTiG:
 
     # --- bus.UartDevice -------------------------------------------------------------------
     def next_tx_time(self) -> int | None:
+        t = self.next_tx_at()
+        return None if t < 0 else t
+
+    def next_tx_at(self) -> int:
         pos = self._tx_pos
         if pos >= self._tx_n:
             self._schedule()
             pos = self._tx_pos
             if pos >= self._tx_n:
-                return None
+                return -1
         return self._tx_base + self._tx_offs[pos]
 
     def pop_tx(self, t: int) -> int:
@@ -275,7 +282,7 @@ class MTiG:
 
     # --- inside ---------------------------------------------------------------------------
     def _make_frame(self, k: int, t: int) -> bytes:
-        tr = self.truth.at(t)
+        tr = self._truth.at(t)
         if self.delay_frames:
             hist = self._history
             hist.append(tr)
@@ -569,7 +576,7 @@ class MTiG:
 
     def _reply_frame(self, t: int) -> None:
         """ReqData: one MTData message of the present configuration, sampled now."""
-        tr = self.truth.at(t)
+        tr = self._truth.at(t)
         noise = self._noise()
         bias = self.bias_deg
         roll = wrap_deg(tr.roll_rad * RAD_TO_DEG + bias[0] + noise[0])

@@ -26,6 +26,7 @@ import sys
 # calls come from compiled code on every cycle.
 MODULES: tuple[str, ...] = (
     "quadbase/rounding.py",
+    "quadbase/ports.py",
     "firmware/scheduler.py",
     "firmware/trace.py",
     "firmware/mcu/registers.py",

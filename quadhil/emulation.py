@@ -49,6 +49,7 @@ from firmware.str730_board import Board
 from firmware.tasks import FlightFirmware, TaskConfig
 from peripherals.bus import ReferenceFeed, VehicleTruth
 from peripherals.power_board import PowerBoard
+from peripherals.truth import TruthBase
 from plant.interpolate import Motor, interpolate, motor_constants
 from plant.model import DIVERGED_POSITION_M, DIVERGED_RATE_RAD_S, DIVERGED_ROTOR_RAD_S, Diverged, diverged
 from quadbase.errors import InputError
@@ -75,8 +76,9 @@ _DIV_POS: Final[float] = DIVERGED_POSITION_M
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
-class LazyPlant:
-    """The plant as a bus.TruthSource: advanced on demand, voltages piecewise constant."""
+class LazyPlant(TruthBase):
+    """The plant as a bus.TruthSource (a TruthBase: the devices call it natively): advanced on
+    demand, voltages piecewise constant."""
 
     def __init__(self, stepper: Stepper, state: Sequence[float] | np.ndarray, dt_cycles: int, mclk_hz: int, vdd: float,
                  sched: Any, wind: Push3 | None = None, disturbance: Push3 | None = None,

@@ -62,6 +62,7 @@ from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, chec
 from firmware.scheduler import Callback, Scheduler
 from firmware.trace import Trace
 from peripherals.bus import UartDevice
+from quadbase.ports import ByteSource
 
 # Final, one per line: compiled code then uses the value itself (a plain module global is a
 # dict look-up at every use; six of them per one-byte TxBUFR write)
@@ -112,7 +113,7 @@ FIFO_DEPTH: Final = 16
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
-class _Loopback:
+class _Loopback(ByteSource):
     """CR.LoopBack's internal line: what the UART sends, with its completion times, as the source
     its own receiver reads (a bus.UartDevice's rx / next_tx_time / pop_tx)."""
 
@@ -129,9 +130,30 @@ class _Loopback:
     def next_tx_time(self) -> int | None:
         return self.times[0] if self.times else None
 
+    def next_tx_at(self) -> int:
+        return self.times[0] if self.times else -1
+
     def pop_tx(self, t: int) -> int:
         self.times.popleft()
         return self.data.popleft()
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
+class _DeviceSource(ByteSource):
+    """A bus.UartDevice that is no ByteSource, as one (its receiver calls the ByteSource)."""
+
+    __slots__ = ("device",)
+
+    def __init__(self, device: Any) -> None:
+        self.device: Any = device
+
+    def next_tx_at(self) -> int:
+        t = self.device.next_tx_time()
+        return -1 if t is None else t
+
+    def pop_tx(self, t: int) -> int:
+        b: int = self.device.pop_tx(t)
+        return b
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
@@ -162,7 +184,7 @@ class Uart:
                  "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
                  "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
                  "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud", "chunk_taps",
-                 "rx_quiet", "rx_bulk", "_rx_cb", "_dev_pop", "_dev_next", "rx_dropped", "_byte_cycles",
+                 "rx_quiet", "rx_bulk", "_rx_cb", "_src", "rx_dropped", "_byte_cycles",
                  "_rx_format_ok", "_loop", "_polled", "tx_empty_handler", "tx_empty_irqs", "_txe_gen",
                  "_txe_cb")
 
@@ -184,8 +206,9 @@ class Uart:
         self.regs.on_write["IER"] = self._write_ier
         self.log: UartLog = UartLog(name)
         self.device: UartDevice | None = None
-        self._dev_pop: Callable[[int], int] | None = None          # device.pop_tx, bound at attach
-        self._dev_next: Callable[[], int | None] | None = None     # device.next_tx_time
+        # what the receiver reads, bound at attach: the device itself when it is a ByteSource
+        # (called natively), else the device wrapped as one
+        self._src: ByteSource | None = None
         self.rx_handler: RxHandler | None = None
         # optional, with rx_handler: rx_quiet() -> how many next bytes the handler would take with
         # no effect but storing them (e.g. the data of a message); rx_bulk(times, data) takes them
@@ -306,8 +329,7 @@ class Uart:
     def _bind_source(self) -> None:
         """The receiver listens to the device, or to our own TX in loop-back mode."""
         src: Any = self._loop if self.regs.values["CR"] & CR_LOOPBACK else self.device
-        self._dev_pop = src.pop_tx if src is not None else None
-        self._dev_next = src.next_tx_time if src is not None else None
+        self._src = None if src is None else (src if isinstance(src, ByteSource) else _DeviceSource(src))
         self._armed_at = -1
         self.poll()
 
@@ -321,11 +343,11 @@ class Uart:
     def poll(self) -> None:
         """(Re)arm the RX event at the device's next byte. Call after an external source got
         new bytes (a live link)."""
-        nxt = self._dev_next
-        if nxt is None:
+        src = self._src
+        if src is None:
             return
-        nt = nxt()
-        if nt is None:
+        nt = src.next_tx_at()
+        if nt < 0:
             return
         if nt < self.sched.now:
             nt = self.sched.now        # a live source may report a time already past
@@ -338,9 +360,8 @@ class Uart:
         if self._armed_at != t:
             return                      # superseded by an earlier arm
         self._armed_at = -1
-        pop = self._dev_pop
-        nxt = self._dev_next
-        if pop is None or nxt is None:
+        src = self._src
+        if src is None:
             return
         sched = self.sched
         horizon = sched.horizon()
@@ -370,7 +391,7 @@ class Uart:
         n0 = len(log.rx_bytes)
         n = 0
         while True:
-            b = pop(t)
+            b = src.pop_tx(t)
             ts.append(t)
             bs.append(b)
             n += 1
@@ -402,11 +423,11 @@ class Uart:
                             qt: list[int] = []
                             qb = bytearray()
                             while q:
-                                nq = nxt()
-                                if nq is None or nq >= horizon or nq < exit_:
+                                nq = src.next_tx_at()
+                                if nq < 0 or nq >= horizon or nq < exit_:
                                     break
                                 t = nq
-                                b = pop(t)
+                                b = src.pop_tx(t)
                                 ts.append(t)
                                 bs.append(b)
                                 n += 1
@@ -434,8 +455,8 @@ class Uart:
                         self._last_rx = b
                         if handler is not None:
                             posted = handler(t, slot[0], slot[1], b)
-            nt = nxt()
-            if nt is None:
+            nt = src.next_tx_at()
+            if nt < 0:
                 self.rx_count += n
                 log.rx_t.fromlist(ts)
                 log.rx_bytes.extend(bs)
