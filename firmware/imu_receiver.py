@@ -21,6 +21,7 @@ from mypy_extensions import mypyc_attr
 
 from firmware.cycle_record import ST_ERROR, ST_NEW
 from firmware.imu_setup import ImuSetup
+from firmware.mcu.uart import RxParser
 from firmware.mt_protocol import BID, MAX_LEN, MID_MTDATA, MTDATA_LEN, PREAMBLE
 from firmware.scheduler import Scheduler
 
@@ -43,8 +44,8 @@ def _s32(d: list[int], i: int) -> int:
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # docs/design.md, "Compiled Python"
-class ImuReceiver:
-    """The parser. `on_preamble(t, isr_exit) -> posted` is the main cycle's frame start; `on_frame`
+class ImuReceiver(RxParser):
+    """The parser (the IMU UART's rx_parser). `on_preamble(t, isr_exit) -> posted` is the main cycle's frame start; `on_frame`
     is posted with a Frame when a message ends (at the ISR's exit)."""
 
     def __init__(self, sched: Scheduler, on_preamble: Callable[[int, int], bool],
@@ -130,7 +131,7 @@ class ImuReceiver:
             return self.length - (len(self.raw) - 4) - 1
         return 0
 
-    def bulk(self, times: list[int], data: bytearray) -> None:
+    def bulk(self, times: list[int], data: list[int]) -> None:
         """What rx does for each of these data bytes (AT_DATA, not the last), at once."""
         self.sum += sum(data)
         self.raw.extend(data)

@@ -203,9 +203,7 @@ class FlightFirmware:
         """Power-on: the ISRs installed, the IMU watchdog armed, the MTi-G set-up if configured."""
         u = self.imu_uart
         imu = self.imu
-        u.rx_handler = imu.rx
-        u.rx_quiet = imu.quiet
-        u.rx_bulk = imu.bulk
+        u.rx_parser = imu
         self.pc_uart.rx_handler = self._pc_rx
         wdg = self.wdg_tb
         wdg.on_end_of_count = self._wdg

@@ -10,7 +10,6 @@ held to (tests/firmware/test_pclink_fast.py).
 from __future__ import annotations
 
 import binascii
-import operator
 import struct
 from typing import Any, Callable
 
@@ -27,9 +26,9 @@ class TelemetryPacker:
     def __init__(self, payload: Any, plan: tuple[int, ...], n_out: int, head: bytes, body0: bytes) -> None:
         self.payload: Any = payload          # struct.Struct of the TELEMETRY payload
         self.plan: list[int] = list(plan)    # wire field i comes from source index plan[i]
-        # the plan as one C call (sources -> the wire-order tuple pack takes), and pack bound once
-        self._wire: Callable[[list[Any]], tuple[Any, ...]] = operator.itemgetter(*plan)
+        # bound once (an attribute of an Any, or of a module, is looked up at each use)
         self._pack: Callable[..., bytes] = payload.pack
+        self._crc: Callable[[bytes, int], int] = binascii.crc_hqx
         self.n_out = n_out                   # ControllerOutput values at the head of the sources
         self.head = head                     # SYNC, TYPE, LEN
         self.body0 = body0                   # TYPE, LEN: the CRC's start
@@ -55,10 +54,10 @@ class TelemetryPacker:
                     | (rec.rc_status & 3) << 6,
                     rec.oc_alarm & 0xFF, t_acq, t_ctrl,
                     last_pc_cycles * 1_000_000 // mclk, overruns, missed_frames, cmd_ok, cmd_refused))
-        vals = self._wire(src)
+        vals: list[Any] = [src[i] for i in self.plan]
         try:
             payload: bytes = self._pack(*vals)
         except struct.error:
             return None
-        crc: int = binascii.crc_hqx(self.body0 + payload, 0xFFFF)   # CRC-16/CCITT-FALSE (pclink.crc16)
+        crc = self._crc(self.body0 + payload, 0xFFFF)   # CRC-16/CCITT-FALSE (pclink.crc16)
         return self.head + payload + crc.to_bytes(2, "little")

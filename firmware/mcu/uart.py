@@ -172,10 +172,51 @@ class UartLog:
 
 RxHandler = Callable[[int, int, int, int], bool]   # (t_byte, isr_entry, isr_exit, byte) -> posted?
 RxQuiet = Callable[[], int]                         # see Uart.rx_quiet
-RxBulk = Callable[[list[int], bytearray], None]     # see Uart.rx_bulk
+RxBulk = Callable[[list[int], list[int]], None]     # see Uart.rx_bulk
 ByteTap = Callable[[int, str, str, int], Any]       # (t, uart name, "rx"|"tx", byte)
 ChunkTap = Callable[[list[int], str, str, bytes], Any]   # (times, uart name, "rx"|"tx", data)
 TxEmptyHandler = Callable[[int, int, int], Any]          # (t_empty, isr_entry, isr_exit)
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # docs/design.md, "Compiled Python"
+class RxParser:
+    """A firmware's RX ISR body as a compiled class (Uart.rx_parser): rx_handler, rx_quiet and
+    rx_bulk as methods, which the UART calls natively."""
+
+    def rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
+        """rx_handler: one byte; True when it posted an event."""
+        raise NotImplementedError
+
+    def quiet(self) -> int:
+        """rx_quiet: how many next bytes rx would only store (0: none)."""
+        return 0
+
+    def bulk(self, times: list[int], data: list[int]) -> None:
+        """rx_bulk: those bytes at once."""
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # docs/design.md, "Compiled Python"
+class _CallableParser(RxParser):
+    """rx_handler, rx_quiet and rx_bulk as an RxParser."""
+
+    __slots__ = ("handler", "quiet_fn", "bulk_fn")
+
+    def __init__(self, handler: RxHandler, quiet_fn: RxQuiet | None, bulk_fn: RxBulk | None) -> None:
+        self.handler: RxHandler = handler
+        self.quiet_fn: RxQuiet | None = quiet_fn
+        self.bulk_fn: RxBulk | None = bulk_fn
+
+    def rx(self, t: int, entry: int, exit_: int, b: int) -> bool:
+        return self.handler(t, entry, exit_, b)
+
+    def quiet(self) -> int:
+        q = self.quiet_fn
+        return q() if q is not None and self.bulk_fn is not None else 0
+
+    def bulk(self, times: list[int], data: list[int]) -> None:
+        f = self.bulk_fn
+        if f is not None:
+            f(times, data)
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # Emulation.snapshot deep-copies it
@@ -184,7 +225,7 @@ class Uart:
                  "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
                  "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
                  "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud", "chunk_taps",
-                 "rx_quiet", "rx_bulk", "_rx_cb", "_src", "rx_dropped", "_byte_cycles",
+                 "rx_quiet", "rx_bulk", "rx_parser", "_cb_parser", "_rx_cb", "_src", "rx_dropped", "_byte_cycles",
                  "_rx_format_ok", "_loop", "_polled", "tx_empty_handler", "tx_empty_irqs", "_txe_gen",
                  "_txe_cb")
 
@@ -214,6 +255,9 @@ class Uart:
         # no effect but storing them (e.g. the data of a message); rx_bulk(times, data) takes them
         self.rx_quiet: RxQuiet | None = None
         self.rx_bulk: RxBulk | None = None
+        # or, taking the place of the three: the handler as a compiled class, called natively
+        self.rx_parser: RxParser | None = None
+        self._cb_parser: _CallableParser | None = None     # the three callables as one, see _parser
         self.rx_isr_cycles: int = rx_isr_cycles   # RX ISR body: read RxBUFR, feed the parser
         self.tx_isr_cycles: int = tx_isr_cycles   # TX half-empty ISR: refill 8 bytes
         self.taps: list[ByteTap] = []
@@ -370,7 +414,7 @@ class Uart:
         eic = self.eic
         ch = self.irq_channel
         cost = self.rx_isr_cycles
-        handler = self.rx_handler
+        handler = self._parser()
         tr = self.trace
         trace = tr if (tr is not None and tr.bytes) else None
         bad = self._mismatch > RX_TOLERANCE
@@ -386,8 +430,7 @@ class Uart:
         rx_irq = bool(ier & SR_RXNE)
         err_irq = bool(ier & (SR_FE | SR_PE))
         bad = bad or not (self._rx_format_ok or cr & CR_LOOPBACK)
-        bulk = self.rx_bulk
-        quiet = self.rx_quiet if (bulk is not None and not taps and trace is None) else None
+        quiet = not taps and trace is None      # a run of data bytes may go in one rx_bulk
         n0 = len(log.rx_bytes)
         n = 0
         while True:
@@ -414,14 +457,13 @@ class Uart:
                 entry = exit_ - cost
                 self._last_rx = b
                 if handler is not None:
-                    posted = handler(t, entry, exit_, b)
-                    if quiet is not None and bulk is not None and not posted:
-                        q = quiet()
+                    posted = handler.rx(t, entry, exit_, b)
+                    if quiet and not posted:
+                        q = handler.quiet()
                         if q:
                             # a run of bytes the handler only stores: same timing, same ISR
                             # bookings, one call (the data of an MTData frame)
-                            qt: list[int] = []
-                            qb = bytearray()
+                            k0 = len(ts)
                             while q:
                                 nq = src.next_tx_at()
                                 if nq < 0 or nq >= horizon or nq < exit_:
@@ -432,13 +474,12 @@ class Uart:
                                 bs.append(b)
                                 n += 1
                                 exit_ = t + lat + cost
-                                qt.append(t)
-                                qb.append(b)
                                 q -= 1
-                            if qt:
+                            if len(ts) > k0:
+                                qt = ts[k0:]
                                 eic.book_idle_run(qt, ch, cost)
                                 self._last_rx = b
-                                bulk(qt, qb)
+                                handler.bulk(qt, bs[k0:])
             else:
                 while pending and pending[0] <= t:
                     pending.popleft()
@@ -454,7 +495,7 @@ class Uart:
                             pending.append(slot[0])
                         self._last_rx = b
                         if handler is not None:
-                            posted = handler(t, slot[0], slot[1], b)
+                            posted = handler.rx(t, slot[0], slot[1], b)
             nt = src.next_tx_at()
             if nt < 0:
                 self.rx_count += n
@@ -475,6 +516,21 @@ class Uart:
             nt = sched.now
         self._armed_at = nt
         sched.at(nt, self._rx_cb)
+
+    def _parser(self) -> RxParser | None:
+        """The RX handler: rx_parser, or rx_handler with rx_quiet and rx_bulk as one (made again
+        only when one of them was replaced)."""
+        p = self.rx_parser
+        if p is not None:
+            return p
+        h = self.rx_handler
+        if h is None:
+            return None
+        cp = self._cb_parser
+        if cp is None or cp.handler is not h or cp.quiet_fn is not self.rx_quiet or cp.bulk_fn is not self.rx_bulk:
+            cp = _CallableParser(h, self.rx_quiet, self.rx_bulk)
+            self._cb_parser = cp
+        return cp
 
     def _read_rxbufr(self, _v: int) -> int:
         """A read of RxBUFR: the oldest byte no ISR has taken (a polling firmware), else the last."""

@@ -47,9 +47,11 @@ def test_the_bulk_data_path_is_bit_identical_to_byte_by_byte():
     def run(bulk):
         b = flight_board()
         b.attach_imu(MTiG(ConstTruth(roll=0.1, yaw=2.0), np.random.default_rng(3), phase_s=0.001))
-        b.run_until(0)                               # power-on wires the parser's bulk entry
-        if not bulk:
-            b.uart["UART0"].rx_bulk = None
+        b.run_until(0)                               # power-on attaches the parser
+        if not bulk:                                 # the parser's rx alone, byte by byte
+            u = b.uart["UART0"]
+            u.rx_handler = u.rx_parser.rx
+            u.rx_parser = None
         recs = []
         b.firmware.attach_probe(recs.append)
         b.run_until(MCLK // 5)
