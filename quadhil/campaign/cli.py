@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from quadbase.errors import InputError
+from quadhil.campaign import require_extra
 from quadhil.campaign.engine import ArgParser, add_cluster_args
 
 
@@ -44,6 +45,8 @@ def campaign_main(argv: list[str]) -> int:
     if argv and argv[0] == "diagnose":
         from quadhil.campaign.fleet import fleet_main
 
+        if not {"-h", "--help"} & set(argv):
+            require_extra()
         return fleet_main(argv[1:])
     args = _parser().parse_args(argv)
     from quadhil.campaign import spec as specmod
@@ -80,6 +83,7 @@ def run_campaign(camp: Any, out: Path, *, workers: int | None = None, scheduler:
 
     specs = draw.flights(camp)
     draw.check_all(specs, camp.path)
+    require_extra()             # after the spec's checks (they need no Dask), before any file
     digest = draw.digest(specs)
     store = Store(out, "flights", camp.name, digest, len(specs), camp.text)
     done = store.done()

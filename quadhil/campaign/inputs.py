@@ -424,11 +424,13 @@ def row_setup(ref: str) -> tuple[Setup, dict[str, Any], str]:
     """`RESULTS.parquet:INDEX` -> (the row's Setup, the row, a label for its run directory)."""
     import json
 
+    from quadhil.campaign import require_extra
     from quadhil.campaign.store import read_parquet
 
     path, sep, idx = ref.rpartition(":")
     if not sep or not idx.isdigit():
         raise InputError(f"--row {ref!r}: expected RESULTS.parquet:INDEX")
+    require_extra("--row")
     rows = [r for r in read_parquet(path) if r.get("index") == int(idx)]
     if not rows:
         raise InputError(f"no row with index {idx}", where=path)

@@ -2,14 +2,34 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
+
+import pytest
+
+from quadhil.campaign import extra_missing
 
 ROOT = Path(__file__).resolve().parents[2]
+
+NO_EXTRA = "the campaign extra is not installed: pip install '.[test,campaign]' runs these tests"
+# a test that flies a campaign (or reaches a Dask scheduler) in a module that mostly needs no extra
+needs_extra = pytest.mark.skipif(bool(extra_missing()), reason=NO_EXTRA)
+
+
+def campaign_extra(module: str | None = None) -> Any:
+    """Skip the calling test module when the campaign extra (pyproject.toml: dask, distributed,
+    pyarrow) is not installed, as after the README's `pip install '.[test]'`; else `module`
+    imported (e.g. "pyarrow.parquet")."""
+    if extra_missing():
+        pytest.skip(NO_EXTRA, allow_module_level=True)
+    return importlib.import_module(module) if module else None
+
 
 # 16 flights of 2 s: a grid, seeded draws of a tunable, the IMU noise and an effect, and an Izz
 # three times the thesis's, more than Ixx + Iyy: no rigid body has it, so those 8 flights must

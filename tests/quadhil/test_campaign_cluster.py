@@ -10,11 +10,12 @@ import signal
 import subprocess
 import sys
 
-import pyarrow.parquet as pq
 import pytest
 
 from quadhil.cli import main
 from tests.quadhil import campaign_cases as cc
+
+pq = cc.campaign_extra("pyarrow.parquet")
 
 
 @pytest.fixture(scope="module")

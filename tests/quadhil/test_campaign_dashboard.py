@@ -1,5 +1,5 @@
 """The campaign's progress output names the Dask dashboard when one runs: the embedded cluster
-serves it with bokeh (a dependency of quadhil), and the address printed is a live dashboard."""
+serves it with bokeh (in quadhil's campaign extra), and the address printed is a live dashboard."""
 
 from __future__ import annotations
 
@@ -10,6 +10,9 @@ import pytest
 
 from quadhil.campaign import engine
 from quadhil.cli import main
+from tests.quadhil import campaign_cases as cc
+
+cc.campaign_extra()
 
 TINY = """\
 name = "tiny"

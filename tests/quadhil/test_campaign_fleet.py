@@ -7,10 +7,11 @@ from __future__ import annotations
 import csv
 import json
 
-import pyarrow.parquet as pq
-
 from quadhil.cli import main
+from tests.quadhil import campaign_cases as cc
 from tests.quadhil import hidden_cases as H
+
+pq = cc.campaign_extra("pyarrow.parquet")
 
 
 def test_a_fleet_of_bench_logs_gives_one_row_each_and_the_recurring_cause(tmp_path, capsys):

@@ -9,11 +9,12 @@ import json
 import subprocess
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 
 from quadhil.cli import main
 from tests.quadhil import campaign_cases as cc
+
+pq = cc.campaign_extra("pyarrow.parquet")
 
 
 @pytest.fixture(scope="module")

@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import csv
 
-import pyarrow.parquet as pq
 
 from quadhil.campaign import draw, spec
 from quadhil.campaign.cli import examples
 from quadhil.cli import main
 from tests.quadhil import campaign_cases as cc
+
+pq = cc.campaign_extra("pyarrow.parquet")
 
 MASS = """\
 name = "mass"

@@ -11,6 +11,7 @@ import pytest
 
 from quadhil.campaign import draw, spec
 from quadhil.cli import main
+from tests.quadhil.campaign_cases import needs_extra
 
 GOOD = """\
 name = "t"
@@ -59,7 +60,7 @@ def _run_bad(tmp_path, capsys, text, *extra):
     (GOOD + '[random]\ndraws = 3\n"disturbance.yaw_nm" = { normal = [0.0, 0.01] }\n', "can draw"),
     (GOOD + '"disturbance.torque_nm" = [0.1]\n', "unknown disturbance setting 'torque_nm'"),
     (GOOD + '"sensor.ir_dropout_s" = [-1.0]\n', "sensor.ir_dropout_s = -1: must be >= 0"),
-    (GOOD + '"param.m" = [1.0]\n', ""),   # param.m and param_scale.m together: allowed, scale applies on top
+    pytest.param(GOOD + '"param.m" = [1.0]\n', "", marks=needs_extra),   # param.m and param_scale.m together: allowed, scale applies on top
 ])
 def test_a_bad_spec_is_one_line_naming_the_field_exit_2_and_no_flight(tmp_path, capsys, text, words):
     code, err, out = _run_bad(tmp_path, capsys, text, "--workers", "1")
@@ -72,6 +73,7 @@ def test_a_bad_spec_is_one_line_naming_the_field_exit_2_and_no_flight(tmp_path, 
     assert not (out / "flights").exists()
 
 
+@needs_extra
 def test_an_unreachable_scheduler_is_exit_2_before_any_flight(tmp_path, capsys):
     s = socket.socket()
     s.bind(("127.0.0.1", 0))
