@@ -38,6 +38,7 @@ from firmware.arm_ports import (APB, CFG_BASE, PRCCU_BASE, ST_APB_BLOCKS, AdcPor
 from firmware.mcu.arm7tdmi import I_BIT, Arm7tdmi, ClockState, CpuFault, Elf
 from firmware.mcu.addresses import BLOCKS
 from firmware.mcu.eic import IRQ_CHANNELS, Eic
+from firmware.mcu.prccu import Prccu
 from firmware.mcu.registers import McuFault, RegisterFile, UnmodelledRegister
 from firmware.mcu.wdg import Wdg
 from firmware.scheduler import Scheduler
@@ -108,7 +109,7 @@ class ArmMachine:
 
         tb0 = Tb("TB0", self.sched, None, IRQ_CHANNELS["TB0"])    # no EIC: its ends come to the port
         self.tb0 = TimeBasePort(tb0, self.eic)
-        self.prccu = board.prccu                # the block: its SMR and CFR tell the CPU
+        self.prccu: Prccu = board.prccu         # the block: its SMR and CFR tell the CPU
         self.prccu.on_wfi = self._wfi
         self._wfi_stop = self.cpu.stop_code("wfi")
         self.prccu.on_clock = self._clock

@@ -39,8 +39,6 @@ ST_APB_BLOCKS: dict[str, int] = {name: base - APB for name, (base, _span, _t) in
 PRCCU_BASE: Final = BLOCKS["PRCCU"][0]
 CFG_BASE: Final = BLOCKS["CFG"][0]
 
-Line = Callable[[], bool]
-
 # the registers' places in their blocks' `slots` (firmware/mcu/registers.py `slot`): the ports
 # read them at every access and line check, an index instead of a look-up by name
 _EIC_CICR: Final = slot(eic_block.REGISTERS, "CICR")
@@ -59,6 +57,14 @@ _TB_MR: Final = slot(tb_block.REGISTERS, "MR")
 _TB_SR: Final = slot(tb_block.REGISTERS, "SR")
 
 
+class LineSource:
+    """A block's port with an interrupt line to the EIC: its level is line() (a native call from
+    the EIC port, which asks a line at every update and at each end of interrupt)."""
+
+    def line(self) -> bool:
+        raise NotImplementedError
+
+
 class EicPort:
     """The CPU's side of the EIC block (firmware/mcu/eic.py, ST's vector scheme at register
     level: IVR read, CIPR/CICR stack, IPR end of interrupt). The port adds the blocks'
@@ -70,7 +76,7 @@ class EicPort:
     def __init__(self, eic: Eic, wake: Callable[[], None]) -> None:
         self.eic = eic
         self.regs: RegisterFile = eic.regs
-        self.lines: dict[int, Line] = {}
+        self.lines: dict[int, LineSource] = {}
         self.wake = wake
         self.entries = 0
         self.max_depth = 0
@@ -91,14 +97,14 @@ class EicPort:
         v = self.regs.slots
         return v[_EIC_IPR0] | v[_EIC_IPR1] << 32
 
-    def update(self, ch: int, line: Line) -> None:
+    def update(self, ch: int, src: LineSource) -> None:
         """A block's line may have risen: if it is high, it requests its channel (a request
         stays pending until the ISR ends it by writing its IPR bit). Only that line is asked:
         every change that can raise a line (a byte in the RX FIFO, a TX flag's instant, an
         IER, CR or IMR write, a conversion chain's or a count's end) calls this for its own
         line, and a line that rises while its channel is pending is asked again at the end of
         its interrupt (_ipr)."""
-        if not self.regs.slots[_EIC_IPR0 if ch < 32 else _EIC_IPR1] >> (ch & 31) & 1 and line():
+        if not self.regs.slots[_EIC_IPR0 if ch < 32 else _EIC_IPR1] >> (ch & 31) & 1 and src.line():
             self.eic.request(ch)
             self.raised_at[ch] = self.now()
             self.wake()
@@ -109,17 +115,21 @@ class EicPort:
 
     def _read_ivr(self, stored: int) -> int:
         v = self.regs.slots
-        took = self.eic.irq_line()
+        cipr = v[_EIC_CIPR]
         out = self._ivr_model(stored)
-        if took:                                         # the read took a channel: a level begins
+        if v[_EIC_CIPR] != cipr:      # the read took a channel (CIPR rises to its priority): a level begins
             ch = v[_EIC_CICR]
             t = self.now()
             self._entered.append((ch, t))
             self.entries += 1
             self.max_depth = max(self.max_depth, len(self._entered))
-            r = self.raised_at.pop(ch, -1)
+            r = self.raised_at.get(ch, -1)
             if r >= 0:
-                self.latency.setdefault(ch, []).append(t - r)
+                del self.raised_at[ch]
+                lat = self.latency.get(ch)
+                if lat is None:
+                    lat = self.latency[ch] = []
+                lat.append(t - r)
         return out
 
     def _ipr(self, remaining: int, first: int) -> int:
@@ -127,15 +137,18 @@ class EicPort:
         out = self._ipr_model[first // 32](remaining)
         if self._entered and self._entered[-1][0] == cur and first <= cur < first + 32 and not out >> (cur - first) & 1:
             _ch, t0 = self._entered.pop()
-            self.isr.setdefault(cur, []).append(self.now() - t0)
-        for ch, line in self.lines.items():               # a line still high requests again
-            if first <= ch < first + 32 and not out >> (ch - first) & 1 and line():
+            times = self.isr.get(cur)
+            if times is None:
+                times = self.isr[cur] = []
+            times.append(self.now() - t0)
+        for ch, src in self.lines.items():                # a line still high requests again
+            if first <= ch < first + 32 and not out >> (ch - first) & 1 and src.line():
                 out |= 1 << (ch - first)
                 self.raised_at[ch] = self.now()
         return out
 
 
-class UartPort:
+class UartPort(LineSource):
     """UART RX FIFO, status and interrupt line over firmware/mcu/uart.py's byte timing."""
 
     def __init__(self, uart: Uart, sched: Scheduler, eic: EicPort) -> None:
@@ -157,7 +170,7 @@ class UartPort:
         self._watch_gen = 0
         self._due = -1                                # the instant the TX flag check is due
         self._posted_at = -1                          # that of the check event pending, -1: none
-        eic.lines[uart.irq_channel] = self.line
+        eic.lines[uart.irq_channel] = self
 
     def _rx_byte(self, t: int, _entry: int, _exit: int, b: int) -> bool:
         cr = self.u.regs.slots[_UART_CR]
@@ -168,7 +181,7 @@ class UartPort:
             self.u.overruns += 1
         else:
             self.fifo.append((t, b))
-        self.eic.update(self.u.irq_channel, self.line)
+        self.eic.update(self.u.irq_channel, self)
         return True          # the CPU must see this byte before the next one: end the batch
 
     def _read_sr(self, v: int) -> int:
@@ -213,7 +226,7 @@ class UartPort:
     def _ier(self, v: int) -> int:
         self.u.regs.slots[_UART_IER] = v
         self._watch()
-        self.eic.update(self.u.irq_channel, self.line)
+        self.eic.update(self.u.irq_channel, self)
         return v
 
     def _watch(self) -> None:
@@ -247,10 +260,10 @@ class UartPort:
             self.sched.at(self._due, self._check, gen)
             return
         self._posted_at = -1
-        self.eic.update(self.u.irq_channel, self.line)
+        self.eic.update(self.u.irq_channel, self)
 
 
-class I2cPort:
+class I2cPort(LineSource):
     """ST's I2C master events over the bus devices of firmware/mcu/i2c.py's block."""
 
     # SR1 (73x_i2c.h)
@@ -284,7 +297,7 @@ class I2cPort:
         r.on_write["CR"] = self._write_cr
         r.on_write["DR"] = self._write_dr
         r.on_read["DR"] = self._read_dr
-        eic.lines[i2c.irq_channel] = self.line
+        eic.lines[i2c.irq_channel] = self
 
     @property
     def period(self) -> int:
@@ -298,7 +311,7 @@ class I2cPort:
     def _flags(self) -> None:
         ev = self.sr1 & (self.SB | self.BTF) or self.sr2 & (self.AF | self.ENDAD)
         self.sr1 = (self.sr1 | self.EVF) if ev else (self.sr1 & ~self.EVF)
-        self.eic.update(self.i2c.irq_channel, self.line)
+        self.eic.update(self.i2c.irq_channel, self)
 
     def _read_sr2(self, _v: int) -> int:
         v = self.sr2
@@ -394,7 +407,7 @@ class I2cPort:
         return v
 
 
-class AdcPort:
+class AdcPort(LineSource):
     """The ADC's interrupt line for the CPU: the block (firmware/mcu/adc.py) converts as CLR0,
     CLR2 and CLR4 tell it and sets PBR; the firmware's IMR is kept here and the block's own IMR
     left clear, so the block books no task-model ISR (which would clear PBR at its return);
@@ -410,11 +423,11 @@ class AdcPort:
         r.on_write["CLR0"] = self._clr0
         r.on_write["IMR"] = self._imr
         r.on_read["IMR"] = lambda _v: self.imr
-        eic.lines[adc.irq_channel] = self.line
+        eic.lines[adc.irq_channel] = self
 
     def _imr(self, v: int) -> int:
         self.imr = v
-        self.eic.update(self.adc.irq_channel, self.line)
+        self.eic.update(self.adc.irq_channel, self)
         return 0                          # the block's own IMR: no ISR booked by the block
 
     def _clr0(self, v: int) -> int:
@@ -427,7 +440,7 @@ class AdcPort:
         return out
 
     def _look(self, _t: int, _a: Any = None) -> None:
-        self.eic.update(self.adc.irq_channel, self.line)
+        self.eic.update(self.adc.irq_channel, self)
 
     def line(self) -> bool:
         return bool(self.adc.regs.slots[_ADC_PBR] & self.imr & 0xF)
@@ -449,7 +462,7 @@ class PwmPort:
         return code
 
 
-class TimeBasePort:
+class TimeBasePort(LineSource):
     """TB0 (firmware/mcu/tb.py) without a task-model ISR: each end of count raises the line,
     SR.EC & MR.ECM (73x_tb.h), for the CPU to take."""
 
@@ -460,17 +473,17 @@ class TimeBasePort:
         self._sr: Callable[[int], int] = tb.regs.on_read["SR"]     # the block's SR (EC from the count)
         self._mr_model: Callable[[int], int] = tb.regs.on_write["MR"]
         tb.regs.on_write["MR"] = self._mr
-        eic.lines[tb.irq_channel] = self.line
+        eic.lines[tb.irq_channel] = self
 
     def _end(self, _t: int) -> None:
-        self.eic.update(self.tb.irq_channel, self.line)
+        self.eic.update(self.tb.irq_channel, self)
 
     def _mr(self, v: int) -> int:
         """MR through the block's own write, then the line asked: ECM set while EC is already
         up raises the request at once, as the level-sensitive EIC input sees it."""
         out = self._mr_model(v)
         self.tb.regs.slots[_TB_MR] = out
-        self.eic.update(self.tb.irq_channel, self.line)
+        self.eic.update(self.tb.irq_channel, self)
         return out
 
     def line(self) -> bool:

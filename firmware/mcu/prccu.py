@@ -25,7 +25,7 @@ frequency meter and reset are declared, not modelled.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Final
 
 from mypy_extensions import mypyc_attr
 
@@ -36,8 +36,14 @@ MAIN_OSCILLATOR_HZ = 8_000_000      # 73x_conf.h Main_Oscillator: the quartz of 
 RC_OSCILLATOR_HZ = 2_340_000        # 73x_conf.h RC_oscillator: typical reset value
 PLL_MUL = (20, 12, 28, 16)          # PLLCR.MX -> multiplier (73x_prccu.c PRCCU_GetFrequencyValue)
 
-CFR_CSU_CKSEL, CFR_LOCK, CFR_CK2_16, CFR_DIV2 = 0x0001, 0x0002, 0x0008, 0x8000
-SMR_WFI, SMR_HALT = 0x0001, 0x0002
+# Final, one per line: compiled code then uses the value itself, not a module dict look-up
+# (an SMR write, one per WFI of a binary, read three of them)
+CFR_CSU_CKSEL: Final = 0x0001
+CFR_LOCK: Final = 0x0002
+CFR_CK2_16: Final = 0x0008
+CFR_DIV2: Final = 0x8000
+SMR_WFI: Final = 0x0001
+SMR_HALT: Final = 0x0002
 
 PRCCU_REGISTERS: tuple[Register, ...] = check_table("PRCCU", (
     Register("CCR", 0x00, 32, 0x0, "rw", modelled=False, doc="clock control (low-power modes)"),

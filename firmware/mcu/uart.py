@@ -160,7 +160,7 @@ class _DeviceSource(ByteSource):
 class UartLog:
     """Every byte of one UART with its completion time: rx (into the MCU) and tx (out of it)."""
 
-    __slots__ = ("name", "rx_t", "rx_bytes", "tx_t", "tx_bytes")
+    __slots__ = ("name", "rx_t", "rx_bytes", "tx_t", "tx_bytes", "tx_t_append", "tx_bytes_append")
 
     def __init__(self, name: str) -> None:
         self.name: str = name
@@ -168,6 +168,10 @@ class UartLog:
         self.rx_bytes: bytearray = bytearray()
         self.tx_t: array[int] = array("q")
         self.tx_bytes: bytearray = bytearray()
+        # tx_t.append and tx_bytes.append bound once: compiled code looks a method of an array
+        # or a bytearray up at every call, and a one-byte TxBUFR write appends to both
+        self.tx_t_append: Callable[[int], None] = self.tx_t.append
+        self.tx_bytes_append: Callable[[int], None] = self.tx_bytes.append
 
 
 RxHandler = Callable[[int, int, int, int], bool]   # (t_byte, isr_entry, isr_exit, byte) -> posted?
@@ -598,7 +602,7 @@ class Uart:
         tk = (t if t > self.tx_busy_until else self.tx_busy_until) + bc
         log = self.log
         dev: Any = self._loop if cr & CR_LOOPBACK else self.device
-        log.tx_t.append(tk)
+        log.tx_t_append(tk)
         if self.chunk_taps:
             for ctap in self.chunk_taps:
                 ctap([tk], self.name, "tx", bytes([b]))
@@ -609,7 +613,7 @@ class Uart:
         tr = self.trace
         if tr is not None and tr.bytes:
             tr.add(tk, "uart_tx", -1, (self.index << 8) | b)
-        log.tx_bytes.append(b)
+        log.tx_bytes_append(b)
         self._queued(1, tk, dev is not None)
         return tk
 
