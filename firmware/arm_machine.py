@@ -33,8 +33,8 @@ from typing import Any, Callable
 
 from firmware import tunables
 from firmware.controller import OUT_INDEX
-from firmware.arm_ports import (APB, CFG_BASE, PRCCU_BASE, ST_APB_BLOCKS, AdcPort, EicPort, I2cPort, PwmPort,
-                                TimeBasePort, UartPort, block_table)
+from firmware.arm_ports import (APB, CFG_BASE, PRCCU_BASE, ST_APB_BLOCKS, AdcPort, CpuSide, EicPort, I2cPort,
+                                PwmPort, TimeBasePort, UartPort, block_table)
 from firmware.mcu.arm7tdmi import I_BIT, Arm7tdmi, ClockState, CpuFault, Elf
 from firmware.mcu.addresses import BLOCKS
 from firmware.mcu.eic import IRQ_CHANNELS, Eic
@@ -58,6 +58,20 @@ class FirmwareFault(Exception):
     def __init__(self, t: int, mclk_hz: int, message: str) -> None:
         self.t = t
         super().__init__(f"firmware fault at t = {t / mclk_hz:.6f} s: {message}")
+
+
+class _Cpu(CpuSide):
+    """The machine's CPU as the EIC port sees it: its instant (the CPU's time, or the scheduler's
+    when the CPU is behind it) and its wake-up from the PRCCU's wait-for-interrupt."""
+
+    def __init__(self, m: ArmMachine) -> None:
+        self.m = m
+
+    def now(self) -> int:
+        return max(self.m.clock.t, self.m.sched.now)
+
+    def wake(self) -> None:
+        self.m._wake()
 
 
 class ArmMachine:
@@ -98,9 +112,8 @@ class ArmMachine:
         self.pwm_codes: list[tuple[int, int]] = []       # (t, packed codes) of each pwm_write
         self._ram_at: dict[str, int] = {}        # the RAM address of a controller output or "param NAME"
         # the blocks, at ST's addresses
-        self.eic = EicPort(board.eic, self._wake)
+        self.eic = EicPort(board.eic, _Cpu(self))
         self._eic_block: Eic = board.eic      # its irq_line() is the port's request() >= 0, asked per access
-        self.eic.now = lambda: max(self.clock.t, self.sched.now)
         self.uarts = {name: UartPort(u, self.sched, self.eic) for name, u in board.uart.items()}
         self.i2c = I2cPort(board.i2c, self.sched, self.eic, self.mclk_hz)
         self.adc = AdcPort(board.adc, self.eic)
@@ -128,6 +141,7 @@ class ArmMachine:
         self._limit = 0
         self._irq_due = 0
         self._eic_changes = -1                # the EIC's `changes` when its output was last asked
+        self._posted = -1                     # the scheduler's `posted` when next_time() was last asked
         self.cpu.add_mmio(APB, APB_WINDOW, self._apb, apb_wait_states)
         self.cpu.add_mmio(PRCCU_BASE, 0x1000, self._prccu_access, apb_wait_states)
         self.cpu.add_mmio(CFG_BASE, 0x1000, self._cfg_access, apb_wait_states)
@@ -185,10 +199,12 @@ class ArmMachine:
             kind = "write to a read-only register" if "read-only" in str(refused) else "register access refused"
             cpu.fail(kind, f"{refused} (address 0x{addr:08X}, {'read' if value is None else f'write of 0x{value:X}'})")
             return 0
-        nt = sched.next_time()
-        if nt is not None and nt < self._limit:
-            self._limit = nt                  # the access posted an earlier event: end the slice there
-            self.clock.limit = nt
+        if sched.posted != self._posted:          # the access posted an event: the slice may end sooner
+            self._posted = sched.posted
+            nt = sched.next_time()
+            if nt is not None and nt < self._limit:
+                self._limit = nt              # an earlier event: end the slice there
+                self.clock.limit = nt
         # the EIC's output after the access, if it can have moved (an EIC register, or a line
         # raised by the block's model): the block hook takes the IRQ at the first block with
         # CPSR.I clear, so this stays exact
@@ -350,6 +366,7 @@ class ArmMachine:
         """One instruction of a halted CPU (its time advances by that instruction's cycles)."""
         self._limit, self._irq_due = 1 << 62, 0     # as the step sets the clock
         self._eic_changes = -1                        # its first access asks the EIC
+        self._posted = -1                             # and the scheduler
         try:
             self.cpu.step()
         except CpuFault as f:

@@ -30,6 +30,8 @@ if TYPE_CHECKING:
     from firmware.str730_board import Board
     from firmware.mcu.adc import Adc
     from firmware.mcu.eic import Eic
+    from firmware.mcu.i2c import I2c
+    from firmware.mcu.tb import Tb
     from firmware.mcu.tim import Tim
     from firmware.mcu.uart import Uart
     from firmware.scheduler import Scheduler
@@ -65,6 +67,18 @@ class LineSource:
         raise NotImplementedError
 
 
+class CpuSide:
+    """What the EIC port asks of the CPU it serves: the instant it dates requests and ISRs with,
+    and waking it when a request comes. This one is a CPU at time 0 that needs no waking (a port
+    tested alone); ArmMachine's is its CPU (a native call, as line())."""
+
+    def now(self) -> int:
+        return 0
+
+    def wake(self) -> None:
+        return None
+
+
 class EicPort:
     """The CPU's side of the EIC block (firmware/mcu/eic.py, ST's vector scheme at register
     level: IVR read, CIPR/CICR stack, IPR end of interrupt). The port adds the blocks'
@@ -73,14 +87,15 @@ class EicPort:
     per channel, the latency (line high to the IVR read) and the ISR time (IVR read to its end of
     interrupt), from which the task model's assumed costs are calibrated."""
 
-    def __init__(self, eic: Eic, wake: Callable[[], None]) -> None:
+    def __init__(self, eic: Eic, cpu: CpuSide | None = None) -> None:
         self.eic = eic
         self.regs: RegisterFile = eic.regs
         self.lines: dict[int, LineSource] = {}
-        self.wake = wake
+        # the lines again, by IPR register (channels 0..31, 32..63), in the order of `lines`
+        self._lines_of: list[list[tuple[int, LineSource]]] = [[], []]
+        self.cpu: CpuSide = cpu if cpu is not None else CpuSide()
         self.entries = 0
         self.max_depth = 0
-        self.now: Callable[[], int] = lambda: 0
         self.raised_at: dict[int, int] = {}
         self._entered: list[tuple[int, int]] = []           # (channel, IVR read instant) of the levels in service
         self.latency: dict[int, list[int]] = {}
@@ -91,6 +106,11 @@ class EicPort:
         v.on_read["IVR"] = self._read_ivr
         v.on_write["IPR0"] = lambda x: self._ipr(x, 0)
         v.on_write["IPR1"] = lambda x: self._ipr(x, 32)
+
+    def connect(self, ch: int, src: LineSource) -> None:
+        """A block's interrupt line onto channel ch (one source a channel)."""
+        self.lines[ch] = src
+        self._lines_of = [[(c, s) for c, s in self.lines.items() if c >> 5 == k] for k in (0, 1)]
 
     @property
     def pending(self) -> int:
@@ -106,8 +126,8 @@ class EicPort:
         its interrupt (_ipr)."""
         if not self.regs.slots[_EIC_IPR0 if ch < 32 else _EIC_IPR1] >> (ch & 31) & 1 and src.line():
             self.eic.request(ch)
-            self.raised_at[ch] = self.now()
-            self.wake()
+            self.raised_at[ch] = self.cpu.now()
+            self.cpu.wake()
 
     def request(self) -> int:
         """0 when the EIC drives the CPU's IRQ line (an enabled pending channel above CIPR), -1 not."""
@@ -119,7 +139,7 @@ class EicPort:
         out = self._ivr_model(stored)
         if v[_EIC_CIPR] != cipr:      # the read took a channel (CIPR rises to its priority): a level begins
             ch = v[_EIC_CICR]
-            t = self.now()
+            t = self.cpu.now()
             self._entered.append((ch, t))
             self.entries += 1
             self.max_depth = max(self.max_depth, len(self._entered))
@@ -140,11 +160,11 @@ class EicPort:
             times = self.isr.get(cur)
             if times is None:
                 times = self.isr[cur] = []
-            times.append(self.now() - t0)
-        for ch, src in self.lines.items():                # a line still high requests again
-            if first <= ch < first + 32 and not out >> (ch - first) & 1 and src.line():
+            times.append(self.cpu.now() - t0)
+        for ch, src in self._lines_of[first >> 5]:       # a line still high requests again
+            if not out >> (ch - first) & 1 and src.line():
                 out |= 1 << (ch - first)
-                self.raised_at[ch] = self.now()
+                self.raised_at[ch] = self.cpu.now()
         return out
 
 
@@ -170,7 +190,7 @@ class UartPort(LineSource):
         self._watch_gen = 0
         self._due = -1                                # the instant the TX flag check is due
         self._posted_at = -1                          # that of the check event pending, -1: none
-        eic.lines[uart.irq_channel] = self
+        eic.connect(uart.irq_channel, self)
 
     def _rx_byte(self, t: int, _entry: int, _exit: int, b: int) -> bool:
         cr = self.u.regs.slots[_UART_CR]
@@ -277,7 +297,7 @@ class I2cPort(LineSource):
     AF = 0x10
     ENDAD = 0x20
 
-    def __init__(self, i2c: Any, sched: Scheduler, eic: EicPort, mclk_hz: int) -> None:
+    def __init__(self, i2c: I2c, sched: Scheduler, eic: EicPort, mclk_hz: int) -> None:
         self.i2c = i2c
         self.sched = sched
         self.eic = eic
@@ -297,7 +317,7 @@ class I2cPort(LineSource):
         r.on_write["CR"] = self._write_cr
         r.on_write["DR"] = self._write_dr
         r.on_read["DR"] = self._read_dr
-        eic.lines[i2c.irq_channel] = self
+        eic.connect(i2c.irq_channel, self)
 
     @property
     def period(self) -> int:
@@ -423,7 +443,7 @@ class AdcPort(LineSource):
         r.on_write["CLR0"] = self._clr0
         r.on_write["IMR"] = self._imr
         r.on_read["IMR"] = lambda _v: self.imr
-        eic.lines[adc.irq_channel] = self
+        eic.connect(adc.irq_channel, self)
 
     def _imr(self, v: int) -> int:
         self.imr = v
@@ -466,14 +486,14 @@ class TimeBasePort(LineSource):
     """TB0 (firmware/mcu/tb.py) without a task-model ISR: each end of count raises the line,
     SR.EC & MR.ECM (73x_tb.h), for the CPU to take."""
 
-    def __init__(self, tb: Any, eic: EicPort) -> None:
+    def __init__(self, tb: Tb, eic: EicPort) -> None:
         self.tb = tb
         self.eic = eic
         tb.on_end_of_count = self._end
         self._sr: Callable[[int], int] = tb.regs.on_read["SR"]     # the block's SR (EC from the count)
         self._mr_model: Callable[[int], int] = tb.regs.on_write["MR"]
         tb.regs.on_write["MR"] = self._mr
-        eic.lines[tb.irq_channel] = self
+        eic.connect(tb.irq_channel, self)
 
     def _end(self, _t: int) -> None:
         self.eic.update(self.tb.irq_channel, self)

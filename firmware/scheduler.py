@@ -125,6 +125,12 @@ class Scheduler:
             self._push(self._heap, (t, seq, fn, arg))
         return seq
 
+    @property
+    def posted(self) -> int:
+        """How many events have been posted so far: while it stands still, next_time() can only
+        have moved later (a caller that holds a bound from it need not ask again)."""
+        return self._seq
+
     def after(self, delay: int, fn: Callback, arg: Any = None) -> int:
         return self.at(self.now + delay, fn, arg)
 

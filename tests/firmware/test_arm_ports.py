@@ -9,7 +9,7 @@ from firmware.scheduler import Scheduler
 def _tb0():
     """TB0 behind its ARM port, counting 100 cycles a period from CR.SC, and the EIC's port."""
     s = Scheduler()
-    port = EicPort(Eic(), lambda: None)
+    port = EicPort(Eic())
     tb = Tb("TB0", s, None, IRQ_CHANNELS["TB0"])
     TimeBasePort(tb, port)
     tb.regs.write("PR", 0)
