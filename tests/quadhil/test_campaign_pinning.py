@@ -9,8 +9,12 @@ import threading
 
 import pytest
 
-from quadhil.campaign.engine import Cluster
-from quadhil.campaign.pinning import usable_cores
+from tests.quadhil import campaign_cases as cc
+
+cc.campaign_extra()
+
+from quadhil.campaign.engine import Cluster  # noqa: E402
+from quadhil.campaign.pinning import usable_cores  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not usable_cores(), reason="this system cannot pin a process to a core")
 
