@@ -549,14 +549,30 @@ class _Lean:
             for child in (art.gridline, art.tick1line, art.tick2line, art.label1, art.label2):
                 self.draw(renderer, child, skip)
         elif kind is self.Line3D and not art._axlim_clip and self._plain_line(art):
-            xs, ys, _, _ = self.project_clip(*art.get_data_3d(), art.axes)
-            self._line(renderer, art, xs, ys)
+            self._line(renderer, art, *self._projected(art))
         elif kind is self.Line2D and self._plain_line(art):
             self._line(renderer, art, art.get_xdata(orig=True), art.get_ydata(orig=True))
         elif kind is self.Text and self._plain_text(art):
             self._text(renderer, art)
         else:
             art.draw(renderer)
+
+    def _projected(self, line) -> tuple:
+        """The 3D line's vertices projected as Line3D.draw projects them (a vertex outside the
+        perspective's clip volume dropped: NaN), the same products; its own projection where
+        a scale is not linear or the data is masked."""
+        ax = line.axes
+        verts = [np.asanyarray(v) for v in line.get_data_3d()]
+        if any(np.ma.isMA(v) for v in verts) or not all(a.get_scale() == "linear" for a in (ax.xaxis, ax.yaxis, ax.zaxis)):
+            xs, ys, _, _ = self.project_clip(*verts, ax)
+            return xs, ys
+        xs, ys, zs = (v.ravel() for v in verts)
+        w = np.dot(ax.M, np.array([xs, ys, zs, np.ones_like(xs)]))
+        txs, tys, tzs = w[0:3] / w[3]
+        if not np.isinf(ax._focal_length):
+            inside = (-1 <= txs) & (txs <= 1) & (-1 <= tys) & (tys <= 1) & (tzs <= 0)
+            txs, tys = np.where(inside, txs, np.nan), np.where(inside, tys, np.nan)
+        return txs, tys
 
     @staticmethod
     def _plain_line(line) -> bool:
