@@ -236,21 +236,24 @@ def _glyph_cache_canvas(fig):
             if self.pid != os.getpid():
                 self.layouts.clear()
                 self.pid = os.getpid()
-            key = (prop, s, flags, features, language)
+            aa = bool(gc.get_antialiased())
+            key = (prop, s, flags, features, language, angle, aa)
             items = self.layouts.get(key)
             if items is None:
                 laid = self._prepare_font(prop)._layout(s, flags=flags, features=features, language=language)
-                items = [(it.ft_object, it.glyph_index, it.x, it.y) for it in laid]
+                # each glyph's bitmaps, by subpixel offset (64 * x + y, in 1/64 px)
+                items = [(self.glyphs.setdefault((it.ft_object.fname, it.ft_object.postscript_name, size,
+                                                  it.glyph_index, angle, flags, aa), {}),
+                          it.ft_object, it.glyph_index, it.x, it.y) for it in laid]
                 self.layouts[(prop.copy(), *key[1:])] = items
             # as RendererAgg._draw_text_glyphs_and_boxes: each glyph placed in 1/64 pixel
             cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
-            aa = bool(gc.get_antialiased())
-            height = int(self.height)
-            for font, glyph, dx, dy in items:
+            height, fheight, draw = int(self.height), self.height, self._renderer.draw_text_image
+            for bitmaps, font, glyph, dx, dy in items:
                 tx = round(0x40 * (x + dx * cos - dy * sin))
-                ty = round(0x40 * (self.height - y + dx * sin + dy * cos))
-                gkey = (font.fname, font.postscript_name, size, glyph, angle, tx & 63, ty & 63, flags, aa)
-                hit = self.glyphs.get(gkey)
+                ty = round(0x40 * (fheight - y + dx * sin + dy * cos))
+                offset = (tx & 63) << 6 | (ty & 63)
+                hit = bitmaps.get(offset)
                 if hit is None:
                     font.set_size(size, self.dpi)
                     font._set_transform((0x10000 * np.array([[cos, -sin], [sin, cos]])).round().astype(int),
@@ -259,11 +262,10 @@ def _glyph_cache_canvas(fig):
                     buf = np.array(bitmap.buffer)
                     if not aa:
                         buf *= 0xff
-                    hit = self.glyphs[gkey] = (buf, bitmap.left, bitmap.top)
-                buf, left, top = hit
-                # draw_text_image's y is downwards and the bitmap's bottom side
-                bottom = height - (top + (ty >> 6)) + buf.shape[0]
-                self._renderer.draw_text_image(buf, left + (tx >> 6), bottom, 0, gc)
+                    # draw_text_image's y is downwards and the bitmap's bottom side
+                    hit = bitmaps[offset] = (buf, bitmap.left, height - bitmap.top + buf.shape[0])
+                buf, left, bottom = hit
+                draw(buf, left + (tx >> 6), bottom - (ty >> 6), 0, gc)
 
     class Canvas(backend_agg.FigureCanvasAgg):
         def get_renderer(self):
