@@ -399,6 +399,7 @@ class _Lean:
             colors.to_rgba, path.Path, lines.Line2D, text.Text, axis.Tick)
         self.Line3D, self.project_clip = art3d.Line3D, proj3d._scale_proj_transform_clip
         self.project_points, self.move_from_centre = proj3d._proj_trans_points, axis3d._move_from_center
+        self.project_vectors, self.Identity = proj3d._scale_proj_transform_vectors, transforms.IdentityTransform
         self.layouts: dict = {}
         self.affines: dict = {}
         self.tick_lists: dict = {}
@@ -525,7 +526,6 @@ class _Lean:
         lines[:, 0, index - 2] = maxmin[index - 2]
         lines[:, 2, index - 1] = maxmin[index - 1]
         gl = axis.gridlines
-        gl.set_segments(lines)
         info = axis._axinfo["grid"]
         style = (info["color"], info["linewidth"], info["linestyle"])
         if self.grid_styles.get(id(axis)) != style:
@@ -533,8 +533,40 @@ class _Lean:
             gl.set_linewidth(info["linewidth"])
             gl.set_linestyle(info["linestyle"])
             self.grid_styles[id(axis)] = style
-        gl.do_3d_projection()
-        gl.draw(renderer)
+        if self._plain_lines(gl):
+            # Line3DCollection.do_3d_projection's paths (one segment length, no mask on linear scales)
+            xyzs = self.project_vectors(lines, ax)
+            self._collection(renderer, gl, [self.Path(np.asarray(seg, float)) for seg in xyzs[..., 0:2]])
+        else:
+            gl.set_segments(lines)
+            gl.do_3d_projection()
+            gl.draw(renderer)
+
+    def _plain_lines(self, col) -> bool:
+        """Whether `_collection` draws the 3D line collection as its draw() would."""
+        ax = col.axes
+        return (col.get_visible() and not col._axlim_clip and col._offsets is None and col._A is None
+                and not col.have_units() and col._hatch is None and col._gapcolor is None
+                and not col.get_path_effects() and col.get_sketch_params() is None
+                and not col.get_rasterized() and col.get_agg_filter() is None
+                and col.get_transform().is_affine and type(col.get_offset_transform()) is self.Identity
+                and all(a.get_scale() == "linear" for a in (ax.xaxis, ax.yaxis, ax.zaxis)))
+
+    def _collection(self, renderer, col, paths: list) -> None:
+        """Collection.draw of a line collection without offsets, faces or hatch: one
+        draw_path_collection of `paths` in its style."""
+        gc = renderer.new_gc()
+        col._set_gc_clip(gc)
+        gc.set_snap(col.get_snap())
+        if col._joinstyle:
+            gc.set_joinstyle(col._joinstyle)
+        if col._capstyle:
+            gc.set_capstyle(col._capstyle)
+        renderer.draw_path_collection(gc, self._affine(col), paths, col.get_transforms(), col.get_offsets(),
+                                      col.get_offset_transform(), col.get_facecolor(), col.get_edgecolor(),
+                                      col._linewidths, col._linestyles, col._antialiaseds, col._urls, "screen",
+                                      hatchcolors=col.get_hatchcolor())
+        gc.restore()
 
     @staticmethod
     def project(pos, M):
