@@ -29,7 +29,7 @@ from __future__ import annotations
 import struct
 from bisect import bisect_right
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Final
 
 from firmware import tunables
 from firmware.controller import OUT_INDEX
@@ -44,12 +44,12 @@ from firmware.mcu.wdg import Wdg
 from firmware.scheduler import Scheduler
 
 SHIPPED_ELF = Path(__file__).resolve().parent / "arm" / "quadfw.elf"
-MARKS = {1: "imu_frame_start", 2: "imu_frame_end", 3: "acq_end", 4: "ctrl_start", 5: "ctrl_end",
+MARKS: Final = {1: "imu_frame_start", 2: "imu_frame_end", 3: "acq_end", 4: "ctrl_start", 5: "ctrl_end",
          6: "pwm_write", 7: "pc_start", 8: "pc_end", 9: "overrun", 10: "imu_timeout", 11: "imu_missed",
          12: "param_applied", 13: "imu_setup"}
 FWCONFIG_MAGIC = 0x46434651          # "QFCF": main.c fw_config_t
 APB_WINDOW = 0x8000                  # the APB blocks' addresses from APB (73x_map.h)
-MASKED_LIMIT_MS = 50                 # IRQs masked this long at a stretch: a firmware stuck with interrupts off
+MASKED_LIMIT_MS: Final = 50          # IRQs masked this long at a stretch: a firmware stuck with interrupts off
 
 
 class FirmwareFault(Exception):
@@ -147,7 +147,7 @@ class ArmMachine:
         self.cpu.add_mmio(CFG_BASE, 0x1000, self._cfg_access, apb_wait_states)
         mark = self.elf.symbols.get("qf_mark")
         if mark is not None:
-            self.cpu.add_break_raw(mark, self._mark_raw)
+            self.cpu.add_call(mark, self._mark)
         self.cpu.reset()
         self._slice_posted = False
         self._post(self.sched.now)
@@ -239,21 +239,14 @@ class ArmMachine:
         self._core.request_stop(self._wfi_stop)
 
     # ---------------------------------------------------------------- phase marks
-    def _mark_raw(self, _h: Any, _addr: int, _size: int, _ud: Any) -> None:
-        try:
-            self._mark()
-        except BaseException as e:       # noqa: BLE001 (run() raises it)
-            self.cpu.hook_failed(e)
-
-    def _mark(self) -> None:
-        cpu = self.cpu
-        ev, k, val = cpu.args3()            # qf_mark(event, cycle, value)
+    def _mark(self, ev: int, k: int, val: int) -> None:
+        """qf_mark(event, cycle, value), its arguments as unsigned words (Arm7tdmi.add_call)."""
         k = k - (1 << 32) if k >= 1 << 31 else k
         val = val - (1 << 32) if val >= 1 << 31 else val
         name = MARKS.get(ev)
         if name is None:
             return
-        t = self.clock.t
+        t: int = self._core.t
         self.b.trace.add(t, name, k, val)
         if name == "ctrl_start":
             self.b.eic.window_start(t)        # the task model's ISR bookkeeping: keep it bounded
@@ -273,6 +266,16 @@ class ArmMachine:
         if self.sleeping:
             self._post(self.sched.now)
 
+    def _eic_due(self) -> int:
+        """The EIC's IRQ output (1 high), asked again only when it can have moved since it was
+        last asked (here or after an access, _access): `Eic.changes` counts every change from
+        outside a register access, and an access to the EIC asks it at once."""
+        eic = self._eic_block
+        if eic.changes != self._eic_changes:
+            self._eic_changes = eic.changes
+            self._irq_due = 1 if eic.irq_line() else 0
+        return self._irq_due
+
     def _slice(self, t: int, _arg: Any = None) -> None:
         self._slice_posted = False
         if self.fault is not None or self.halted:
@@ -285,8 +288,7 @@ class ArmMachine:
         unmasked: int = core.unmasked_at
         if unmasked > self._masked_since:
             self._masked_since = unmasked      # the hook took an IRQ with CPSR.I clear then
-        # the EIC's IRQ output, asked once: nothing below changes it before the run
-        due = self._eic_block.irq_line()
+        due = self._eic_due()                  # nothing below changes it before the run
         if self.sleeping:
             if not due:
                 return                         # nothing the EIC would give the CPU: sleep on
@@ -309,9 +311,7 @@ class ArmMachine:
         limit = sched.horizon()
         if masked:                             # look again when the masked stretch gets too long
             limit = min(limit, self._masked_since + MASKED_LIMIT_MS * self.mclk_hz // 1000 + 1)
-        self._irq_due = 1 if due else 0
-        core.irq_due = self._irq_due           # taken as soon as the firmware unmasks IRQs
-        self._eic_changes = self._eic_block.changes
+        core.irq_due = due                     # taken as soon as the firmware unmasks IRQs
         self._limit = limit
         code: int = core.run(limit, -1)        # from the PC
         if code == 0:
@@ -335,7 +335,7 @@ class ArmMachine:
                 self._fail(CpuFault("interrupts off", cpu.pc, cpu.symbol(cpu.pc),
                                     "a branch to itself with IRQs masked (CPSR.I set): the firmware hangs"))
                 return
-            if self.eic.request() >= 0:
+            if self._eic_due():
                 self._post(now)                # WFI with an interrupt pending returns at once
                 return
             self.sleeping = True               # jump to the next event: nothing runs until a line rises

@@ -41,7 +41,7 @@ import struct
 import sys
 from bisect import bisect_right
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Final
 
 from unicorn import (UC_ARCH_ARM, UC_ERR_FETCH_PROT, UC_ERR_FETCH_UNMAPPED, UC_ERR_INSN_INVALID,
                      UC_ERR_READ_UNMAPPED, UC_ERR_WRITE_PROT, UC_ERR_WRITE_UNMAPPED, UC_HOOK_BLOCK,
@@ -58,7 +58,8 @@ RAM_BASE = 0xA000_0000
 RAM_SIZE = 16 * 1024
 
 MODE_USR, MODE_FIQ, MODE_IRQ, MODE_SVC, MODE_ABT, MODE_UND, MODE_SYS = 0x10, 0x11, 0x12, 0x13, 0x17, 0x1B, 0x1F
-I_BIT, F_BIT = 0x80, 0x40
+I_BIT: Final = 0x80              # CPSR's IRQ and FIQ masks (Final: the compiled machine inlines them)
+F_BIT: Final = 0x40
 B_SELF = 0xEAFFFFFE              # b . (always)
 
 REG_NAMES = ("r0", "r1", "r2", "r3", "r4", "r5", "r6", "r7", "r8", "r9", "r10", "r11", "r12", "sp", "lr", "pc")
@@ -348,6 +349,19 @@ def _check_core(mod: Any) -> str | None:
     want_calls = [(0x8000_0100, 0xFFFFFFFF), (0x44, 0xFFFFFFFF), (0x8000_0100, 0xFFFFFFFF), (0x8000_0100, 0xFFFFFFFF)]
     if got != want or calls != want_calls:
         return f"gave {got}, called {calls}"
+    seen: list[Any] = []
+
+    def fn(a: int, b: int, c: int) -> None:
+        seen.append((a, b, c))
+        if len(seen) == 2:
+            raise ValueError("refused")
+
+    hook = _CODE_HOOK(core.set_call(fn, seen.append, A.UC_ARM_REG_PC, A.UC_ARM_REG_CPSR, A.UC_ARM_REG_PC))
+    hook(None, 0x80, 4, id(core))
+    hook(None, 0x80, 4, id(core))
+    want_seen = [(0x8000_0100, 0x6000_00D3, 0x8000_0100)] * 2
+    if seen[:2] != want_seen or len(seen) != 3 or not isinstance(seen[2], ValueError):
+        return f"the call hook gave {seen}"
     return None
 
 
@@ -552,6 +566,7 @@ class Arm7tdmi:
         self.core: Any = (core.Core(self._uch.value, ctypes.addressof(st), ctypes.cast(uclib.uc_emu_start, ctypes.c_void_p).value,
                                     self.uc) if core is not None else _PyCore(self.uc, st))
         self._fault_stop = self.stop_code("fault")      # a refused access (fail) or a callback's exception
+        self._calls = 0                  # add_call's hooks through the C core (it holds one)
         self.bad_address: int = -1       # the address of the last invalid access (for the fault report)
         # an invalid access anywhere but the SRAM, which is all mapped (a write to the flash is
         # one): a memory hook over the SRAM would keep its stores on unicorn's slow path too
@@ -717,6 +732,28 @@ class Arm7tdmi:
         if err:
             raise UcError(err)
         self.uc.ctl_remove_cache(addr, addr + 4)      # (kept for the run: not in remove_break's table)
+
+    def add_call(self, addr: int, fn: Callable[[int, int, int], None]) -> None:
+        """fn(r0, r1, r2) before the instruction at addr runs (a called function's first three
+        arguments), for good: an exception ends the run (hook_failed). With the C core its code
+        hook calls fn directly (one such address per CPU), else a ctypes callback does."""
+        if isinstance(self.core, _PyCore) or self._calls:
+            def hook(_h: Any, _a: int, _size: int, _ud: Any) -> None:
+                try:
+                    fn(*self.args3())
+                except BaseException as e:       # noqa: BLE001 (run() raises it)
+                    self.hook_failed(e)
+
+            self.add_break_raw(addr, hook)
+            return
+        self._calls += 1
+        cb = self.core.set_call(fn, self.hook_failed, A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2)
+        h = ctypes.c_size_t()
+        err = uclib.uc_hook_add(self._uch, ctypes.byref(h), UC_HOOK_CODE, ctypes.c_void_p(cb),
+                                ctypes.c_void_p(id(self.core)), ctypes.c_uint64(addr), ctypes.c_uint64(addr))
+        if err:
+            raise UcError(err)
+        self.uc.ctl_remove_cache(addr, addr + 4)      # a block translated before sees no new hook
 
     def args3(self) -> tuple[int, int, int]:
         """r0, r1, r2 in one call into libunicorn (a called function's first three arguments)."""

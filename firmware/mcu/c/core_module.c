@@ -17,6 +17,11 @@
  * cpsr(): CPSR. request_stop(code): the stop code, unless one is set. The attributes t, limit,
  * irq_due, stop, unmasked_at are the clock's fields. arm7tdmi.py _PyCore is the same in Python
  * (ctypes), for an install without the Python headers.
+ *
+ * set_call(fn, failed, r0, r1, r2): the address of a code hook for uc_hook_add (the Core as its
+ * user data) that calls fn(r0, r1, r2) with those registers' values (a called function's first
+ * three arguments: the firmware's phase marks) and hands an exception to failed(exception), as
+ * mmio.c does; one such fn per Core.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -36,6 +41,8 @@ typedef struct {
     clock_state *s;
     emu_start_fn emu_start;
     PyObject *owner;
+    PyObject *call_fn, *call_failed;   /* set_call's */
+    int64_t call_regs[3];
 } Core;
 
 static PyObject *hook_exception_name;
@@ -62,6 +69,8 @@ static int core_init(Core *self, PyObject *args, PyObject *kw)
 static void core_dealloc(Core *self)
 {
     Py_XDECREF(self->owner);
+    Py_XDECREF(self->call_fn);
+    Py_XDECREF(self->call_failed);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -114,6 +123,65 @@ static PyObject *core_request_stop(Core *self, PyObject *code)
     Py_RETURN_NONE;
 }
 
+/* the pending exception to failed(exception), its traceback kept (mmio.c hand_over) */
+static void hand_over(PyObject *failed)
+{
+    PyObject *type, *value, *tb;
+    PyErr_Fetch(&type, &value, &tb);
+    PyErr_NormalizeException(&type, &value, &tb);
+    if (value != NULL && tb != NULL)
+        PyException_SetTraceback(value, tb);
+    PyObject *r = value != NULL ? PyObject_CallOneArg(failed, value) : NULL;
+    if (r == NULL)
+        PyErr_WriteUnraisable(failed);
+    Py_XDECREF(r);
+    Py_XDECREF(type);
+    Py_XDECREF(value);
+    Py_XDECREF(tb);
+}
+
+/* libunicorn's code hook of set_call */
+static void call_hook(void *uc, uint64_t address, uint32_t size, void *user_data)
+{
+    Core *self = (Core *)user_data;
+    (void)uc;
+    (void)address;
+    (void)size;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *args[3];
+    for (int i = 0; i < 3; i++)
+        args[i] = PyLong_FromUnsignedLong(read_reg(self, self->call_regs[i]));
+    if (args[0] != NULL && args[1] != NULL && args[2] != NULL) {
+        PyObject *r = PyObject_Vectorcall(self->call_fn, args, 3, NULL);
+        Py_XDECREF(r);
+    }
+    for (int i = 0; i < 3; i++)
+        Py_XDECREF(args[i]);
+    if (PyErr_Occurred())
+        hand_over(self->call_failed);
+    PyGILState_Release(g);
+}
+
+static PyObject *core_set_call(Core *self, PyObject *args)
+{
+    PyObject *fn, *failed;
+    long long r0, r1, r2;
+    if (!PyArg_ParseTuple(args, "OOLLL", &fn, &failed, &r0, &r1, &r2))
+        return NULL;
+    if (self->call_fn != NULL) {
+        PyErr_SetString(PyExc_ValueError, "set_call: one call per Core");
+        return NULL;
+    }
+    Py_INCREF(fn);
+    Py_INCREF(failed);
+    self->call_fn = fn;
+    self->call_failed = failed;
+    self->call_regs[0] = r0;
+    self->call_regs[1] = r1;
+    self->call_regs[2] = r2;
+    return PyLong_FromVoidPtr((void *)(uintptr_t)call_hook);
+}
+
 /* the clock's fields as attributes: the getset closure is the field's offset */
 static PyObject *field_get(Core *self, void *off)
 {
@@ -144,6 +212,7 @@ static PyMethodDef core_methods[] = {
     {"run", (PyCFunction)(void (*)(void))core_run, METH_FASTCALL, "run(limit, pc) -> stop code"},
     {"cpsr", (PyCFunction)core_cpsr, METH_NOARGS, "CPSR"},
     {"request_stop", (PyCFunction)core_request_stop, METH_O, "request_stop(code): unless a stop is set"},
+    {"set_call", (PyCFunction)core_set_call, METH_VARARGS, "set_call(fn, failed, r0, r1, r2) -> code hook address"},
     {NULL, NULL, 0, NULL},
 };
 
