@@ -95,7 +95,7 @@ int64_t qclk_block_code(const uint32_t *words, int64_t n, int64_t wait_states)
     return (total << 2 | kind) + 1;
 }
 
-static int32_t *slot_of(clock_state *s, uint64_t addr)
+static inline __attribute__((always_inline)) int32_t *slot_of(clock_state *s, uint64_t addr)
 {
     uint64_t words = (uint64_t)s->flash_size / 4;
     if (addr < (uint64_t)s->flash_size)
@@ -122,9 +122,10 @@ static int64_t cost_block(clock_state *s, void *uc, uint64_t addr, uint32_t size
     return qclk_block_code(words, n, s->wait_states);
 }
 
-void qclk_on_block(void *uc, uint64_t addr, uint32_t size, void *user_data)
+/* qclk_on_block in full: every case (a stop, the limit, an interrupt due, a block not costed
+ * yet, the idle loop) */
+static __attribute__((noinline)) void on_block(clock_state *s, void *uc, uint64_t addr, uint32_t size)
 {
-    clock_state *s = (clock_state *)user_data;
     if (s->stop || s->t >= s->limit) {
         s->emu_stop(uc);
         return;
@@ -212,4 +213,29 @@ _Bool qclk_tlb_fill(void *uc, uint64_t vaddr, int type, tlb_entry *result, void 
     result->paddr = vaddr;
     result->perms = qclk_tlb_perms((const clock_state *)user_data, vaddr, type);
     return 1;
+}
+
+/* unicorn's block hook, the clock state as user data. The usual block (no stop, before the
+ * limit, no interrupt due, costed before, not the idle loop) is counted here without a call or
+ * a stack frame: it is most of the 230k blocks of a simulated second; on_block does every
+ * case, in the same order, so the cycles are the same. */
+void qclk_on_block(void *uc, uint64_t addr, uint32_t size, void *user_data)
+{
+    clock_state *s = (clock_state *)user_data;
+    if (!s->stop && s->t < s->limit && !s->irq_due) {
+        int32_t *slot = slot_of(s, addr);
+        int64_t code = slot ? (int64_t)*slot - 1 : -1;
+        if (code >= 0 && (code & 3) != 2) {
+            int64_t t = s->t;
+            if ((int64_t)addr == s->prev_end)
+                t -= s->prev_refund;     /* the last block's conditional branch was not taken */
+            s->t = t + (code >> 2);
+            s->block_pc = (int64_t)addr;
+            s->prev_end = (int64_t)(addr + size);
+            s->prev_refund = (code & 3) ? 2 : 0;
+            s->blocks += 1;
+            return;
+        }
+    }
+    on_block(s, uc, addr, size);
 }
