@@ -402,6 +402,8 @@ class _Lean:
         self.project_vectors, self.Identity = proj3d._scale_proj_transform_vectors, transforms.IdentityTransform
         self.layouts: dict = {}
         self.affines: dict = {}
+        self.gcs: dict = {}       # graphics contexts by style: the renderer only reads them
+        self.kept: list = []
         self.tick_lists: dict = {}
         self.grid_styles: dict = {}
         self.NullLocator, self.contains_close = ticker.NullLocator, transforms._interval_contains_close
@@ -625,26 +627,41 @@ class _Lean:
         xy = np.column_stack(np.broadcast_arrays(x.ravel(), y.ravel())).astype(float)
         if not len(xy):
             return
-        gc = renderer.new_gc()
-        line._set_gc_clip(gc)
-        gc.set_url(line.get_url())
-        gc.set_antialiased(line._antialiased)
         lw = line._linewidth if lw is None else lw
-        gc.set_linewidth(lw)
-        if line.is_dashed():
-            gc.set_joinstyle(line._dashjoinstyle)
-            gc.set_capstyle(line._dashcapstyle)
-        else:
-            gc.set_joinstyle(line._solidjoinstyle)
-            gc.set_capstyle(line._solidcapstyle)
-        gc.set_snap(line.get_snap())
-        gc.set_foreground(self.to_rgba(line._color, line._alpha), isRGBA=True)
-        if lw > 0:
-            gc.set_dashes(*line._dash_pattern)
-        else:
-            gc.set_dashes(0, None)
+        dashed = line.is_dashed()
+        style = ("line", line._clipon, id(line.clipbox), id(line._clippath), line.get_url(), line._antialiased, lw,
+                 line._dashjoinstyle if dashed else line._solidjoinstyle,
+                 line._dashcapstyle if dashed else line._solidcapstyle, line.get_snap(), line._color, line._alpha,
+                 line._dash_pattern if lw > 0 else (0, None))
+        gc = self._kept_gc(style)
+        if gc is None:      # a context set up as Line2D.draw sets it, kept for the lines of this style
+            gc = renderer.new_gc()
+            line._set_gc_clip(gc)
+            gc.set_url(style[4])
+            gc.set_antialiased(line._antialiased)
+            gc.set_linewidth(lw)
+            gc.set_joinstyle(style[7])
+            gc.set_capstyle(style[8])
+            gc.set_snap(style[9])
+            gc.set_foreground(self.to_rgba(line._color, line._alpha), isRGBA=True)
+            gc.set_dashes(*style[12])
+            self._keep_gc(style, gc, line)
         renderer.draw_path(gc, self.Path(xy, _interpolation_steps=1), self._affine(line))
-        gc.restore()
+
+    def _kept_gc(self, style: tuple):
+        """The graphics context kept for this style, if any (none for a style that cannot be a
+        key, e.g. a colour given as a list)."""
+        try:
+            return self.gcs.get(style)
+        except TypeError:
+            return None
+
+    def _keep_gc(self, style: tuple, gc, art) -> None:
+        try:
+            self.gcs[style] = gc
+        except TypeError:
+            return
+        self.kept.append((art.clipbox, art._clippath))     # alive while their ids are in the keys
 
     @staticmethod
     def _plain_text(text) -> bool:
@@ -678,13 +695,18 @@ class _Lean:
         if not (np.isfinite(posx) and np.isfinite(posy)):
             return
         canvash = renderer.get_canvas_width_height()[1]
-        gc = renderer.new_gc()
-        gc.set_foreground(self.to_rgba(text.get_color()), isRGBA=True)
-        gc.set_alpha(text.get_alpha())
-        gc.set_url(text._url)
-        gc.set_antialiased(text._antialiased)
-        gc.set_snap(text.get_snap())
-        text._set_gc_clip(gc)
+        style = ("text", text.get_color(), text.get_alpha(), text._url, text._antialiased, text.get_snap(),
+                 text._clipon, id(text.clipbox), id(text._clippath))
+        gc = self._kept_gc(style)
+        if gc is None:      # as Text.draw sets it up
+            gc = renderer.new_gc()
+            gc.set_foreground(self.to_rgba(text.get_color()), isRGBA=True)
+            gc.set_alpha(text.get_alpha())
+            gc.set_url(text._url)
+            gc.set_antialiased(text._antialiased)
+            gc.set_snap(text.get_snap())
+            text._set_gc_clip(gc)
+            self._keep_gc(style, gc, text)
         angle = text.get_rotation()
         for line, _, (dx, dy) in info:
             clean, ismath = text._preprocess_math(line)
@@ -693,7 +715,6 @@ class _Lean:
                 y = canvash - y
             renderer.draw_text(gc, dx + posx, y, clean, text._fontproperties, angle, ismath=ismath,
                                mtext=text if len(info) == 1 else None)
-        gc.restore()
 
 
 def _one_coord_box(ax) -> None:
