@@ -1,3 +1,3 @@
-from quadhil.cli import main
+from quadhil.cli import entry
 
-raise SystemExit(main())
+entry()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+import threading
 
 from quadbase.errors import InputError
 
@@ -85,6 +86,23 @@ def main(argv: list[str] | None = None) -> int:
     return int(code or 0)
 
 
+def entry() -> None:
+    """The `quadhil` command and `python -m quadhil`: main(), then the process ends. After `quadhil
+    run` it ends at once, its output flushed (os._exit): every file is closed by then, its plot
+    drawers have answered, and the interpreter's teardown (the flight's objects freed, the
+    drawer server's exit waited for) is time the user waits for nothing. Not while another
+    thread still runs, and not after any other command."""
+    code = main()
+    if sys.argv[1:2] == ["run"] and threading.active_count() == 1:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):     # a closed pipe: nothing more to say
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
 def _internal(name: str, exc: BaseException) -> int:
     if os.environ.get("QUADHIL_TRACEBACK"):
         raise exc
@@ -94,4 +112,4 @@ def _internal(name: str, exc: BaseException) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    entry()

@@ -24,6 +24,7 @@ import multiprocessing
 import os
 import pickle
 import signal
+import sys
 import traceback
 from pathlib import Path
 from typing import Any, Collection, Mapping
@@ -87,7 +88,23 @@ def _second_drawer(conn, prepare: tuple | None) -> None:
         conn.send_bytes(why)
     except OSError:                                # the server is gone
         pass
+    _release_output()
     os._exit(code)
+
+
+def _release_output() -> None:
+    """A drawer that has answered lets go of the run's stdout and stderr (inherited): a reader of
+    them (a pipe, a `quadhil run | tee`) sees their end when the main process ends, not when the
+    kernel has also freed the drawers' memory."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.dup2(null, 2)
+    os.close(null)
 
 
 def _serve(conn, prepare: tuple | None) -> None:
@@ -124,6 +141,7 @@ def _serve(conn, prepare: tuple | None) -> None:
         except EOFError:                           # it died before it could say
             failed = True
         conn.send("the second plot drawer failed (its traceback is above)" if failed else None)
+        _release_output()
         os.waitpid(pid, 0)
         _child = 0
     except EOFError:                               # the main process is gone
@@ -145,6 +163,7 @@ class PlotWorkers:
         self.conn = None
         self._inline: tuple | None = None
         self._out: Path | None = None
+        self._answered = False                     # the drawers said their plots are written
         if n >= 2 and "fork" in multiprocessing.get_all_start_methods():
             ctx = multiprocessing.get_context("fork")
             self.conn, child = ctx.Pipe()
@@ -168,16 +187,19 @@ class PlotWorkers:
             why = self.conn.recv()
             if why is not None:
                 raise RuntimeError(f"drawing the plots: {why}")
+            self._answered = True
         return [self._out / f"{name}.png" for name in PLOT_NAMES]
 
     def close(self, *, cancel: bool = False) -> None:
-        """Stop the worker: after wait(), or with cancel=True at once (an interrupted run)."""
+        """Stop the worker: after wait(), or with cancel=True at once (an interrupted run). After
+        the drawers have answered, their exit is not waited for (multiprocessing reaps the
+        server later, or at this process's exit)."""
         if self.proc is None:
             return
         if cancel:
             self.proc.terminate()
         elif self._out is None and self.proc.is_alive():
             self.conn.send_bytes(b"")              # no plots after all: the drawers return
-        self.proc.join()
+        self.proc.join(0 if self._answered and not cancel else None)
         self.conn.close()
         self.proc = None
