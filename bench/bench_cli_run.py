@@ -57,6 +57,27 @@ def _interpreter(conf: tuple[str, str]) -> tuple[str, dict[str, str]]:
     return (where if kind == "python" else sys.executable), env
 
 
+def _adopt_orphans() -> None:
+    """Make this process the reaper of its descendants' orphans (Linux PR_SET_CHILD_SUBREAPER): a
+    run's main process ends without waiting for its plot drawers' exit, so they are reparented
+    here, and _reap() waits for them, which puts their CPU time into RUSAGE_CHILDREN."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(36, 1, 0, 0, 0)      # PR_SET_CHILD_SUBREAPER
+    except (OSError, AttributeError):
+        pass
+
+
+def _reap() -> None:
+    """Wait for every descendant left (the drawers of a run whose main process has ended)."""
+    while True:
+        try:
+            os.waitpid(-1, 0)
+        except ChildProcessError:
+            return
+
+
 def one(conf: tuple[str, str], args: list[str]) -> dict:
     where = conf[1]
     exe, env = _interpreter(conf)
@@ -67,6 +88,7 @@ def one(conf: tuple[str, str], args: list[str]) -> dict:
         r = subprocess.run([exe, "-m", "quadhil", "run", *args, "--quiet", "--out", str(out)],
                            cwd=tmp, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
+        _reap()
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if r.returncode != 0:
             raise SystemExit(f"bench_cli_run: quadhil run failed ({where}): {r.stderr.strip()[-300:]}")
@@ -232,9 +254,11 @@ def _child_timeline(log: str, t_launch: float) -> None:
     around(run, "write_capture", None, "capture.qcap written")
     around(pw.PlotWorkers, "wait", "files written; waiting for the drawers", "the drawers are done")
     around(pw.PlotWorkers, "close", None, "drawers closed")
-    rc = quadhil.cli.main(["run", "--quiet", "--out", str(Path(log).with_suffix(".run"))])
-    stamp(f"cli.main returned {rc}")
-    sys.exit(rc)
+    sys.argv = ["quadhil", "run", "--quiet", "--out", str(Path(log).with_suffix(".run"))]
+    around(quadhil.cli, "main", None, "cli.main returned")
+    if hasattr(quadhil.cli, "entry"):          # as python -m quadhil ends
+        quadhil.cli.entry()
+    sys.exit(quadhil.cli.main())
 
 
 def _named_plot_stamp(stamp):
@@ -263,6 +287,7 @@ def timeline(conf: tuple[str, str]) -> None:
         r = subprocess.run([exe, str(Path(__file__).resolve()), "--child-timeline", log, repr(t0)],
                            cwd=tmp, env=env, capture_output=True, text=True)
         end = time.monotonic() - t0
+        _reap()
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if r.returncode != 0:
             raise SystemExit(f"bench_cli_run: the timeline run failed ({where}): {r.stderr.strip()[-300:]}")
@@ -366,6 +391,7 @@ def main() -> int:
     if a.child_timeline:
         _child_timeline(a.child_timeline[0], float(a.child_timeline[1]))
         return 0
+    _adopt_orphans()
     trees = [("tree", str(Path(t).resolve())) for t in a.tree] + [("python", p) for p in a.python]
     trees = trees or [("tree", str(ROOT))]
     extra = a.args.split()
