@@ -249,3 +249,31 @@ def _same_decoded_gif(tmp_path, colours, GifWriter):
         assert ours.info["duration"] == pillows.info["duration"]
         assert ours.info["loop"] == pillows.info["loop"] == 0
         assert np.array_equal(np.asarray(ours.convert("RGB")), np.asarray(pillows.convert("RGB"))), k
+
+
+def test_a_drift_far_from_the_origin_rising_off_the_ground_is_drawn_as_matplotlib_draws_it():
+    # x near 20 km: its tick labels carry an offset (+2e4), which the frame drawer leaves to
+    # matplotlib's own axis; the view lifts off the ground on the way (z's limits move: a new
+    # background)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from quadhil.view import _WORKER, DPI, FIGSIZE_IN, _Scene, _frame_rgb, _frame_setup, frame_rows, pack
+
+    t = np.arange(300) * 0.01
+    track = {"t": t, "pos": np.stack([np.linspace(2e4, 2e4 + 4, 300), np.linspace(5, 9, 300), np.linspace(0, 3, 300)],
+                                     axis=1),
+             "ang": np.radians(np.stack([5 * np.sin(t), 3 * np.cos(t), 40 * t], axis=1))}
+    _frame_setup(track)
+    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
+    canvas = FigureCanvasAgg(fig)
+    scene = _Scene(fig.add_subplot(projection="3d"), track)
+    statics = set()
+    for i in frame_rows(t, 10, 1, 600):
+        got = _frame_rgb(i)
+        scene.draw(int(i))
+        canvas.draw()
+        statics.add(scene.static)
+        assert np.array_equal(got, pack(np.asarray(canvas.buffer_rgba()))), i
+    assert statics == {(2,), ()}
+    assert _WORKER["frames"].axes[0].major.formatter.get_offset() == "+2e4"
