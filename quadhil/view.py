@@ -834,13 +834,13 @@ class Palette:
 
     def indices(self, packed: np.ndarray) -> np.ndarray:
         """The frame's (h, w) uint8 palette entries."""
-        idx = self.table[packed]
+        idx = np.take(self.table, packed)
         new = idx < 0
         if new.any():
             c = np.unique(packed[new])
             rgb = unpack(c).astype(np.int64)
             self.table[c] = np.argmin(((rgb[:, None, :] - self.rgb[None, :, :]) ** 2).sum(axis=2), axis=1)
-            idx = self.table[packed]
+            idx = np.take(self.table, packed)
         return idx.astype(np.uint8)
 
 
