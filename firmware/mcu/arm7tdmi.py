@@ -29,7 +29,11 @@ around it:
 
 No Python runs per instruction, nor per basic block when the C clock is there: Python runs per
 MMIO access (from the C callbacks of firmware/mcu/c/mmio.c, else from ctypes callbacks given
-straight to libunicorn) and per run (a slice).
+straight to libunicorn) and per run (a slice, whose calls into libunicorn go through the C
+extension of firmware/mcu/c/core_module.c, else the same in ctypes: `_PyCore`). With the C clock
+the CPU runs in unicorn's virtual-TLB mode, its fill hook in cpu_clock.c: every page maps to
+itself, and the SRAM's data pages are not executable in the TLB, which keeps their stores on
+unicorn's fast path (docs/mcu.md "Memory").
 """
 
 from __future__ import annotations
@@ -929,8 +933,8 @@ class Arm7tdmi:
 
     def fail(self, kind: str, detail: str) -> None:
         """A block refused an access: the run ends with this fault before the next block. It
-        names the basic block holding the access: inside a run unicorn's PC is that block's start
-        unless a TLB fill synced it to the instruction filling (an earlier one, maybe)."""
+        names the basic block holding the access (the clock hook's block_pc): unicorn's PC inside a
+        run is that block's start, or whichever instruction the last TLB fill synced it to."""
         if self.fault is None:
             pc = self.clock.block_pc
             self.fault = CpuFault(kind, pc, self.symbol(pc), detail)
