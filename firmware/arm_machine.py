@@ -42,6 +42,7 @@ from firmware.mcu.prccu import Prccu
 from firmware.mcu.registers import McuFault, RegisterFile, UnmodelledRegister
 from firmware.mcu.wdg import Wdg
 from firmware.scheduler import Scheduler
+from firmware.trace import Trace
 
 SHIPPED_ELF = Path(__file__).resolve().parent / "arm" / "quadfw.elf"
 MARKS: Final = {1: "imu_frame_start", 2: "imu_frame_end", 3: "acq_end", 4: "ctrl_start", 5: "ctrl_end",
@@ -114,6 +115,7 @@ class ArmMachine:
         # the blocks, at ST's addresses
         self.eic = EicPort(board.eic, _Cpu(self))
         self._eic_block: Eic = board.eic      # its irq_line() is the port's request() >= 0, asked per access
+        self._trace: Trace = board.trace       # the phase marks' (typed: a native call per mark)
         self.uarts = {name: UartPort(u, self.sched, self.eic) for name, u in board.uart.items()}
         self.i2c = I2cPort(board.i2c, self.sched, self.eic, self.mclk_hz)
         self.adc = AdcPort(board.adc, self.eic)
@@ -247,9 +249,9 @@ class ArmMachine:
         if name is None:
             return
         t: int = self._core.t
-        self.b.trace.add(t, name, k, val)
+        self._trace.add(t, name, k, val)
         if name == "ctrl_start":
-            self.b.eic.window_start(t)        # the task model's ISR bookkeeping: keep it bounded
+            self._eic_block.window_start(t)   # the task model's ISR bookkeeping: keep it bounded
         elif name == "pwm_write":
             self.pwm_codes.append((t, val & 0xFFFFFFFF))
         if self.on_mark is not None:
