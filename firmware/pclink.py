@@ -476,7 +476,7 @@ class PcLink:
         same frame through the named record (tests/firmware/test_pclink_fast.py holds the two
         equal). A value out of its field's range makes struct refuse: that frame goes the
         reference way, which saturates."""
-        frame = _PACKER.frame(rec, mclk, last_pc_cycles, overruns, missed_frames, self.cmd_ok, self.cmd_refused)
+        frame = TELEMETRY_PACKER.frame(rec, mclk, last_pc_cycles, overruns, missed_frames, self.cmd_ok, self.cmd_refused)
         if frame is not None:
             return frame
         return self.telemetry_reference(rec, McuFigures(mclk, last_pc_cycles, overruns, missed_frames))
@@ -519,7 +519,8 @@ _TELEM_PLAN, _N_OUT = _telemetry_plan()
 
 
 _TELEM_BODY0 = bytes((T_TELEMETRY, TELEMETRY_LEN))
-_PACKER = TelemetryPacker(_TELEM, _TELEM_PLAN, _N_OUT, SYNC + _TELEM_BODY0, _TELEM_BODY0)
+# the one packer of TELEMETRY frames (telemetry_of; the compiled main cycle calls it directly)
+TELEMETRY_PACKER = TelemetryPacker(_TELEM, _TELEM_PLAN, _N_OUT, SYNC + _TELEM_BODY0, _TELEM_BODY0)
 
 
 class McuFigures:

@@ -56,7 +56,7 @@ from firmware.mcu.gpio import Gpio
 from firmware.mcu.tb import MR_ECM, Tb
 from firmware.mcu.tim import Tim, pwm_write_codes
 from firmware.mcu.uart import Uart
-from firmware.pclink import PcLink
+from firmware.pclink import TELEMETRY_PACKER, PcLink
 from firmware.rc_input import RcInput
 from firmware.scheduler import Scheduler
 from firmware.sonar_acquisition import SonarAcquisition
@@ -344,7 +344,7 @@ class FlightFirmware:
         self.trace.add(t, "ctrl_start", rec.k, 0)
         replies = b""
         link = self.pc_link
-        if link is not None:
+        if link is not None and (link.pending or link.replies):    # (else apply_pending: b"", 0)
             replies, n = link.apply_pending(self.ctrl)
             if n:
                 self.params_applied += n
@@ -403,8 +403,13 @@ class FlightFirmware:
         link = self.pc_link
         if link is not None:
             ov = self.overruns
-            data = link.telemetry_of(rec, self.mclk_hz, self.last_pc_cycles, ov[0] + ov[1] + ov[2] + ov[3],
-                                     self.missed_frames) + self._pc_replies
+            n_ov = ov[0] + ov[1] + ov[2] + ov[3]
+            # PcLink.telemetry_of's fast path, called from here (compiled) rather than through it
+            frame = TELEMETRY_PACKER.frame(rec, self.mclk_hz, self.last_pc_cycles, n_ov, self.missed_frames,
+                                           link.cmd_ok, link.cmd_refused)
+            if frame is None:
+                frame = link.telemetry_of(rec, self.mclk_hz, self.last_pc_cycles, n_ov, self.missed_frames)
+            data = frame + self._pc_replies
         rec.t_pc_start = t_pc
         rec.pc_bytes = len(data)
         self.trace.add(t_pc, "pc_start", rec.k, len(data))

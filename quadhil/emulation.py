@@ -64,6 +64,7 @@ Interpolator = Callable[..., list[float]]   # plant.interpolate.interpolate's si
 Push3 = Callable[[float], Sequence[float]]   # wind force / disturbance torque at t_s: 3 floats
 _NAN: Final = math.nan
 HISTORY: Final = 64               # grid points LazyPlant keeps for instants already passed
+PWM_HISTORY: Final = 16           # PWM updates the rows look back over (Emulation._codes_at)
 # young-generation GC threshold during Emulation.run (CPython's default 700): a cycle leaves few
 # objects alive (rows, trace records) but allocates many short-lived containers (docs/speed.md)
 RUN_GC_GEN0: Final = 50_000
@@ -420,7 +421,9 @@ class Emulation:
                 fw.attach_feed(ReferenceFeed(_callable(references, "at")))
             fw.attach_probe(self._on_cycle)
         # (t_apply, codes) of the last PWM updates, from the cycles' records: the rows' codes
-        self._pwm_hist: deque[tuple[int, tuple[int, ...]]] = deque([(0, (0, 0, 0, 0))], maxlen=16)
+        # (a list read natively; its last PWM_HISTORY entries count, trimmed in blocks)
+        self._pwm_hist: list[tuple[int, tuple[int, ...]]] = [(0, (0, 0, 0, 0))]
+        self._ir_mm: dict[int, int] = {}       # ir_code_to_mm (interpreted) of the codes seen
         self._rows: list[FlightRow] = []
         self.diverged: Diverged | None = None   # set when the plant left the model's domain
         # the MTi-G's angles of the last frame that arrived (held in the rows of cycles without one)
@@ -437,7 +440,10 @@ class Emulation:
     # ------------------------------------------------------------------ the firmware's probe
     def _on_cycle(self, rec: CycleRecord) -> None:
         if rec.t_pwm_applied >= 0:
-            self._pwm_hist.append((rec.t_pwm_applied, rec.codes))
+            hist = self._pwm_hist
+            if len(hist) >= 2 * PWM_HISTORY:
+                del hist[:len(hist) - PWM_HISTORY]
+            hist.append((rec.t_pwm_applied, rec.codes))
         if rec.sonar_status == _NEW and rec.t_sonar_ping >= 0:
             self._sonar_samples.append((rec.t_sonar_ping, rec.sonar_cm / 100.0))
         # the row's codes are those in force at its midpoint, t_row + 5 ms: the previous
@@ -452,17 +458,19 @@ class Emulation:
 
     def _codes_at(self, t: int) -> tuple[int, ...]:
         hist = self._pwm_hist
-        codes = hist[0][1]
-        for ta, c in hist:
-            if ta <= t:
-                codes = c
+        first = len(hist) - PWM_HISTORY if len(hist) > PWM_HISTORY else 0
+        codes = hist[first][1]
+        for i in range(first, len(hist)):
+            item = hist[i]
+            if item[0] <= t:
+                codes = item[1]
             else:
                 break
         return codes
 
     def _row(self, r: CycleRecord, t_row: int, half: int) -> FlightRow:
         hz = self._hz
-        tel: list = r.telemetry
+        tel: list[int] = r.telemetry
         imu_new = r.imu_status == _NEW
         if imu_new:
             self._roll = r.roll_q20 / 1048576.0
@@ -472,7 +480,13 @@ class Emulation:
         codes = self._codes_at(t_row + half)
         ir_m = _NAN
         if r.ir_status == _NEW:
-            mm = ir_code_to_mm(r.ir_code)
+            code = r.ir_code
+            known = self._ir_mm.get(code)
+            if known is None:
+                mm = ir_code_to_mm(code)
+                self._ir_mm[code] = mm
+            else:
+                mm = known
             ir_m = mm / 1000.0 if mm > 0 else _NAN
         if tel:
             ref_roll = tel[_T_REF_ROLL] / 1048576.0

@@ -280,33 +280,51 @@ def pwm_write_codes(timers: list[Tim], codes: Sequence[int], t: int) -> int:
     goes into OCAR as ocar_of_code does; code 0 clears CR1.OCAE (the pin idles at OLVLA: no
     pulse, where OCAR = 0 would still give 4 ticks) and a code > 0 sets it again. Returns the
     instant the new values take effect (pwm_write_group)."""
-    for tm, c in zip(timers, codes):
+    cs = tuple(codes)                  # indexed natively (a Sequence is indexed generically)
+    n = min(len(timers), len(cs))
+    ocars: list[int] = []
+    for i in range(n):
+        tm = timers[i]
+        c: int = cs[i]
         cr1 = tm.regs.slots[_CR1]
         if (c > 0) != bool(cr1 & CR1_OCAE):
             tm.regs.write("CR1", cr1 ^ CR1_OCAE)
-    return pwm_write_group(timers, [ocar_of_code(c) for c in codes], t)
+        ocars.append(ocar_of_code(c))
+    return pwm_write_group(timers, ocars, t)
 
 
 def pwm_write_group(timers: list[Tim], values: Sequence[int], t: int) -> int:
     """Write the OCAR of several PWM timers at t (the four motors): as Tim.pwm_write each, with
     one scheduler event for the group when they share their period grid (the same start and
     period: the motor timers are set up together). Returns the instant the values take effect."""
+    vs = tuple(values)
+    n = min(len(timers), len(vs))
     t0 = timers[0].t_start
     p = timers[0].period_cycles
-    if any(tm.t_start != t0 or tm.period_cycles != p for tm in timers):
+    shared = True
+    for tm in timers:
+        if tm.t_start != t0 or tm.period_cycles != p:
+            shared = False
+            break
+    if not shared:
         t_apply = t
-        for tm, v in zip(timers, values):
-            t_apply = tm.pwm_write(t, v)
+        for i in range(n):
+            t_apply = timers[i].pwm_write(t, vs[i])
         return t_apply
-    for tm, v in zip(timers, values):
+    for i in range(n):
+        v: int = vs[i]
+        tm = timers[i]
         if not 0 <= v <= 0xFFFF:
             raise ValueError(f"{tm.name}.OCAR: {v} does not fit 16 bits")
         tm.regs.slots[_OCAR] = v
     t_apply = t0 - (-(t - t0) // p) * p
-    with_sink: list[tuple[Tim, int]] = [(tm, v) for tm, v in zip(timers, values) if tm.sink is not None]
-    for tm, v in zip(timers, values):
-        if tm.sink is None:
-            tm.applied_code = tm.pulse_code(v)
+    with_sink: list[tuple[Tim, int]] = []
+    for i in range(n):
+        tm = timers[i]
+        if tm.sink is not None:
+            with_sink.append((tm, vs[i]))
+        else:
+            tm.applied_code = tm.pulse_code(vs[i])
     if with_sink:
         timers[0].sched.at(t_apply, _apply_group, with_sink)
     return t_apply
