@@ -40,6 +40,7 @@ from mypy_extensions import mypyc_attr
 
 from peripherals.bus import MotorLoad, TruthSource
 from peripherals.truth import TruthBase, native_truth
+from quadbase.ports import AnalogSource, DutySink
 from quadbase.timebase import DEFAULT_TIMEBASE, TimeBase
 
 SHUNT_OHM: Final = 0.1             # thesis ch. 8
@@ -130,8 +131,9 @@ class CurrentSenseFilter:
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
-class PowerBoard:
-    """One motor's power board: bus.PwmSink, with `current_sense` and `alarm` pins."""
+class PowerBoard(DutySink):
+    """One motor's power board: bus.PwmSink (a DutySink: its TIM calls it natively), with
+    `current_sense` and `alarm` pins."""
 
     def __init__(
         self,
@@ -183,10 +185,16 @@ class PowerBoard:
             self.tripped_at = None                 # the re-arm rule
             self._over_since = None
             self.alarm_edges.append((t, 0))
-        load = self.load
-        if load is not None:                       # before the sample: the motor sees it from t on
-            load.set_motor_volts(t, self.motor, 0.0 if self.tripped_at is not None else self.vdd_v * code / CODE_MAX)
+        if self.load is not None:                  # before the sample: the motor sees it from t on
+            self._drive(t, 0.0 if self.tripped_at is not None else self.vdd_v * code / CODE_MAX)
         self._sample(t)
+
+    def _drive(self, t: int, volts: float) -> None:
+        load = self.load
+        if isinstance(load, TruthBase):
+            load.set_motor_volts(t, self.motor, volts)      # the emulation's plant: a C call
+        elif load is not None:
+            load.set_motor_volts(t, self.motor, volts)
 
     # --- for the plant integration ---
     def mean_voltage(self, t: int, omega_rad_s: float | None = None) -> float:
@@ -241,16 +249,16 @@ class PowerBoard:
                 self.alarm_edges.append((t, 1))
                 self._i = 0.0
                 self._u = 0.0
-                load = self.load
-                if load is not None:               # the driver latches off: the motor sees 0 V
-                    load.set_motor_volts(t, self.motor, 0.0)
+                if self.load is not None:          # the driver latches off: the motor sees 0 V
+                    self._drive(t, 0.0)
         else:
             self._over_since = None
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
-class _CurrentSensePin:
-    """The ADC pin of the current sense (bus.AnalogDevice): filter output through the zener."""
+class _CurrentSensePin(AnalogSource):
+    """The ADC pin of the current sense (bus.AnalogDevice, an AnalogSource): filter output
+    through the zener."""
 
     def __init__(self, board: PowerBoard) -> None:
         self.board = board

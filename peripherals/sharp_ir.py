@@ -29,6 +29,7 @@ from mypy_extensions import mypyc_attr
 from peripherals.bus import TruthSource
 from peripherals.ground import axis_range_m
 from peripherals.truth import TruthBase, native_truth
+from quadbase.ports import AnalogSource
 from quadbase.timebase import DEFAULT_TIMEBASE, TimeBase
 
 # (mV, cm), facts.md: the GP2D12 characteristic the firmware's 34-point table is built from
@@ -102,7 +103,7 @@ def distance_for_voltage_cm(mv: float) -> float:
 
 
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)
-class SharpGP2D12:
+class SharpGP2D12(AnalogSource):
     """The IR sensor's output pin: bus.AnalogDevice plus bus.TimedDevice update events."""
 
     def __init__(

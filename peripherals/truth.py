@@ -92,10 +92,15 @@ class VehicleTruth:
 @mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # COPYABLE
 class TruthBase:
     """A bus.TruthSource as a compiled class: a device calls `at` on it natively (a call through
-    the Protocol is a generic Python call). The emulation's plant derives from it
-    (quadhil/emulation.py LazyPlant); `native_truth` wraps any other TruthSource."""
+    the Protocol is a generic Python call), and `set_motor_volts` when it is the device's
+    bus.MotorLoad too. The emulation's plant derives from it (quadhil/emulation.py LazyPlant);
+    `native_truth` wraps any other TruthSource."""
 
     def at(self, t: int) -> VehicleTruth:
+        raise NotImplementedError
+
+    def set_motor_volts(self, t: int, motor: int, volts: float) -> None:
+        """bus.MotorLoad, for a plant that is its motors' load as well."""
         raise NotImplementedError
 
 

@@ -4,7 +4,8 @@ peripherals/bus.py's Protocols are the contract; a call through a Protocol from 
 a generic Python call (the method looked up by name, every int argument boxed). A device that
 also derives from the class here is called natively instead: the block holding it (the UART's
 receiver) types its reference as this class, and wraps any other bus.UartDevice in an adapter
-of the same class (firmware/mcu/uart.py). Here, in quadbase, because both the devices
+of the same class (firmware/mcu/uart.py), or checks isinstance before the call (the TIM's PWM
+sink, the ADC's pins). Here, in quadbase, because both the devices
 (peripherals/) and the blocks (firmware/) may import it (tests/test_package_layering.py).
 """
 
@@ -23,4 +24,20 @@ class ByteSource:
 
     def pop_tx(self, t: int) -> int:
         """bus.UartDevice.pop_tx: the byte completing at t (t == next_tx_at())."""
+        raise NotImplementedError
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # docs/design.md, "Compiled Python"
+class DutySink:
+    """bus.PwmSink as a compiled class: the TIM that drives one calls set_duty natively."""
+
+    def set_duty(self, t: int, code: object) -> None:
+        raise NotImplementedError
+
+
+@mypyc_attr(serializable=True, allow_interpreted_subclasses=True)   # docs/design.md, "Compiled Python"
+class AnalogSource:
+    """bus.AnalogDevice as a compiled class: the ADC samples one natively."""
+
+    def voltage(self, t: int) -> float:
         raise NotImplementedError

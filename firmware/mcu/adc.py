@@ -41,6 +41,7 @@ from firmware.mcu.registers import Field, McuFault, Register, RegisterFile, chec
 from firmware.scheduler import Callback, Scheduler
 from firmware.trace import Trace
 from peripherals.bus import AnalogDevice
+from quadbase.ports import AnalogSource
 
 VREF_V: Final = 5.0
 FULL_SCALE: Final = 1023
@@ -188,7 +189,10 @@ class Adc:
                 return
         ch = job.first + i
         dev = self.pins.get(ch)
-        code = volts_to_code(dev.voltage(t)) if dev is not None else 0
+        if isinstance(dev, AnalogSource):
+            code = volts_to_code(dev.voltage(t))     # a compiled device (the IR, the current sense): a C call
+        else:
+            code = volts_to_code(dev.voltage(t)) if dev is not None else 0
         self.regs.slots[_D[ch]] = code      # written at the channel's end: held until then
         job.i = i + 1
         self.sched.at(t + self.conv_cycles, self._convert_cb, gen)

@@ -39,6 +39,7 @@ from firmware.mcu.addresses import BASE
 from firmware.mcu.registers import Field, Register, RegisterFile, check_table, slot
 from firmware.scheduler import Callback, Scheduler
 from peripherals.bus import PinSource, PwmSink
+from quadbase.ports import DutySink
 
 CR1_EN: Final = 0x8000
 CR1_PWMI: Final = 0x4000
@@ -335,5 +336,7 @@ def _apply_group(t: int, items: list[tuple[Tim, int]]) -> None:
         code = tm.pulse_code(v)
         tm.applied_code = code
         sink = tm.sink
-        if sink is not None:
+        if isinstance(sink, DutySink):
+            sink.set_duty(t, code)             # a compiled sink (the power boards): a C call
+        elif sink is not None:
             sink.set_duty(t, code)
