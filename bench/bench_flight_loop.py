@@ -6,7 +6,7 @@
 Each round starts one fresh Python process per tree (the trees interleaved, so that a change in
 the machine's load hits them alike); the process flies one warm-up flight, then `--flights`
 flights of the scenario as a campaign task does (quadhil.run.fly with record_devices=False and
-keep_trace=False, the cyclic GC off, a young-generation pass after each: quadhil/campaign/flight.py),
+keep_trace=False and keep_uart_log=False, the cyclic GC off, a young-generation pass after each: quadhil/campaign/flight.py),
 each with its own seed, and reports the CPU time of each flight (time.process_time around
 fly: the emulation, the columns and the counters; not the figures). Printed per tree: the
 median and best CPU per flight, simulated seconds per CPU second of the median, and the load
@@ -31,12 +31,17 @@ import quadhil.compiled as compiled
 
 sc = load_scenario(sys.argv[2])
 duration, n = float(sys.argv[3]), int(sys.argv[4])
-fly(sc, duration_s=1.0, seed=999, record_devices=False, keep_trace=False)
+kw = dict(record_devices=False, keep_trace=False, keep_uart_log=False)
+try:
+    fly(sc, duration_s=1.0, seed=999, **kw)
+except TypeError:                  # a tree from before keep_uart_log: it keeps its logs
+    del kw["keep_uart_log"]
+    fly(sc, duration_s=1.0, seed=999, **kw)
 gc.disable()
 cpu = []
 for i in range(n):
     t0 = time.process_time()
-    f = fly(sc, duration_s=duration, seed=i, record_devices=False, keep_trace=False)
+    f = fly(sc, duration_s=duration, seed=i, **kw)
     cpu.append(time.process_time() - t0)
     del f
     gc.collect(0)

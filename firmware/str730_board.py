@@ -87,7 +87,8 @@ class UnkeptTrace(Trace):
 class Board:
     def __init__(self, mclk_hz: int = DEFAULT_MCLK_HZ, *, imu_baud: int = pins.IMU_BAUD,
                  pc_baud: int = pins.PC_BAUD, eic_latency_cycles: int = EIC_LATENCY_CYCLES, trace_bytes: bool = False,
-                 i2c_hz: int = 100_000, priorities: dict[str, int] | None = None, keep_trace: bool = True) -> None:
+                 i2c_hz: int = 100_000, priorities: dict[str, int] | None = None, keep_trace: bool = True,
+                 keep_uart_log: bool = True) -> None:
         if not isinstance(mclk_hz, int) or mclk_hz <= 0:
             raise InputError(f"MCLK {mclk_hz!r}: expected a positive whole number of Hz")
         # before any block is clocked from it: a UART divisor of an absurd clock does not fit its register
@@ -116,6 +117,8 @@ class Board:
             else:
                 u.tx_isr_cycles = UART1_TX_ISR_CYCLES
             u.configure(baud)
+            # keep_uart_log=False: no UART's bytes kept in uart_log (a run that writes no capture)
+            u.keep_log = keep_uart_log
             self.uart[name] = u
         self.i2c: I2c = I2c(pins.SONAR_I2C, self.sched, self.eic, IRQ_CHANNELS["I2C0ITDDC"], mclk_hz, self.trace,
                             isr_cycles=I2C_ISR_CYCLES, err_channel=IRQ_CHANNELS["I2C0ITERR"])

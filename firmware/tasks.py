@@ -401,7 +401,11 @@ class FlightFirmware:
         t_pc = t + self.pc_prep
         data = b""
         link = self.pc_link
-        if link is not None:
+        if link is not None and not self.pc_uart.tx_observed():
+            # nobody can see the bytes (a run that keeps no log of them): only their number
+            # counts (the line time, the TX ISRs), and a TELEMETRY frame's length is fixed
+            data = bytes(TELEMETRY_PACKER.frame_len + len(self._pc_replies))
+        elif link is not None:
             ov = self.overruns
             n_ov = ov[0] + ov[1] + ov[2] + ov[3]
             # PcLink.telemetry_of's fast path, called from here (compiled) rather than through it

@@ -31,6 +31,7 @@ class TelemetryPacker:
         self._crc: Callable[[bytes, int], int] = binascii.crc_hqx
         self.n_out = n_out                   # ControllerOutput values at the head of the sources
         self.head = head                     # SYNC, TYPE, LEN
+        self.frame_len: int = len(head) + payload.size + 2     # every frame's length (with its CRC)
         self.body0 = body0                   # TYPE, LEN: the CRC's start
 
     def frame(self, rec: CycleRecord, mclk: int, last_pc_cycles: int, overruns: int, missed_frames: int,

@@ -358,7 +358,8 @@ class Emulation:
                  controller: Controller | None = None, trace_bytes: bool = False,
                  pc_baud: int | None = None, imu_device=None, pc_device=None, rc_device=None,
                  rc_loss: Sequence[tuple[float, float]] = (), fast_plant: bool = True,
-                 start_firmware: bool = True, record_devices: bool = False, keep_trace: bool = True) -> None:
+                 start_firmware: bool = True, record_devices: bool = False, keep_trace: bool = True,
+                 keep_uart_log: bool = True) -> None:
         from plant.effects import Effects
         from plant.model import initial_state
         from plant.params import load_params
@@ -370,11 +371,13 @@ class Emulation:
         self.params = P = params if params is not None else load_params()
         self.effects = fx = effects if effects is not None else Effects()
         self.seed = seed
-        # keep_trace=False: the firmware's event trace not recorded (a campaign flight never reads it)
+        # keep_trace=False: the firmware's event trace not recorded; keep_uart_log=False: no UART
+        # byte kept in uart_log (a campaign flight reads neither; the flight is the same)
         if pc_baud is None:
-            b = Board(mclk_hz, trace_bytes=trace_bytes, keep_trace=keep_trace)
+            b = Board(mclk_hz, trace_bytes=trace_bytes, keep_trace=keep_trace, keep_uart_log=keep_uart_log)
         else:
-            b = Board(mclk_hz, trace_bytes=trace_bytes, pc_baud=pc_baud, keep_trace=keep_trace)
+            b = Board(mclk_hz, trace_bytes=trace_bytes, pc_baud=pc_baud, keep_trace=keep_trace,
+                      keep_uart_log=keep_uart_log)
         self.board = b
         # start_firmware=False: the board without the flight firmware (a binary runs on its
         # blocks: quadhil/arm_emulation.py)

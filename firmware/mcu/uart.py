@@ -229,7 +229,7 @@ class Uart:
                  "device", "rx_handler", "rx_isr_cycles", "tx_isr_cycles", "taps", "trace",
                  "_rx_pending", "_armed_at", "tx_busy_until", "overruns", "frame_errors",
                  "rx_count", "tx_count", "_mismatch", "_last_rx", "nominal_baud", "chunk_taps",
-                 "rx_quiet", "rx_bulk", "rx_parser", "_cb_parser", "_rx_cb", "_src", "rx_dropped", "_byte_cycles",
+                 "rx_quiet", "rx_bulk", "rx_parser", "_cb_parser", "keep_log", "_rx_cb", "_src", "rx_dropped", "_byte_cycles",
                  "_rx_format_ok", "_loop", "_polled", "tx_empty_handler", "tx_empty_irqs", "_txe_gen",
                  "_txe_cb")
 
@@ -250,6 +250,9 @@ class Uart:
         self.regs.on_write["CR"] = self._write_cr
         self.regs.on_write["IER"] = self._write_ier
         self.log: UartLog = UartLog(name)
+        # False: the bytes and times not kept in `log` (a run that writes no capture); the
+        # counters, the timing and the taps are the same
+        self.keep_log: bool = True
         self.device: UartDevice | None = None
         # what the receiver reads, bound at attach: the device itself when it is a ByteSource
         # (called natively), else the device wrapped as one
@@ -413,7 +416,6 @@ class Uart:
             return
         sched = self.sched
         horizon = sched.horizon()
-        log = self.log
         pending = self._rx_pending
         eic = self.eic
         ch = self.irq_channel
@@ -435,7 +437,6 @@ class Uart:
         err_irq = bool(ier & (SR_FE | SR_PE))
         bad = bad or not (self._rx_format_ok or cr & CR_LOOPBACK)
         quiet = not taps and trace is None      # a run of data bytes may go in one rx_bulk
-        n0 = len(log.rx_bytes)
         n = 0
         while True:
             b = src.pop_tx(t)
@@ -503,9 +504,7 @@ class Uart:
             nt = src.next_tx_at()
             if nt < 0:
                 self.rx_count += n
-                log.rx_t.fromlist(ts)
-                log.rx_bytes.extend(bs)
-                self._chunk_rx(n0)
+                self._rx_batch_end(ts, bs)
                 return
             if posted:
                 horizon = sched.horizon()
@@ -513,9 +512,7 @@ class Uart:
                 break
             t = nt
         self.rx_count += n
-        log.rx_t.fromlist(ts)
-        log.rx_bytes.extend(bs)
-        self._chunk_rx(n0)
+        self._rx_batch_end(ts, bs)
         if nt < sched.now:
             nt = sched.now
         self._armed_at = nt
@@ -543,13 +540,16 @@ class Uart:
             self._last_rx = self._polled.popleft()
         return self._last_rx
 
-    def _chunk_rx(self, n0: int) -> None:
-        if self.chunk_taps:
+    def _rx_batch_end(self, ts: list[int], bs: list[int]) -> None:
+        """A batch's bytes and times into the log (unless not kept) and to the chunk taps."""
+        if self.keep_log:
             log = self.log
-            times = log.rx_t[n0:].tolist()
-            data = bytes(log.rx_bytes[n0:])
+            log.rx_t.fromlist(ts)
+            log.rx_bytes.extend(bs)
+        if self.chunk_taps:
+            data = bytes(bs)
             for tap in self.chunk_taps:
-                tap(times, self.name, "rx", data)
+                tap(list(ts), self.name, "rx", data)
 
     def _read_sr(self, _stored: int) -> int:
         now = self.sched.now
@@ -602,7 +602,8 @@ class Uart:
         tk = (t if t > self.tx_busy_until else self.tx_busy_until) + bc
         log = self.log
         dev: Any = self._loop if cr & CR_LOOPBACK else self.device
-        log.tx_t_append(tk)
+        if self.keep_log:
+            log.tx_t_append(tk)
         if self.chunk_taps:
             for ctap in self.chunk_taps:
                 ctap([tk], self.name, "tx", bytes([b]))
@@ -613,7 +614,8 @@ class Uart:
         tr = self.trace
         if tr is not None and tr.bytes:
             tr.add(tk, "uart_tx", -1, (self.index << 8) | b)
-        log.tx_bytes_append(b)
+        if self.keep_log:
+            log.tx_bytes_append(b)
         self._queued(1, tk, dev is not None)
         return tk
 
@@ -626,6 +628,15 @@ class Uart:
             self._arm_tx_empty(tk)
         if attached:
             self.poll()
+
+    def tx_observed(self) -> bool:
+        """Whether what this UART sends can be seen: kept in its log, received by a device (or
+        its own receiver, CR.LoopBack), tapped, or traced byte by byte. When not, only the
+        number of bytes written matters (the line time, the TX ISRs)."""
+        if self.keep_log or self.device is not None or self.taps or self.chunk_taps:
+            return True
+        tr = self.trace
+        return bool(self.regs.values["CR"] & CR_LOOPBACK) or (tr is not None and tr.bytes)
 
     def write(self, t: int, data: bytes) -> int:
         """Queue `data` for transmission from t (the TX ISR keeps the 16-byte FIFO fed, one ISR
@@ -650,7 +661,8 @@ class Uart:
         tk = start + n * bc
         # the n completion times start + bc, ..., tk as int64 in one call (array.extend(range)
         # converts item by item)
-        log.tx_t.frombytes(np.arange(start + bc, tk + 1, bc, dtype=np.int64).tobytes())
+        if self.keep_log:
+            log.tx_t.frombytes(np.arange(start + bc, tk + 1, bc, dtype=np.int64).tobytes())
         if self.chunk_taps:
             times = list(range(start + bc, tk + 1, bc))
             for ctap in self.chunk_taps:
@@ -668,6 +680,7 @@ class Uart:
                     tap(tb, self.name, "tx", b)
                 if trace is not None:
                     trace.add(tb, "uart_tx", -1, (self.index << 8) | b)
-        log.tx_bytes.extend(data)
+        if self.keep_log:
+            log.tx_bytes.extend(data)
         self._queued(n, tk, dev is not None)
         return tk

@@ -73,8 +73,9 @@ def fly_setup(st: Any, progress=None) -> Any:
     from quadhil.run import fly
 
     # no capture is written, so the device side is not recorded (it costs ~16 % of a compiled
-    # flight), and no trace.csv: the firmware's event trace is not kept (docs/speed.md)
-    kw = {"record_devices": False, "keep_trace": False, **st.emulation_kwargs()}
+    # flight) nor the UARTs' bytes, and no trace.csv: the firmware's event trace is not kept
+    # (docs/speed.md)
+    kw = {"record_devices": False, "keep_trace": False, "keep_uart_log": False, **st.emulation_kwargs()}
     return fly(st.scenario, duration_s=st.duration_s, seed=st.seed, params=st.params, effects=st.effects,
                progress=progress, configure=st.configure, **kw)
 
