@@ -245,3 +245,17 @@ def test_run_raises_the_young_gc_threshold_and_puts_it_back():
     emu = Emulation(references=hover_refs, seed=2)
     emu.run(1.0, progress=lambda done, total: seen.append(gc.get_threshold()[0]))
     assert seen == [max(before[0], RUN_GC_GEN0)] and gc.get_threshold() == before
+
+
+def test_a_flight_that_keeps_no_uart_log_flies_the_same_rows():
+    """keep_uart_log=False (a campaign's flights): the logs stay empty and the PC link's frames
+    are not built, only their length written; the rows, their PC latencies and the counters are
+    those of the flight that keeps everything."""
+    a = Emulation(seed=3, initial="hover", initial_height_m=0.5, keep_trace=False)
+    b = Emulation(seed=3, initial="hover", initial_height_m=0.5, keep_trace=False, keep_uart_log=False)
+    ca, cb = a.columns(a.run(2.0)), b.columns(b.run(2.0))
+    assert ca.keys() == cb.keys() and all(np.array_equal(ca[k], cb[k], equal_nan=True) for k in ca)
+    assert a.summary_counters() == b.summary_counters()
+    assert len(a.uart_log["UART1"].tx_bytes) > 0 and len(a.uart_log["UART0"].rx_t) > 0
+    assert all(len(log.rx_t) == len(log.rx_bytes) == len(log.tx_t) == len(log.tx_bytes) == 0
+               for log in b.uart_log.values())
