@@ -69,7 +69,9 @@ class _Cpu(CpuSide):
         self.m = m
 
     def now(self) -> int:
-        return max(self.m.clock.t, self.m.sched.now)
+        t: int = self.m.clock.t
+        now = self.m.sched.now
+        return t if t > now else now
 
     def wake(self) -> None:
         self.m._wake()

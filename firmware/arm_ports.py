@@ -91,12 +91,14 @@ class EicPort:
         self.eic = eic
         self.regs: RegisterFile = eic.regs
         self.lines: dict[int, LineSource] = {}
-        # the lines again, by IPR register (channels 0..31, 32..63), in the order of `lines`
-        self._lines_of: list[list[tuple[int, LineSource]]] = [[], []]
+        # the lines again, by IPR register (channels 0..31, 32..63), in the order of `lines`:
+        # their channels and their sources
+        self._line_ch: list[list[int]] = [[], []]
+        self._line_src: list[list[LineSource]] = [[], []]
         self.cpu: CpuSide = cpu if cpu is not None else CpuSide()
         self.entries = 0
         self.max_depth = 0
-        self.raised_at: dict[int, int] = {}
+        self.raised_at: list[int] = [-1] * 64             # the instant each channel's line rose, -1: none pending
         self._entered: list[tuple[int, int]] = []           # (channel, IVR read instant) of the levels in service
         self.latency: dict[int, list[int]] = {}
         self.isr: dict[int, list[int]] = {}
@@ -110,7 +112,8 @@ class EicPort:
     def connect(self, ch: int, src: LineSource) -> None:
         """A block's interrupt line onto channel ch (one source a channel)."""
         self.lines[ch] = src
-        self._lines_of = [[(c, s) for c, s in self.lines.items() if c >> 5 == k] for k in (0, 1)]
+        self._line_ch = [[c for c in self.lines if c >> 5 == k] for k in (0, 1)]
+        self._line_src = [[s for c, s in self.lines.items() if c >> 5 == k] for k in (0, 1)]
 
     @property
     def pending(self) -> int:
@@ -143,9 +146,9 @@ class EicPort:
             self._entered.append((ch, t))
             self.entries += 1
             self.max_depth = max(self.max_depth, len(self._entered))
-            r = self.raised_at.get(ch, -1)
+            r = self.raised_at[ch]
             if r >= 0:
-                del self.raised_at[ch]
+                self.raised_at[ch] = -1
                 lat = self.latency.get(ch)
                 if lat is None:
                     lat = self.latency[ch] = []
@@ -161,8 +164,11 @@ class EicPort:
             if times is None:
                 times = self.isr[cur] = []
             times.append(self.cpu.now() - t0)
-        for ch, src in self._lines_of[first >> 5]:       # a line still high requests again
-            if not out >> (ch - first) & 1 and src.line():
+        chs = self._line_ch[first >> 5]
+        srcs = self._line_src[first >> 5]
+        for k in range(len(chs)):                          # a line still high requests again
+            ch = chs[k]
+            if not out >> (ch - first) & 1 and srcs[k].line():
                 out |= 1 << (ch - first)
                 self.raised_at[ch] = self.cpu.now()
         return out
@@ -190,6 +196,7 @@ class UartPort(LineSource):
         self._watch_gen = 0
         self._due = -1                                # the instant the TX flag check is due
         self._posted_at = -1                          # that of the check event pending, -1: none
+        self._check_cb: Callable[[int, Any], None] = self._check     # bound once
         eic.connect(uart.irq_channel, self)
 
     def _rx_byte(self, t: int, _entry: int, _exit: int, b: int) -> bool:
@@ -270,14 +277,14 @@ class UartPort(LineSource):
         if self._posted_at < 0 or self._posted_at > due:
             self._watch_gen += 1
             self._posted_at = due
-            self.sched.at(due, self._check, self._watch_gen)
+            self.sched.at(due, self._check_cb, self._watch_gen)
 
     def _check(self, t: int, gen: int) -> None:
         if gen != self._watch_gen:
             return
         if self._due > t:                             # the burst went on: wait for its end
             self._posted_at = self._due
-            self.sched.at(self._due, self._check, gen)
+            self.sched.at(self._due, self._check_cb, gen)
             return
         self._posted_at = -1
         self.eic.update(self.u.irq_channel, self)

@@ -160,18 +160,43 @@ class _DeviceSource(ByteSource):
 class UartLog:
     """Every byte of one UART with its completion time: rx (into the MCU) and tx (out of it)."""
 
-    __slots__ = ("name", "rx_t", "rx_bytes", "tx_t", "tx_bytes", "tx_t_append", "tx_bytes_append")
+    __slots__ = ("name", "rx_t", "rx_bytes", "_tx_t", "_tx_bytes", "_tx_t_new", "_tx_b_new")
 
     def __init__(self, name: str) -> None:
         self.name: str = name
         self.rx_t: array[int] = array("q")
         self.rx_bytes: bytearray = bytearray()
-        self.tx_t: array[int] = array("q")
-        self.tx_bytes: bytearray = bytearray()
-        # tx_t.append and tx_bytes.append bound once: compiled code looks a method of an array
-        # or a bytearray up at every call, and a one-byte TxBUFR write appends to both
-        self.tx_t_append: Callable[[int], None] = self.tx_t.append
-        self.tx_bytes_append: Callable[[int], None] = self.tx_bytes.append
+        self._tx_t: array[int] = array("q")
+        self._tx_bytes: bytearray = bytearray()
+        # the bytes of one-byte writes (add_tx) not yet in tx_t and tx_bytes, which take them
+        # in when read: a list append is native in compiled code, an array's or a bytearray's
+        # is a method look-up and call, twice for each TxBUFR write of a binary
+        self._tx_t_new: list[int] = []
+        self._tx_b_new: list[int] = []
+
+    def add_tx(self, t: int, b: int) -> None:
+        """One byte sent, completing at t."""
+        self._tx_t_new.append(t)
+        self._tx_b_new.append(b)
+
+    @property
+    def tx_t(self) -> array[int]:
+        """The completion times of the bytes sent."""
+        self._take_new()
+        return self._tx_t
+
+    @property
+    def tx_bytes(self) -> bytearray:
+        """The bytes sent."""
+        self._take_new()
+        return self._tx_bytes
+
+    def _take_new(self) -> None:
+        if self._tx_t_new:
+            self._tx_t.fromlist(self._tx_t_new)
+            self._tx_bytes.extend(self._tx_b_new)
+            self._tx_t_new = []
+            self._tx_b_new = []
 
 
 RxHandler = Callable[[int, int, int, int], bool]   # (t_byte, isr_entry, isr_exit, byte) -> posted?
@@ -602,8 +627,6 @@ class Uart:
         tk = (t if t > self.tx_busy_until else self.tx_busy_until) + bc
         log = self.log
         dev: Any = self._loop if cr & CR_LOOPBACK else self.device
-        if self.keep_log:
-            log.tx_t_append(tk)
         if self.chunk_taps:
             for ctap in self.chunk_taps:
                 ctap([tk], self.name, "tx", bytes([b]))
@@ -615,7 +638,7 @@ class Uart:
         if tr is not None and tr.bytes:
             tr.add(tk, "uart_tx", -1, (self.index << 8) | b)
         if self.keep_log:
-            log.tx_bytes_append(b)
+            log.add_tx(tk, b)
         self._queued(1, tk, dev is not None)
         return tk
 
