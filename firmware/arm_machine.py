@@ -46,8 +46,8 @@ from firmware.trace import Trace
 
 SHIPPED_ELF = Path(__file__).resolve().parent / "arm" / "quadfw.elf"
 MARKS: Final = {1: "imu_frame_start", 2: "imu_frame_end", 3: "acq_end", 4: "ctrl_start", 5: "ctrl_end",
-         6: "pwm_write", 7: "pc_start", 8: "pc_end", 9: "overrun", 10: "imu_timeout", 11: "imu_missed",
-         12: "param_applied", 13: "imu_setup"}
+                6: "pwm_write", 7: "pc_start", 8: "pc_end", 9: "overrun", 10: "imu_timeout", 11: "imu_missed",
+                12: "param_applied", 13: "imu_setup"}
 FWCONFIG_MAGIC = 0x46434651          # "QFCF": main.c fw_config_t
 APB_WINDOW = 0x8000                  # the APB blocks' addresses from APB (73x_map.h)
 MASKED_LIMIT_MS: Final = 50          # IRQs masked this long at a stretch: a firmware stuck with interrupts off
