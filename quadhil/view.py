@@ -8,8 +8,8 @@ square centered in the xy plane is placed in the 3D structure."
 
 Reads DIR/flight.csv (docs/flight-csv.md; the truth columns x_m, y_m, z_m and the true angles
 when present, else the IMU angles at the origin) and writes DIR/view.gif (matplotlib's frames,
-one palette, each frame the box that changed, LZW-encoded by Pillow) and DIR/view.png (the still: the last instant with the whole
-path).
+one palette, each frame the box that changed, LZW-encoded by Pillow) and DIR/view.png (the
+still: the last instant with the whole path).
 """
 
 from __future__ import annotations
@@ -599,7 +599,8 @@ class _Lean:
         a scale is not linear or the data is masked."""
         ax = line.axes
         verts = [np.asanyarray(v) for v in line.get_data_3d()]
-        if any(np.ma.isMA(v) for v in verts) or not all(a.get_scale() == "linear" for a in (ax.xaxis, ax.yaxis, ax.zaxis)):
+        linear = all(a.get_scale() == "linear" for a in (ax.xaxis, ax.yaxis, ax.zaxis))
+        if not linear or any(np.ma.isMA(v) for v in verts):
             xs, ys, _, _ = self.project_clip(*verts, ax)
             return xs, ys
         xs, ys, zs = (v.ravel() for v in verts)
