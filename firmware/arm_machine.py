@@ -35,7 +35,7 @@ from firmware import tunables
 from firmware.controller import OUT_INDEX
 from firmware.arm_ports import (APB, CFG_BASE, PRCCU_BASE, ST_APB_BLOCKS, AdcPort, CpuSide, EicPort, I2cPort,
                                 PwmPort, TimeBasePort, UartPort, block_table)
-from firmware.mcu.arm7tdmi import I_BIT, Arm7tdmi, ClockState, CpuFault, Elf
+from firmware.mcu.arm7tdmi import I_BIT, RAM_BASE, RAM_SIZE, Arm7tdmi, ClockState, CpuFault, Elf
 from firmware.mcu.addresses import BLOCKS
 from firmware.mcu.eic import IRQ_CHANNELS, Eic
 from firmware.mcu.prccu import Prccu
@@ -396,7 +396,7 @@ class ArmMachine:
         a = self._ram_at.get(name)
         if a is None:
             a = self._ram_at[name] = self.elf.symbols["ctl_out"] + 4 * OUT_INDEX[name]
-        return struct.unpack("<i", self.cpu.read_mem(a, 4))[0]
+        return self._ram_word(a)
 
     def param(self, name: str) -> int:
         """The binary's tunable `name` in force (qc_state_t.params[id], the first member of ctrl)."""
@@ -404,6 +404,14 @@ class ArmMachine:
         a = self._ram_at.get(key)
         if a is None:
             a = self._ram_at[key] = self.elf.symbols["ctrl"] + 4 * tunables.BY_NAME[name].id
+        return self._ram_word(a)
+
+    def _ram_word(self, a: int) -> int:
+        """The signed 32-bit word at a (the SRAM's bytes straight from its buffer: the reference
+        sticks read four per RC frame, and read_mem is an interpreted ctypes call)."""
+        off = a - RAM_BASE
+        if 0 <= off and off + 4 <= RAM_SIZE:
+            return int.from_bytes(self.cpu.ram[off:off + 4], "little", signed=True)
         return struct.unpack("<i", self.cpu.read_mem(a, 4))[0]
 
     def check(self) -> None:

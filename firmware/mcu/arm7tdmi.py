@@ -58,8 +58,8 @@ from quadbase import cbuild
 
 FLASH_BASE = 0x8000_0000
 FLASH_SIZE = 256 * 1024          # STR730FZ2
-RAM_BASE = 0xA000_0000
-RAM_SIZE = 16 * 1024
+RAM_BASE: Final = 0xA000_0000
+RAM_SIZE: Final = 16 * 1024
 
 MODE_USR, MODE_FIQ, MODE_IRQ, MODE_SVC, MODE_ABT, MODE_UND, MODE_SYS = 0x10, 0x11, 0x12, 0x13, 0x17, 0x1B, 0x1F
 I_BIT: Final = 0x80              # CPSR's IRQ and FIQ masks (Final: the compiled machine inlines them)
@@ -517,6 +517,7 @@ class Arm7tdmi:
         # controller outputs and tunables, several per RC frame) without a call into unicorn
         self._ram = ctypes.create_string_buffer(RAM_SIZE)
         self._ram_addr = ctypes.addressof(self._ram)
+        self.ram = memoryview(self._ram).cast("B")     # the SRAM's bytes from RAM_BASE, as unicorn sees them
         # not executable unless the ELF puts code there (load): unicorn keeps every store to a
         # page that may hold code on its slow path (2.1's cputlb.c notdirty_write: a memory
         # region look-up per store), the stack's and the data's too if they were executable
