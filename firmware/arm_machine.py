@@ -411,7 +411,9 @@ class ArmMachine:
         sticks read four per RC frame, and read_mem is an interpreted ctypes call)."""
         off = a - RAM_BASE
         if 0 <= off and off + 4 <= RAM_SIZE:
-            return int.from_bytes(self.cpu.ram[off:off + 4], "little", signed=True)
+            ram = self.cpu.ram
+            v: int = ram[off] | ram[off + 1] << 8 | ram[off + 2] << 16 | ram[off + 3] << 24   # little-endian
+            return v - (1 << 32) if v >= 1 << 31 else v
         return struct.unpack("<i", self.cpu.read_mem(a, 4))[0]
 
     def check(self) -> None:
