@@ -11,9 +11,12 @@ with the binary (quadhil.arm_emulation), the same scenario and seed, one after t
 the load average before and after, which build runs (`quadhil.compiled.summary()`: run the
 bench inside a compiled copy, tools/build_inplace.py, to measure the compiled block models) and
 whether the CPU's clock is the C hook (firmware/mcu/c/cpu_clock.c) or its Python fallback.
---profile flies the binary again under cProfile: the time by part (unicorn's own time, which
-holds the emulated instructions, the C clock and the callback transitions; the ARM ports and
-machine; the block models; the scheduler; devices and plant) and the top 15 functions.
+--profile flies the binary again in a child process under `perf record` (bench/perf_profile.py:
+the flight alone, after imports and a 0.5 s warm-up), its own time by group (unicorn's translator
+and loop, the translated ARM code itself, the CPU's C hooks, the compiled block models and
+machine by module and function, the CPython runtime by kind, the C twins), the top functions and
+runtime symbols; where perf cannot run, cProfile in this process (which sees the compiled code
+only as the interpreted call that enters it).
 
 --calibrate: what the binary measured, as the task model's parameters, beside the values the
 task model uses (its defaults are these measurements, of a 60 s default flight): the control
@@ -38,10 +41,14 @@ import io
 import os
 import pstats
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import perf_profile  # noqa: E402  (bench/perf_profile.py: the perf record and its report)
 
 from quadhil.arm_calibration import in_use, measured  # noqa: E402
 from quadhil.arm_emulation import ArmEmulation  # noqa: E402
@@ -95,6 +102,21 @@ def by_part(pr: cProfile.Profile) -> list[tuple[str, float]]:
     return sorted(out.items(), key=lambda kv: -kv[1])
 
 
+def perf_child(sc, seconds: float) -> int:
+    """bench/perf_profile.py's child: the binary set up and warmed up, READY, then the flight."""
+    import json
+
+    emu = ArmEmulation(**_kw(sc))
+    emu.run(0.5)
+    print("READY", flush=True)
+    sys.stdin.readline()
+    c0 = time.process_time()
+    emu.run(seconds)
+    print(json.dumps({"cpu": time.process_time() - c0}), flush=True)
+    sys.stdin.readline()
+    return 0
+
+
 def phase_diff(a_trace, b_trace) -> dict[str, tuple[float, float, int]]:
     out = {}
     for ph in PHASES:
@@ -116,8 +138,11 @@ def main() -> int:
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--calibrate", action="store_true")
     ap.add_argument("--compare", action="store_true")
+    ap.add_argument("--perf-child", action="store_true", help=argparse.SUPPRESS)   # perf_profile's protocol
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
+    if args.perf_child:
+        return perf_child(sc, args.seconds)
     from firmware.mcu.arm7tdmi import CLOCK
     from quadhil.compiled import summary
 
@@ -132,7 +157,18 @@ def main() -> int:
     c = arm.machine.counters()
     print(f"  binary: {c['cpu_cycles']} cycles, {c['cpu_blocks']} blocks, {c['cpu_slices']} slices, "
           f"{c['irqs_taken']} IRQs, {c['wfi']} WFI, {c['mmio_accesses']} MMIO accesses")
-    if args.profile:
+    if args.profile and perf_profile.perf_why_not() is None:
+        with tempfile.TemporaryDirectory() as tmp:
+            argv = [sys.executable, str(Path(__file__).resolve()), "--perf-child", "--seconds", str(args.seconds),
+                    "--scenario", args.scenario]
+            r = perf_profile.record(argv, os.getcwd(), Path(tmp) / "perf.data")
+            if isinstance(r, str):
+                print(f"no perf profile: {r}")
+            else:
+                perf_profile.report(Path(tmp) / "perf.data", f"profile of the binary: perf record -F 4000 of "
+                                    f"{args.seconds:g} s simulated ({r['cpu']:.2f} s CPU, {args.seconds / r['cpu']:.2f}x)", 15)
+    elif args.profile:
+        print(f"no perf profile ({perf_profile.perf_why_not()}): cProfile instead")
         _, _, pw, _, pr = fly(ArmEmulation, sc, args.seconds, profile=True)
         print(f"profile of the binary ({pw:.2f} s wall under cProfile), own time by part:")
         total = sum(v for _, v in by_part(pr))
