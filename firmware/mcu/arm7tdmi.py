@@ -244,6 +244,7 @@ CLOCK = cbuild.Loader("C clock", _build_clock)
 
 # ---------------------------------------------------------------- the C MMIO callbacks (mmio.c)
 MMIO_SOURCE = Path(__file__).resolve().parent / "c" / "mmio.c"
+HAND_OVER_HEADER = MMIO_SOURCE.with_name("hand_over.h")     # included by mmio.c and core_module.c
 
 
 class _MmioWindow(ctypes.Structure):
@@ -293,8 +294,9 @@ def _build_mmio() -> ctypes.PyDLL:
         return None if why is None else f"C MMIO callbacks differ from the Python: {why}"
 
     flags = CFLAGS + cbuild.extension_flags()
-    return _open_mmio(cbuild.build_verified("libqmmio", [MMIO_SOURCE], [MMIO_SOURCE, Path(__file__).resolve()],
-                                            flags, check, salt=f"python {sys.version_info[:2]}"))
+    hashed = [MMIO_SOURCE, HAND_OVER_HEADER, Path(__file__).resolve()]
+    return _open_mmio(cbuild.build_verified("libqmmio", [MMIO_SOURCE], hashed, flags, check,
+                                            salt=f"python {sys.version_info[:2]}"))
 
 
 MMIO = cbuild.Loader("C MMIO callbacks", _build_mmio)
@@ -378,8 +380,9 @@ def _build_core() -> Any:
         return None if why is None else f"C slice calls differ from the Python: {why}"
 
     flags = CFLAGS + cbuild.extension_flags()
-    path = cbuild.build_verified("_qcore", [CORE_SOURCE], [CORE_SOURCE, CLOCK_HEADER, Path(__file__).resolve()],
-                                 flags, check, salt=f"python {sys.version}", suffix=cbuild.extension_suffix())
+    hashed = [CORE_SOURCE, CLOCK_HEADER, HAND_OVER_HEADER, Path(__file__).resolve()]
+    path = cbuild.build_verified("_qcore", [CORE_SOURCE], hashed, flags, check, salt=f"python {sys.version}",
+                                 suffix=cbuild.extension_suffix())
     return cbuild.load_extension("_qcore", path)
 
 

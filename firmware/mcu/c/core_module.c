@@ -29,6 +29,7 @@
 #include <stdint.h>
 
 #include "cpu_clock.h"
+#include "hand_over.h"
 
 typedef int (*emu_start_fn)(void *uc, uint64_t begin, uint64_t until, uint64_t timeout, size_t count);
 
@@ -121,23 +122,6 @@ static PyObject *core_request_stop(Core *self, PyObject *code)
     if (!self->s->stop)
         self->s->stop = c;
     Py_RETURN_NONE;
-}
-
-/* the pending exception to failed(exception), its traceback kept (mmio.c hand_over) */
-static void hand_over(PyObject *failed)
-{
-    PyObject *type, *value, *tb;
-    PyErr_Fetch(&type, &value, &tb);
-    PyErr_NormalizeException(&type, &value, &tb);
-    if (value != NULL && tb != NULL)
-        PyException_SetTraceback(value, tb);
-    PyObject *r = value != NULL ? PyObject_CallOneArg(failed, value) : NULL;
-    if (r == NULL)
-        PyErr_WriteUnraisable(failed);
-    Py_XDECREF(r);
-    Py_XDECREF(type);
-    Py_XDECREF(value);
-    Py_XDECREF(tb);
 }
 
 /* libunicorn's code hook of set_call */

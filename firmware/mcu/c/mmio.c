@@ -15,6 +15,8 @@
 #include <Python.h>
 #include <stdint.h>
 
+#include "hand_over.h"
+
 /* shared with Python as arm7tdmi.py _MmioWindow, in this order */
 typedef struct {
     PyObject *access;      /* access(address, size, value | None, t) -> int (a read's value) */
@@ -23,22 +25,6 @@ typedef struct {
     int64_t *t;            /* the CPU's time, MCLK cycles (clock_state.t) */
     int64_t wait_states;   /* added to it by each access */
 } qmmio_window;
-
-static void hand_over(qmmio_window *w)
-{
-    PyObject *type, *value, *tb;
-    PyErr_Fetch(&type, &value, &tb);
-    PyErr_NormalizeException(&type, &value, &tb);
-    if (value != NULL && tb != NULL)
-        PyException_SetTraceback(value, tb);
-    PyObject *r = value != NULL ? PyObject_CallOneArg(w->failed, value) : NULL;
-    if (r == NULL)
-        PyErr_WriteUnraisable(w->failed);
-    Py_XDECREF(r);
-    Py_XDECREF(type);
-    Py_XDECREF(value);
-    Py_XDECREF(tb);
-}
 
 static uint64_t call_access(qmmio_window *w, uint64_t off, unsigned size, int write, uint64_t value)
 {
@@ -68,7 +54,7 @@ static uint64_t call_access(qmmio_window *w, uint64_t off, unsigned size, int wr
     Py_XDECREF(args[2]);
     Py_XDECREF(args[3]);
     if (PyErr_Occurred())
-        hand_over(w);
+        hand_over(w->failed);
     PyGILState_Release(g);
     return out;
 }
