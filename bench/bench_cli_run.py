@@ -78,25 +78,32 @@ def _reap() -> None:
             return
 
 
+def _measured(argv: list[str], cwd: str, env: dict, what: str) -> tuple[subprocess.CompletedProcess, float, float]:
+    """Run argv to its end and every process it leaves behind (_reap): the result, the wall time
+    to the main process's exit (what the user waits for), and the CPU of all of them. Exits with
+    a line naming `what` if the command fails."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    r = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    _reap()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.returncode != 0:
+        raise SystemExit(f"bench_cli_run: {what} failed: {r.stderr.strip()[-300:]}")
+    return r, wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
 def one(conf: tuple[str, str], args: list[str]) -> dict:
     where = conf[1]
     exe, env = _interpreter(conf)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        r = subprocess.run([exe, "-m", "quadhil", "run", *args, "--quiet", "--out", str(out)],
-                           cwd=tmp, env=env, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        _reap()
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if r.returncode != 0:
-            raise SystemExit(f"bench_cli_run: quadhil run failed ({where}): {r.stderr.strip()[-300:]}")
+        _, wall, cpu = _measured([exe, "-m", "quadhil", "run", *args, "--quiet", "--out", str(out)], tmp, env,
+                                 f"quadhil run ({where})")
         missing = [f for f in FILES if not (out / f).is_file()]
         if missing:
             raise SystemExit(f"bench_cli_run: {where}: the run did not write {missing}")
         summary = json.loads((out / "summary.json").read_text())
-        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         return {"wall": wall, "cpu": cpu, "flight_wall": summary["run"]["wall_s"],
                 "compiled": summary["run"]["compiled"], "duration": summary["run"]["duration_s"]}
 
@@ -282,15 +289,9 @@ def timeline(conf: tuple[str, str]) -> None:
     exe, env = _interpreter(conf)
     with tempfile.TemporaryDirectory() as tmp:
         log = str(Path(tmp) / "timeline.jsonl")
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.monotonic()
-        r = subprocess.run([exe, str(Path(__file__).resolve()), "--child-timeline", log, repr(t0)],
-                           cwd=tmp, env=env, capture_output=True, text=True)
-        end = time.monotonic() - t0
-        _reap()
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if r.returncode != 0:
-            raise SystemExit(f"bench_cli_run: the timeline run failed ({where}): {r.stderr.strip()[-300:]}")
+        t0 = time.monotonic()            # the child's stamps are from here (its end: _measured's wall, us later)
+        _, end, all_cpu = _measured([exe, str(Path(__file__).resolve()), "--child-timeline", log, repr(t0)], tmp, env,
+                                    f"the timeline run ({where})")
         events = [json.loads(line) for line in Path(log).read_text().splitlines()]
     names: dict[int, str] = {}
     for pid, _, _, ev in events:
@@ -302,10 +303,9 @@ def timeline(conf: tuple[str, str]) -> None:
     for pid, t, cpu, ev in sorted(events, key=lambda e: e[1]):
         print(f"  {t:7.3f}  {names[pid]:<9} {cpu:6.3f} CPU  {ev}")
     print(f"  {end:7.3f}  main                  the process has exited (seen by its parent)")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     last = {pid: c for pid, _, c, _ in events}
-    print(f"  CPU of the three processes {cpu:.3f} s, of which before their first stamp or after their "
-          f"last (start-up, the exits) {cpu - sum(last.values()):.3f} s")
+    print(f"  CPU of the three processes {all_cpu:.3f} s, of which before their first stamp or after their "
+          f"last (start-up, the exits) {all_cpu - sum(last.values()):.3f} s")
 
 
 def phases(conf: tuple[str, str]) -> None:
