@@ -339,7 +339,9 @@ def scoring(t: np.ndarray, scenario: Scenario | None, wins: list[Window],
         return out
     full = windows(scenario)
     got = {(w.segment, w.axis, w.kind): w for w in wins}
-    cut = [w for w in full if (w.segment, w.axis, w.kind) in got and got[(w.segment, w.axis, w.kind)].t1_s < w.t1_s - 1e-9]
+    # cut short: the flight ended before the window's end (not the rows: the last cycle of a
+    # full-length flight is still running at its end, so the rows stop up to a cycle early)
+    cut = [w for w in full if (w.segment, w.axis, w.kind) in got and flown_s < w.t1_s - 1e-9]
     missed = [w for w in full if (w.segment, w.axis, w.kind) not in got]
     out["scenario_s"] = scenario.duration_s
     out["unscored_s"] = round(max(0.0, flown_s - scenario.duration_s), 6)

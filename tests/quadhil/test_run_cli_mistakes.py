@@ -123,3 +123,10 @@ def test_a_longer_duration_says_the_tail_past_the_scenario_is_not_scored():
     assert "the last 5 s flown" in "\n".join(figure_lines(s))
     exact = summarize(f, sc, run={"duration_s": sc.duration_s})
     assert not [ln for ln in figure_lines(exact) if "scored:" in ln]
+    # as a real run's rows are: stamped at the cycle's acquisition, the last cycle unfinished
+    # when the flight ends, so the rows stop up to a cycle before the scenario's end
+    real = {k: v[:-1] for k, v in f.items()}
+    real["t_s"] = real["t_s"] - 0.0089132
+    s = summarize(real, sc, run={"duration_s": sc.duration_s})
+    assert s["scoring"]["windows_cut_short"] == 0
+    assert not [ln for ln in figure_lines(s) if "scored:" in ln]
